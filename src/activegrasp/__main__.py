@@ -1,0 +1,3 @@
+from activegrasp.cli.main import main
+
+raise SystemExit(main())

@@ -1,0 +1,1 @@
+"""Command line: argv -> config -> one library call per command."""

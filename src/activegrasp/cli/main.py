@@ -1,0 +1,190 @@
+"""``activegrasp`` command line. Every command is a thin wrapper over one library function.
+
+Conventions: ``--json`` prints one JSON object (the result summary) as the last line of stdout;
+progress bars go to stderr and are quiet when stderr is not a terminal or with ``--quiet``; exit
+code 0 on success, 2 on bad input (one-line message), 1 on any other failure.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+from activegrasp.errors import ActiveGraspError, InputError
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message: str) -> None:  # one line, exit 2
+        self.exit(2, f"{self.prog}: error: {message}\n")
+
+
+def _positive_int(text: str) -> int:
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not an integer (expected a positive integer)") from None
+    if v < 1:
+        raise argparse.ArgumentTypeError(f"{v} is not positive (expected a positive integer)")
+    return v
+
+
+def _int(text: str) -> int:
+    try:
+        return int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
+
+
+def _emit(result: dict, as_json: bool, human: str) -> None:
+    if as_json:
+        print(json.dumps(result, default=_jsonable))
+    else:
+        print(human)
+
+
+def _jsonable(x):
+    import numpy as np
+
+    if isinstance(x, np.generic):
+        return x.item()
+    if isinstance(x, np.ndarray):
+        return x.tolist()
+    return str(x)
+
+
+def _common(p: argparse.ArgumentParser, seed: bool = True, workers: bool = False) -> None:
+    p.add_argument("--json", action="store_true", help="print the result summary as one JSON object (last line)")
+    p.add_argument("--quiet", action="store_true", help="no progress bars")
+    if seed:
+        p.add_argument("--seed", type=_int, default=0, help="master seed (default 0)")
+    if workers:
+        p.add_argument("--workers", type=_positive_int, default=1, help="parallel processes (default 1)")
+
+
+def _objects_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--objects-dir", default=None, help="folder of mesh objects (YCB layout or plain meshes)")
+    p.add_argument("--cache-dir", default=None, help="where convex decompositions are cached (default ~/.cache/activegrasp)")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    ap = _Parser(prog="activegrasp", description="Multi-fingered active grasp learning in MuJoCo simulation.")
+    sub = ap.add_subparsers(dest="command", required=True, parser_class=_Parser)
+
+    p = sub.add_parser("objects", help="list the objects (built-in train/test sets and --objects-dir)")
+    p.add_argument("--set", default="all", choices=["all", "train", "test", "dir"], help="which set (default all)")
+    _objects_args(p)
+    _common(p, seed=False)
+
+    p = sub.add_parser("collect", help="collect grasp trials with a planner into an HDF5 dataset (resumable)")
+    p.add_argument("--objects", default="train", help="train, test, dir, all or a comma-separated list of names")
+    p.add_argument("--scenes-per-object", type=_positive_int, default=2)
+    p.add_argument("--grasps-per-scene", type=_positive_int, default=3)
+    p.add_argument("--planner", default="heuristic", help="grasp planner (heuristic)")
+    p.add_argument("--out", required=True, help="dataset file (.h5); an existing one is resumed, never overwritten")
+    _objects_args(p)
+    _common(p, workers=True)
+
+    p = sub.add_parser("info", help="summarise a dataset")
+    p.add_argument("file")
+    _common(p, seed=False)
+
+    p = sub.add_parser("render", help="pictures of a scene and of heuristic grasp trials (PNG)")
+    p.add_argument("--object", required=True)
+    p.add_argument("--scene-seed", type=_int, default=0)
+    p.add_argument("--grasps", type=_positive_int, default=2, help="grasp trials to picture (default 2)")
+    p.add_argument("--out", required=True, help="output folder")
+    _objects_args(p)
+    _common(p, seed=False)
+    return ap
+
+
+def cmd_objects(args) -> dict:
+    from activegrasp.sim.objects import ObjectRegistry
+
+    reg = ObjectRegistry.default(args.objects_dir, cache_dir=args.cache_dir)
+    objs = [o for o in reg if args.set == "all" or o.set == args.set]
+    return {"objects": [o.summary() for o in objs], "n_objects": len(objs)}
+
+
+def cmd_collect(args) -> dict:
+    from activegrasp.collect import CollectConfig, collect
+    from activegrasp.sim.objects import ObjectRegistry
+
+    out = Path(args.out)
+    if out.suffix.lower() not in (".h5", ".hdf5"):
+        raise InputError(f"--out {out} must end in .h5 or .hdf5")
+    reg = ObjectRegistry.default(args.objects_dir, cache_dir=args.cache_dir)
+    names = tuple(o.name for o in reg.select(args.objects))
+    config = CollectConfig(
+        objects=names,
+        scenes_per_object=args.scenes_per_object,
+        grasps_per_scene=args.grasps_per_scene,
+        planner=args.planner,
+        seed=args.seed,
+        objects_dir=str(Path(args.objects_dir).resolve()) if args.objects_dir else None,
+    )
+    return collect(config, out, workers=args.workers, quiet=args.quiet, cache_dir=args.cache_dir)
+
+
+def cmd_info(args) -> dict:
+    from activegrasp.data.store import dataset_info
+
+    return dataset_info(args.file)
+
+
+def cmd_render(args) -> dict:
+    from activegrasp.pictures import render_scene
+
+    return render_scene(args.object, args.scene_seed, args.out, n_grasps=args.grasps,
+                        objects_dir=args.objects_dir, cache_dir=args.cache_dir)
+
+
+def _human(command: str, r: dict) -> str:
+    if command == "objects":
+        lines = [f"{'name':24s} {'set':5s} {'category':9s} {'extents [cm]':>20s} {'mass [kg]':>9s}"]
+        for o in r["objects"]:
+            ext = " x ".join(f"{e * 100:.1f}" for e in o["extents_m"])
+            lines.append(f"{o['name']:24s} {o['set']:5s} {o['category']:9s} {ext:>20s} {o['mass_kg']:9.3f}")
+        return "\n".join(lines)
+    if command in ("collect", "info"):
+        lines = [
+            f"{r['path']}: {r['n_scenes']} scenes, {r['n_grasps']} grasps, {r['n_success']} successes "
+            f"({r['success_rate']:.1%}; {r['success_rate_feasible']:.1%} of feasible), {r['n_infeasible']} infeasible",
+        ]
+        if command == "collect":
+            lines.append(f"this run: {r['scenes_this_run']} scenes, {r['trials_this_run']} trials in {r['wall_time_s']:.1f} s "
+                         f"with {r['workers']} worker(s)" + (f", resumed after scene {r['resumed_from_scene']}" if r["resumed_from_scene"] else ""))
+        for name, o in r["objects"].items():
+            lines.append(f"  {name:24s} {o['n_success']:4d}/{o['n_grasps']:<4d} success  {o['n_infeasible']:4d} infeasible")
+        return "\n".join(lines)
+    if command == "render":
+        lines = [f"pictures in {r['out_dir']}: {', '.join(r['written'])}"]
+        if r["mujoco_pictures"] != "written":
+            lines.append(f"MuJoCo pictures {r['mujoco_pictures']} (set MUJOCO_GL=osmesa or egl and install the GL library)")
+        for g in r["grasps"]:
+            lines.append(f"  grasp {g['grasp']} ({g['grasp_type']}, {g['face']}): " + ("success" if g["success"] else
+                         (g["infeasible_reason"] if not g["feasible"] else "failure")) + f", lift {g['lift_height_m']:.3f} m")
+        return "\n".join(lines)
+    return json.dumps(r, default=_jsonable)
+
+
+COMMANDS = {"objects": cmd_objects, "collect": cmd_collect, "info": cmd_info, "render": cmd_render}
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        result = COMMANDS[args.command](args)
+    except InputError as exc:
+        print(f"activegrasp {args.command}: error: {exc}", file=sys.stderr)
+        return 2
+    except ActiveGraspError as exc:
+        print(f"activegrasp {args.command}: failed: {exc}", file=sys.stderr)
+        return 1
+    except KeyboardInterrupt:
+        print(f"activegrasp {args.command}: interrupted; run the same command again to resume", file=sys.stderr)
+        return 130
+    _emit(result, args.json, _human(args.command, result))
+    return 0

@@ -1,0 +1,321 @@
+"""The grasp trial: the robot as its own oracle (METHOD section 6).
+
+A trial starts from a settled scene and a preshape (palm pose in the world + 16 joint angles):
+
+1. **Feasibility.** The preshape, and the straight approach path that ends in it (``approach_distance``
+   back along the palm normal), are checked for collision of the hand with table, floor and object.
+   A collision makes the trial *infeasible*, like a failed motion plan: nothing is simulated.
+2. **Preshape.** The hand is placed at the preshape (the checked approach is collision-free, so
+   moving there cannot disturb the object).
+3. **Close.** The closing joints (j1-j3 of index, middle, ring; j2, j3 of the thumb) move towards
+   their upper limits at ``close_speed``. A joint stops when a link at or beyond it touches the object
+   or when it stalls; it then squeezes: its target is set ``squeeze_offset`` ahead of where it stopped,
+   so the torque-limited (0.7 N m) actuator presses. Then ``squeeze_time`` to build the grip.
+4. **Lift** the palm 0.15 m straight up (minimum-jerk profile, ``lift_time``), then **hold**.
+
+**Success rule** (strict, explicit): at the end of the hold the object's centre of mass is at least
+``success_lift`` (0.10 m) above where it was before the trial, *and* at least one hand link still
+touches it, *and* the physics stayed stable. An object that stays put, is pushed up a little or is
+thrown is never a success. Unstable physics (non-finite state, penetration beyond
+``unstable_penetration``, solver blow-up) is reported as ``unstable`` and labelled failure.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import asdict, dataclass, field
+
+import mujoco
+import numpy as np
+
+from activegrasp.errors import InputError
+from activegrasp.geometry.transforms import invert_transform, matrix_to_quat_wxyz
+from activegrasp.hand_spec import JOINT_NAMES
+from activegrasp.sim.scene import SettledScene, SimWorld
+
+CLOSING_JOINTS = ("ffj1", "ffj2", "ffj3", "mfj1", "mfj2", "mfj3", "rfj1", "rfj2", "rfj3", "thj2", "thj3")
+HAND_LINKS = ("palm",) + tuple(f"{f}_{link}" for f in ("ff", "mf", "rf", "th") for link in ("base", "proximal", "medial", "distal"))
+"""Bit i of ``TrialOutcome.contact_links`` is set when link ``HAND_LINKS[i]`` touches the object."""
+
+
+@dataclass(frozen=True)
+class TrialConfig:
+    """Grasp-trial parameters. Lengths [m], times [s], speeds [rad/s]."""
+
+    approach_distance: float = 0.10
+    approach_checks: int = 6
+    close_speed: float = 2.0
+    thumb_close_speed: float = 2.5
+    close_max_time: float = 1.0
+    stall_speed: float = 0.05
+    stall_time: float = 0.06
+    squeeze_offset: float = 0.35
+    squeeze_time: float = 0.2
+    lift_height: float = 0.15
+    lift_time: float = 0.6
+    hold_time: float = 0.5
+    success_lift: float = 0.10
+    control_dt: float = 0.01
+    unstable_penetration: float = 0.02
+    collision_tolerance: float = 0.0005
+
+    def __post_init__(self) -> None:
+        for k, v in asdict(self).items():
+            if k != "approach_checks" and not (v >= 0):
+                raise InputError(f"trial config {k} must be >= 0, got {v}")
+        if self.success_lift > self.lift_height:
+            raise InputError("success_lift cannot exceed lift_height")
+
+
+@dataclass
+class TrialOutcome:
+    """What one grasp trial did. ``label`` is the success label (bool)."""
+
+    label: bool
+    feasible: bool
+    infeasible_reason: str = ""
+    lift_height: float = 0.0  # object COM rise at the end [m]
+    n_contacts: int = 0  # hand-object contacts at the end
+    contact_links: int = 0  # bitmask over HAND_LINKS
+    slip: float = 0.0  # object displacement in the palm frame between closed and end [m]
+    max_penetration: float = 0.0  # deepest contact over the trial [m]
+    sim_time: float = 0.0  # simulated [s]
+    unstable: bool = False
+    grasp_type: str = ""
+    physics_time: float = 0.0  # wall [s] inside mj_step
+    wall_time: float = 0.0  # wall [s] for the whole trial
+    extras: dict = field(default_factory=dict)
+
+    def as_dict(self) -> dict:
+        d = asdict(self)
+        d.pop("extras")
+        return d
+
+
+MomentHook = Callable[[str, SimWorld], None]
+
+
+class GraspTrial:
+    """Runs grasp trials in one :class:`SimWorld`."""
+
+    def __init__(self, world: SimWorld, config: TrialConfig | None = None) -> None:
+        self.world = world
+        self.config = config or TrialConfig()
+        m = world.model
+        self._close_idx = np.array([JOINT_NAMES.index(j) for j in CLOSING_JOINTS])
+        # for every closing joint, the hand bodies at or beyond it (a contact there stops the joint)
+        self._joint_subtree: list[np.ndarray] = []
+        body_parent = m.body_parentid
+        for j in CLOSING_JOINTS:
+            b0 = m.jnt_bodyid[m.joint(j).id]
+            sub = [b for b in range(m.nbody) if _is_descendant(body_parent, b, b0)]
+            self._joint_subtree.append(np.array(sub))
+        self._link_body = np.array([m.body(n).id for n in HAND_LINKS])
+        self._thumb_mask = np.array([j.startswith("th") for j in CLOSING_JOINTS])
+        self._upper = world.hand_joint_range[:, 1]
+
+    # ------------------------------------------------------------------------------------------
+    def _hand_contacts(self) -> tuple[np.ndarray, float, bool]:
+        """(bodies of hand geoms touching the object, deepest penetration [m], hand hits table/floor)."""
+        m, d = self.world.model, self.world.data
+        n = d.ncon
+        if n == 0:
+            return np.zeros(0, dtype=int), 0.0, False
+        g1 = d.contact.geom1[:n]
+        g2 = d.contact.geom2[:n]
+        dist = d.contact.dist[:n]
+        hand = self.world.hand_geom_mask
+        obj = self.world.object_geom_mask
+        h1, h2 = hand[g1], hand[g2]
+        ho = (h1 & obj[g2]) | (h2 & obj[g1])
+        hand_geom = np.where(h1, g1, g2)[ho]
+        env = np.isin(g1, (self.world.table_geom, self.world.floor_geom)) | np.isin(g2, (self.world.table_geom, self.world.floor_geom))
+        hand_env = ((h1 | h2) & env).any()
+        return m.geom_bodyid[hand_geom], float(max(0.0, -dist.min())), bool(hand_env)
+
+    def _set_hand(self, world_T_body: np.ndarray, joints16: np.ndarray) -> None:
+        w = self.world
+        d = w.data
+        a = w.palm_qpos_adr
+        d.qpos[a : a + 3] = world_T_body[:3, 3]
+        d.qpos[a + 3 : a + 7] = matrix_to_quat_wxyz(world_T_body[:3, :3])
+        d.qpos[w.hand_joint_qpos_adr] = joints16
+        d.qvel[w.palm_dof_adr : w.palm_dof_adr + 6] = 0.0
+        d.qvel[w.hand_joint_dof_adr] = 0.0
+        d.mocap_pos[w.mocap_id] = world_T_body[:3, 3]
+        d.mocap_quat[w.mocap_id] = matrix_to_quat_wxyz(world_T_body[:3, :3])
+        d.ctrl[:] = joints16
+
+    def check_collision(self, world_T_palm: np.ndarray, joints16: np.ndarray) -> str:
+        """'' when the preshape and its approach path are collision-free, else the reason."""
+        w, cfg = self.world, self.config
+        m, d = w.model, w.data
+        world_T_body = world_T_palm @ invert_transform(w.body_T_site)
+        approach = world_T_palm[:3, 0]
+        offsets = np.linspace(cfg.approach_distance, 0.0, max(2, cfg.approach_checks))
+        for k, off in enumerate(offsets[::-1]):  # the preshape itself first
+            T = world_T_body.copy()
+            T[:3, 3] -= off * approach
+            self._set_hand(T, joints16)
+            mujoco.mj_kinematics(m, d)
+            mujoco.mj_collision(m, d)
+            n = d.ncon
+            if n:
+                hand = w.hand_geom_mask
+                g1, g2 = d.contact.geom1[:n], d.contact.geom2[:n]
+                hit = (hand[g1] | hand[g2]) & (d.contact.dist[:n] < -cfg.collision_tolerance)
+                if hit.any():
+                    other = np.where(hand[g1], g2, g1)[hit]
+                    what = "object" if w.object_geom_mask[other].any() else "table"
+                    return f"{'preshape' if k == 0 else 'approach'}_collides_with_{what}"
+        return ""
+
+    # ------------------------------------------------------------------------------------------
+    def run(
+        self,
+        scene: SettledScene,
+        world_T_palm: np.ndarray,
+        joints16: np.ndarray,
+        on_moment: MomentHook | None = None,
+    ) -> TrialOutcome:
+        """Run one trial from ``scene`` with the palm frame at ``world_T_palm`` (4, 4) and the hand at
+        ``joints16`` (16,) [rad] (clipped to the joint limits)."""
+        from activegrasp.geometry.grasp import grasp_type
+
+        t_start = time.perf_counter()
+        w, cfg = self.world, self.config
+        m, d = w.model, w.data
+        world_T_palm = np.asarray(world_T_palm, dtype=float)
+        joints16 = np.asarray(joints16, dtype=float)
+        if world_T_palm.shape != (4, 4) or joints16.shape != (16,):
+            raise InputError(f"a preshape is a (4, 4) palm pose and 16 joints, got {world_T_palm.shape} and {joints16.shape}")
+        if not (np.all(np.isfinite(world_T_palm)) and np.all(np.isfinite(joints16))):
+            raise InputError("the preshape contains NaN or infinite values")
+        joints16 = np.clip(joints16, w.hand_joint_range[:, 0], w.hand_joint_range[:, 1])
+        gtype = grasp_type(world_T_palm)
+
+        w.restore(scene)
+        reason = self.check_collision(world_T_palm, joints16)
+        if reason:
+            if on_moment:  # show the colliding preshape
+                w.restore(scene)
+                self._set_hand(world_T_palm @ invert_transform(w.body_T_site), joints16)
+                mujoco.mj_forward(m, d)
+                on_moment("infeasible", w)
+            w.restore(scene)
+            return TrialOutcome(label=False, feasible=False, infeasible_reason=reason, grasp_type=gtype, wall_time=time.perf_counter() - t_start)
+
+        w.restore(scene)
+        obj_z0 = float(d.xipos[w.object_body][2])
+        world_T_body = world_T_palm @ invert_transform(w.body_T_site)
+        self._set_hand(world_T_body, joints16)
+        mujoco.mj_forward(m, d)
+        if on_moment:
+            on_moment("preshape", w)
+
+        n_sub = max(1, int(round(cfg.control_dt / m.opt.timestep)))
+        dt = n_sub * m.opt.timestep
+        phys = 0.0
+        sim_t = 0.0
+        max_pen = 0.0
+        unstable = False
+
+        def step() -> None:
+            nonlocal phys, sim_t, max_pen, unstable
+            t0 = time.perf_counter()
+            mujoco.mj_step(m, d, n_sub)
+            phys += time.perf_counter() - t0
+            sim_t += dt
+            if d.ncon:
+                max_pen = max(max_pen, float(-d.contact.dist[: d.ncon].min()))
+            if not np.isfinite(d.qacc).all() or max_pen > cfg.unstable_penetration or d.warning[mujoco.mjtWarning.mjWARN_BADQACC].number > 0:
+                unstable = True
+
+        # ---- close: move until contact or stall, then squeeze
+        q_idx = w.hand_joint_qpos_adr[self._close_idx]
+        v_idx = w.hand_joint_dof_adr[self._close_idx]
+        target = d.ctrl.copy()
+        moving = np.ones(len(self._close_idx), dtype=bool)
+        stall_count = np.zeros(len(self._close_idx), dtype=int)
+        speed = np.where(self._thumb_mask, cfg.thumb_close_speed, cfg.close_speed)
+        upper = self._upper[self._close_idx]
+        stall_ticks = max(1, int(round(cfg.stall_time / dt)))
+        t = 0.0
+        while moving.any() and t < cfg.close_max_time and not unstable:
+            cur = target[self._close_idx]
+            cur = np.where(moving, np.minimum(cur + speed * dt, upper), cur)
+            target[self._close_idx] = cur
+            d.ctrl[:] = target
+            step()
+            t += dt
+            bodies, _, _ = self._hand_contacts()
+            q = d.qpos[q_idx]
+            qd = d.qvel[v_idx]
+            for i in np.flatnonzero(moving):
+                touching = bodies.size and np.isin(bodies, self._joint_subtree[i]).any()
+                stalled = abs(qd[i]) < cfg.stall_speed and cur[i] - q[i] > 0.1
+                stall_count[i] = stall_count[i] + 1 if stalled else 0
+                at_limit = cur[i] >= upper[i] and abs(qd[i]) < cfg.stall_speed
+                if touching or stall_count[i] >= stall_ticks or at_limit:
+                    moving[i] = False
+                    target[self._close_idx[i]] = min(q[i] + cfg.squeeze_offset, upper[i] + cfg.squeeze_offset)
+        d.ctrl[:] = np.clip(target, m.actuator_ctrlrange[:, 0], m.actuator_ctrlrange[:, 1])
+        for _ in range(int(round(cfg.squeeze_time / dt))):
+            step()
+        if on_moment:
+            on_moment("closed", w)
+        palm_T_obj_closed = self._palm_T_object()
+
+        # ---- lift, then hold
+        z0 = d.mocap_pos[w.mocap_id].copy()
+        n_lift = max(1, int(round(cfg.lift_time / dt)))
+        for k in range(1, n_lift + 1):
+            s = k / n_lift
+            d.mocap_pos[w.mocap_id] = z0 + np.array([0.0, 0.0, cfg.lift_height * (10 * s**3 - 15 * s**4 + 6 * s**5)])
+            step()
+            if unstable:
+                break
+        for _ in range(int(round(cfg.hold_time / dt))):
+            if unstable:
+                break
+            step()
+        if on_moment:
+            on_moment("lifted", w)
+
+        bodies, _, _ = self._hand_contacts()
+        links = 0
+        for b in np.unique(bodies):
+            links |= 1 << int(np.flatnonzero(self._link_body == b)[0]) if b in self._link_body else 0
+        rise = float(d.xipos[w.object_body][2]) - obj_z0 if not unstable else 0.0
+        slip = float(np.linalg.norm(self._palm_T_object()[:3, 3] - palm_T_obj_closed[:3, 3])) if not unstable else 0.0
+        label = (not unstable) and rise >= cfg.success_lift and bodies.size > 0
+        return TrialOutcome(
+            label=bool(label),
+            feasible=True,
+            lift_height=rise,
+            n_contacts=int(bodies.size),
+            contact_links=int(links),
+            slip=slip,
+            max_penetration=max_pen,
+            sim_time=sim_t,
+            unstable=unstable,
+            grasp_type=gtype,
+            physics_time=phys,
+            wall_time=time.perf_counter() - t_start,
+        )
+
+    def _palm_T_object(self) -> np.ndarray:
+        w, d = self.world, self.world.data
+        world_T_palm = np.eye(4)
+        world_T_palm[:3, :3] = d.site_xmat[w.palm_site].reshape(3, 3)
+        world_T_palm[:3, 3] = d.site_xpos[w.palm_site]
+        return invert_transform(world_T_palm) @ w.object_pose()
+
+
+def _is_descendant(parent: np.ndarray, b: int, ancestor: int) -> bool:
+    while b != 0:
+        if b == ancestor:
+            return True
+        b = int(parent[b])
+    return ancestor == 0

@@ -1,7 +1,7 @@
 """Perception pipeline: cloud -> table plane -> object points -> object frame, size, voxel grid.
 
-Object frame rule (deterministic): z = table normal (up); x = first principal axis of the object
-points' spread in the table plane, its sign chosen so that x has a non-negative component along the
+Object frame rule (deterministic): z = table normal (up); x = first principal axis of the object's
+footprint (the points projected on the table plane, one per 4 mm cell), its sign chosen so that x has a non-negative component along the
 cloud frame's x axis (along its y axis when x is perpendicular to it); y = z cross x. Origin = centre of
 the bounding box in that frame, whose bottom is the table plane (the object stands on it).
 """
@@ -28,7 +28,8 @@ class PerceptionConfig:
     max_depth: float = 1.5  # points farther from the camera are ignored (needs camera position)
     plane_threshold: float = 0.006
     min_height: float = 0.008  # points closer to the table than this belong to it
-    cluster_radius: float = 0.012
+    cluster_radius: float = 0.025
+    footprint_cell: float = 0.004
     min_object_points: int = 30
     max_extent: float = 0.40  # larger "objects" are rejected
 
@@ -77,20 +78,29 @@ def perceive(
     if len(cand) < cfg.min_object_points:
         raise PerceptionError(f"no object on the table: {len(cand)} points above it (need {cfg.min_object_points})")
     # keep the largest connected cluster (drops sensor speckle and stray points)
-    tree = cKDTree(cand)
+    # (on 5 mm cells, so the cost does not grow with the cloud's density)
+    cell_idx = np.floor(cand / 0.005).astype(np.int64)
+    cells, inverse = np.unique(cell_idx, axis=0, return_inverse=True)
+    tree = cKDTree((cells + 0.5) * 0.005)
     graph = tree.sparse_distance_matrix(tree, cfg.cluster_radius, output_type="coo_matrix")
     _, labels = connected_components(graph, directed=False)
-    big = np.argmax(np.bincount(labels))
-    obj = cand[labels == big]
+    point_labels = labels[inverse.reshape(-1)]
+    big = np.argmax(np.bincount(point_labels))
+    obj = cand[point_labels == big]
     if len(obj) < cfg.min_object_points:
         raise PerceptionError(f"no object on the table: largest cluster has {len(obj)} points")
 
     z = n
     ref = np.array([1.0, 0.0, 0.0])
-    flat = obj - obj.mean(axis=0)
-    flat -= np.outer(flat @ z, z)
-    _, _, vt = np.linalg.svd(flat, full_matrices=False)
-    x = vt[0] - (vt[0] @ z) * z
+    # PCA of the footprint: unique 4 mm cells of the points projected on the table, so densely seen
+    # side faces (which project onto lines) do not pull the axis away from the object's long side
+    u = np.cross(z, ref if abs(z @ ref) < 0.9 else np.array([0.0, 1.0, 0.0]))
+    u /= np.linalg.norm(u)
+    v = np.cross(z, u)
+    uv = np.column_stack([obj @ u, obj @ v])
+    cells = np.unique(np.floor(uv / cfg.footprint_cell).astype(np.int64), axis=0) * cfg.footprint_cell
+    _, _, vt = np.linalg.svd(cells - cells.mean(axis=0), full_matrices=False)
+    x = vt[0, 0] * u + vt[0, 1] * v
     x /= np.linalg.norm(x)
     s = x @ ref
     if abs(s) < 1e-9:

@@ -337,12 +337,12 @@ def builtin_test_objects() -> list[ObjectSpec]:
     (Calli et al. 2015; dimensions as measured on the YCB google_16k scans)."""
     t = []
     t.append(ObjectSpec("pringles_can", "test", "can", cylinder_parts(0.0377, 0.2444), 0.205, 0.6))
-    pitcher = [*cylinder_parts(0.0660, 0.2424)]
-    # handle on -x side and a spout on +x side: 0.149 x 0.145 overall footprint
-    pitcher.append(Part("box", (-0.0800, 0, 0.15), size=(0.006, 0.010, 0.060)))
-    pitcher.append(Part("box", (-0.0730, 0, 0.205), size=(0.010, 0.010, 0.006)))
-    pitcher.append(Part("box", (-0.0730, 0, 0.095), size=(0.010, 0.010, 0.006)))
-    pitcher.append(Part("box", (0.0630, 0, 0.230), size=(0.006, 0.018, 0.0124)))
+    # body, a handle on -x and a spout on +x: 0.148 x 0.140 x 0.242 overall
+    pitcher = [*cylinder_parts(0.0700, 0.2424)]
+    pitcher.append(Part("box", (-0.0735, 0, 0.15), size=(0.004, 0.010, 0.060)))
+    pitcher.append(Part("box", (-0.0715, 0, 0.205), size=(0.004, 0.010, 0.006)))
+    pitcher.append(Part("box", (-0.0715, 0, 0.095), size=(0.004, 0.010, 0.006)))
+    pitcher.append(Part("box", (0.0660, 0, 0.230), size=(0.006, 0.018, 0.0124)))
     t.append(ObjectSpec("pitcher", "test", "pitcher", tuple(pitcher), 0.178, 0.5))
     scrub = [*box_parts(0.0983, 0.0677, 0.205)]
     scrub.append(Part("cylinder", (0.012, 0, 0.2278), size=(0.0165, 0.0228)))

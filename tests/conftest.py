@@ -1,0 +1,49 @@
+"""Shared fixtures. Tests that need the YCB meshes of ../shared skip when they are absent."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+os.environ.setdefault("MUJOCO_GL", "osmesa")
+
+REPO = Path(__file__).resolve().parents[1]
+YCB_DIR = REPO.parent / "shared" / "objects" / "ycb"
+
+
+@pytest.fixture(scope="session")
+def registry():
+    from activegrasp.sim.objects import ObjectRegistry
+
+    return ObjectRegistry.default()
+
+
+@pytest.fixture(scope="session")
+def ycb_objects(tmp_path_factory):
+    if not YCB_DIR.is_dir():
+        pytest.skip("../shared/objects/ycb is not here")
+    from activegrasp.sim.mesh_objects import load_objects_dir
+
+    return load_objects_dir(YCB_DIR, cache_dir=tmp_path_factory.mktemp("cache"))
+
+
+@pytest.fixture(scope="session")
+def can_world(registry):
+    from activegrasp.sim.scene import SimWorld
+
+    w = SimWorld(registry.get("can_00"))
+    return w, w.settle(0, xy_yaw=np.zeros(3))
+
+
+def power_grasp(obj_extents, table_height=0.6):
+    """A hand-designed side power grasp: palm facing +x, thumb up, fingers wrapping the object."""
+    from activegrasp.geometry.transforms import make_transform
+
+    R = np.column_stack([[1, 0, 0], [0, 0, 1], [0, -1, 0]])
+    T = make_transform(R, np.array([-obj_extents[0] / 2 - 0.02, 0.06, table_height + obj_extents[2] / 2]))
+    j = np.zeros(16)
+    j[12], j[13] = 1.2, 0.3
+    return T, j

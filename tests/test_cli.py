@@ -1,0 +1,102 @@
+"""Every command end to end on tiny budgets, and bad input: one line, exit 2, nothing lost."""
+
+import json
+import subprocess
+import sys
+
+import pytest
+
+from conftest import YCB_DIR
+
+
+def run(*args, check=True):
+    p = subprocess.run([sys.executable, "-m", "activegrasp", *args], capture_output=True, text=True)
+    if check:
+        assert p.returncode == 0, p.stderr
+    return p
+
+
+def last_json(p):
+    return json.loads(p.stdout.strip().splitlines()[-1])
+
+
+def test_objects_json():
+    r = last_json(run("objects", "--json"))
+    sets = {o["set"] for o in r["objects"]}
+    assert sets == {"train", "test"}
+    for o in r["objects"]:
+        assert {"name", "set", "extents_m", "mass_kg"} <= set(o)
+    assert sum(o["set"] == "test" for o in r["objects"]) == 8
+
+
+@pytest.mark.skipif(not YCB_DIR.is_dir(), reason="../shared/objects/ycb is not here")
+def test_objects_dir_json(tmp_path):
+    r = last_json(run("objects", "--set", "dir", "--objects-dir", str(YCB_DIR), "--cache-dir", str(tmp_path), "--json"))
+    assert r["n_objects"] == 34 and {o["set"] for o in r["objects"]} == {"dir"}
+
+
+def test_collect_then_info(tmp_path):
+    out = tmp_path / "d.h5"
+    r = last_json(run("collect", "--objects", "can_02,mug", "--scenes-per-object", "1", "--grasps-per-scene", "2",
+                      "--out", str(out), "--seed", "3", "--workers", "1", "--json"))
+    assert r["n_scenes"] == 2 and r["n_grasps"] == 4
+    info = last_json(run("info", str(out), "--json"))
+    for k in ("format_version", "n_scenes", "n_grasps", "n_success", "n_infeasible", "objects"):
+        assert k in info
+    assert info["format_version"] == 1 and set(info["objects"]) == {"can_02", "mug"}
+    human = run("info", str(out)).stdout
+    assert "2 scenes, 4 grasps" in human
+
+
+def test_render_writes_pictures(tmp_path):
+    r = last_json(run("render", "--object", "can_01", "--scene-seed", "1", "--grasps", "1", "--out", str(tmp_path), "--json"))
+    assert (tmp_path / "scene_cloud.png").stat().st_size > 1000
+    assert (tmp_path / "scene_camera.png").exists()
+    if r["mujoco_pictures"] == "written":
+        assert (tmp_path / "grasp_0.png").stat().st_size > 1000
+    else:
+        assert r["mujoco_pictures"].startswith("skipped")
+
+
+def _bad(args, expect):
+    p = run(*args, check=False)
+    assert p.returncode == 2, (p.returncode, p.stderr)
+    lines = p.stderr.strip().splitlines()
+    assert len(lines) == 1 and "Traceback" not in p.stderr, p.stderr
+    assert expect in lines[0], lines[0]
+
+
+@pytest.mark.parametrize(
+    "args, expect",
+    [
+        (["collect", "--objects", "mug2", "--out", "x.h5"], "unknown object 'mug2'"),
+        (["collect", "--scenes-per-object", "0", "--out", "x.h5"], "positive integer"),
+        (["collect", "--grasps-per-scene", "-3", "--out", "x.h5"], "positive integer"),
+        (["collect", "--workers", "0", "--out", "x.h5"], "positive integer"),
+        (["collect", "--planner", "magic", "--objects", "mug", "--out", "x.h5"], "unknown planner"),
+        (["collect", "--objects", "mug", "--out", "x.txt"], ".h5"),
+        (["info", "missing.h5"], "does not exist"),
+        (["render", "--object", "nope", "--out", "pics"], "unknown object"),
+        (["objects", "--set", "everything"], "invalid choice"),
+    ],
+)
+def test_bad_input_one_line_exit_2(args, expect, tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    _bad(args, expect)
+
+
+def test_bad_mesh_folders(tmp_path):
+    empty = tmp_path / "empty"
+    empty.mkdir()
+    _bad(["objects", "--objects-dir", str(empty)], "no meshes")
+    broken = tmp_path / "broken"
+    broken.mkdir()
+    (broken / "cup.obj").write_bytes(b"\xff\xfe garbage")
+    _bad(["objects", "--objects-dir", str(broken)], "cup.obj")
+
+
+def test_existing_file_of_another_format_is_not_touched(tmp_path):
+    f = tmp_path / "mine.h5"
+    f.write_bytes(b"precious bytes")
+    _bad(["collect", "--objects", "mug", "--out", str(f)], "not an HDF5 file")
+    assert f.read_bytes() == b"precious bytes"

@@ -1,0 +1,125 @@
+"""Collection: worker-count independence, resume after SIGKILL, bad output files, the stored schema."""
+
+import hashlib
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import h5py
+import numpy as np
+import pytest
+
+from activegrasp.collect import CollectConfig, collect
+from activegrasp.data.store import GRASP_COLUMNS, SCENE_COLUMNS, TIMING_COLUMNS, dataset_info
+from activegrasp.errors import DatasetError
+
+SMALL = dict(objects=("can_01", "box_02", "lego"), scenes_per_object=2, grasps_per_scene=2, seed=7)
+
+
+def _same_data(a_path, b_path):
+    with h5py.File(a_path, "r") as a, h5py.File(b_path, "r") as b:
+        assert a.attrs["config"] == b.attrs["config"]
+        for group, cols in (("scenes", SCENE_COLUMNS), ("grasps", GRASP_COLUMNS)):
+            for c in cols:
+                if c.name in TIMING_COLUMNS:
+                    continue
+                x, y = a[group][c.name][:], b[group][c.name][:]
+                assert x.shape == y.shape and np.array_equal(x, y), f"{group}/{c.name} differs"
+
+
+@pytest.fixture(scope="module")
+def one_worker(tmp_path_factory):
+    out = tmp_path_factory.mktemp("c") / "one.h5"
+    summary = collect(CollectConfig(**SMALL), out, workers=1, quiet=True)
+    return out, summary
+
+
+def test_dataset_schema_and_summary(one_worker):
+    out, summary = one_worker
+    assert summary["n_scenes"] == 6 and summary["n_grasps"] == 12
+    assert summary["n_success"] + 0 <= summary["n_grasps"]
+    assert set(summary["objects"]) == set(SMALL["objects"])
+    with h5py.File(out, "r") as f:
+        assert f.attrs["format"] == "activegrasp.grasps" and f.attrs["format_version"] == 1
+        cfg = json.loads(f.attrs["config"])
+        assert cfg["seed"] == 7 and cfg["objects_resolved"] == list(SMALL["objects"])
+        s, g = f["scenes"], f["grasps"]
+        assert s["voxel"].shape == (6, 32, 32, 32) and s["full_voxel"].shape == (6, 32, 32, 32)
+        assert g["config"].shape == (12, 14) and g["joints"].shape == (12, 16) and g["world_T_palm"].shape == (12, 4, 4)
+        assert np.all(s["voxel"][:].reshape(6, -1).sum(1) > 0)
+        # grasp rows point at their scene; the per-scene seed is stored
+        assert np.array_equal(g["scene_row"][:], np.repeat(np.arange(6), 2))
+        assert len(set(s["seed"][:].tolist())) == 6
+        lbl, feas = g["label"][:], g["feasible"][:]
+        assert np.all(lbl[feas == 0] == 0)  # infeasible is never a success
+
+
+def test_same_dataset_with_two_workers(one_worker, tmp_path):
+    out1, _ = one_worker
+    out2 = tmp_path / "two.h5"
+    collect(CollectConfig(**SMALL), out2, workers=2, quiet=True)
+    _same_data(out1, out2)
+
+
+def test_rerun_of_a_finished_collection_adds_nothing(one_worker):
+    out, _ = one_worker
+    before = hashlib.sha256(out.read_bytes()).hexdigest()
+    summary = collect(CollectConfig(**SMALL), out, workers=1, quiet=True)
+    assert summary["scenes_this_run"] == 0 and summary["n_scenes"] == 6
+    assert hashlib.sha256(out.read_bytes()).hexdigest() == before
+
+
+def test_a_different_request_never_touches_the_file(one_worker):
+    out, _ = one_worker
+    before = hashlib.sha256(out.read_bytes()).hexdigest()
+    with pytest.raises(DatasetError, match="different request"):
+        collect(CollectConfig(**{**SMALL, "seed": 8}), out, workers=1, quiet=True)
+    assert hashlib.sha256(out.read_bytes()).hexdigest() == before
+
+
+def test_files_of_another_format_or_version_are_refused(tmp_path):
+    txt = tmp_path / "notes.h5"
+    txt.write_text("not a dataset")
+    with pytest.raises(DatasetError, match="not an HDF5"):
+        collect(CollectConfig(**SMALL), txt, quiet=True)
+    assert txt.read_text() == "not a dataset"
+    other = tmp_path / "other.h5"
+    with h5py.File(other, "w") as f:
+        f.attrs["format"] = "something.else"
+    with pytest.raises(DatasetError, match="not an activegrasp"):
+        dataset_info(other)
+    newer = tmp_path / "newer.h5"
+    with h5py.File(newer, "w") as f:
+        f.attrs["format"] = "activegrasp.grasps"
+        f.attrs["format_version"] = 99
+    with pytest.raises(DatasetError, match="version 99"):
+        dataset_info(newer)
+
+
+def test_killed_collection_resumes_to_the_same_dataset(one_worker, tmp_path):
+    ref, _ = one_worker
+    out = tmp_path / "killed.h5"
+    args = [sys.executable, "-m", "activegrasp", "collect", "--objects", ",".join(SMALL["objects"]),
+            "--scenes-per-object", "2", "--grasps-per-scene", "2", "--seed", "7", "--out", str(out), "--quiet"]
+    proc = subprocess.Popen(args, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    deadline = time.time() + 60
+    committed = 0
+    while time.time() < deadline and proc.poll() is None:
+        try:
+            with h5py.File(out, "r", libver="latest", swmr=True) as f:
+                committed = int(f["commit"][0])
+        except (OSError, KeyError):
+            committed = 0
+        if committed >= 2:
+            break
+        time.sleep(0.05)
+    if proc.poll() is None:
+        os.kill(proc.pid, signal.SIGKILL)
+        proc.wait()
+    assert 1 <= committed < 6 or proc.returncode == 0
+    rc = subprocess.run(args, capture_output=True, text=True)
+    assert rc.returncode == 0, rc.stderr
+    _same_data(ref, out)

@@ -1,0 +1,92 @@
+"""Every registered object: sane sizes and masses, settles stably, is seen, and perceived to within 1 cm."""
+
+import numpy as np
+import pytest
+
+from activegrasp.perception.observation import full_object_grid, perceive
+from activegrasp.sim.camera import CameraConfig, DepthCamera
+from activegrasp.sim.objects import builtin_test_objects, builtin_train_objects
+from activegrasp.sim.scene import SimWorld
+
+FAMILIES = {"box", "can", "bottle", "jar", "sphere", "ellipsoid", "bowl", "mug", "convex"}
+# YCB extents (OBB of the google_16k scans, SOURCES.md) and masses of the paper's test objects
+YCB_TEST = {
+    "pringles_can": ((0.0754, 0.0754, 0.2444), 0.205),
+    "sugar_box": ((0.0921, 0.0452, 0.1762), 0.514),
+    "soft_scrub": ((0.0983, 0.0677, 0.2506), 1.131),
+    "mustard_bottle": ((0.0958, 0.0577, 0.1914), 0.603),
+    "pitcher": ((0.1491, 0.1448, 0.2424), 0.178),
+    "lego": ((0.0640, 0.0322, 0.0239), 0.0372),
+    "soccer_ball": ((0.1264, 0.1264, 0.1256), 0.123),
+    "mug": ((0.1170, 0.0931, 0.0813), 0.118),
+}
+
+
+def test_training_set_is_large_varied_and_deterministic():
+    objs = builtin_train_objects()
+    assert len(objs) >= 40
+    assert {o.category for o in objs} == FAMILIES
+    assert len({o.name for o in objs}) == len(objs)
+    for o in objs:
+        assert 0.04 - 1e-6 <= o.extents.max() <= 0.25 + 1e-6, o.name
+        assert o.extents.min() >= 0.02, o.name
+        assert 0.05 <= o.mass <= 1.0 and 0.3 <= o.friction <= 1.2
+    again = builtin_train_objects()
+    assert [tuple(o.extents) for o in objs] == [tuple(o.extents) for o in again]
+    assert [o.mass for o in objs] == [o.mass for o in again]
+
+
+def test_test_set_has_the_papers_objects_with_real_dimensions():
+    objs = {o.name: o for o in builtin_test_objects()}
+    assert set(objs) == set(YCB_TEST)
+    for name, (ext, mass) in YCB_TEST.items():
+        o = objs[name]
+        assert o.mass == pytest.approx(mass)
+        assert sorted(o.extents) == pytest.approx(sorted(ext), abs=0.006), name
+
+
+def _visible_extents(world, img, obs):
+    """Extents, in the perceived frame, of what the camera can see of the object (noise-free), above the
+    height where perception cannot tell object from table (PerceptionConfig.min_height)."""
+    from activegrasp.geometry.transforms import invert_transform, transform_points
+
+    clean = DepthCamera(CameraConfig(noise_std=0.0, noise_quadratic=0.0)).capture(world, 0)
+    on_obj = world.object_geom_mask[clean.geom_ids]
+    p = transform_points(invert_transform(obs.world_T_object), clean.points[on_obj])
+    p = p[p[:, 2] > -obs.size[2] / 2 + 0.008]
+    lo, hi = p.min(0), p.max(0)
+    lo[2] = -obs.size[2] / 2  # the object stands on the table
+    return hi - lo
+
+
+def check_object(obj, seed=3):
+    world = SimWorld(obj)
+    scene = world.settle(seed)
+    assert scene.settled, f"{obj.name} did not come to rest"
+    T = scene.world_T_object
+    assert abs(T[2, 3] - 0.6) < 0.25 and np.linalg.norm(T[:2, 3]) < 0.3, f"{obj.name} left the table"
+    img = DepthCamera().capture(world, seed)
+    obs = perceive(img.points, img.world_T_camera[:3, 3])
+    assert obs.voxel.any() and obs.voxel.sum() > 20
+    vis = _visible_extents(world, img, obs)
+    err = obs.size - vis
+    surf = obj.sample_surface(obs.voxel_edge / 3)
+    full = full_object_grid(surf @ T[:3, :3].T + T[:3, 3], obs)
+    assert full.sum() >= obs.voxel.sum() * 0.8
+    # the full grid spans the true extents, measured in voxels
+    from activegrasp.geometry.transforms import invert_transform, transform_points
+
+    true_local = transform_points(invert_transform(obs.world_T_object), surf @ T[:3, :3].T + T[:3, 3])
+    true_ext = true_local.max(0) - true_local.min(0)
+    occ = np.argwhere(full)
+    span = (occ.max(0) - occ.min(0) + 1) * obs.voxel_edge
+    inside = np.all(np.abs(true_local) < 16 * obs.voxel_edge, axis=1).all()
+    if inside:
+        np.testing.assert_allclose(span, true_ext, atol=2.01 * obs.voxel_edge)
+    return err, obs.size - true_ext
+
+
+@pytest.mark.parametrize("obj", builtin_train_objects() + builtin_test_objects(), ids=lambda o: o.name)
+def test_builtin_object_settles_and_is_perceived(obj):
+    err_visible, _ = check_object(obj)
+    assert np.all(np.abs(err_visible) < 0.01), f"{obj.name}: size error vs visible extents {err_visible}"

@@ -1,0 +1,112 @@
+"""The label oracle: known-good grasps succeed, known-bad ones fail, the same input gives the same outcome."""
+
+import numpy as np
+import pytest
+
+from activegrasp.geometry.transforms import make_transform
+from activegrasp.sim.objects import ObjectSpec, box_parts
+from activegrasp.sim.scene import SimWorld
+from activegrasp.sim.trial import HAND_LINKS, GraspTrial, TrialConfig
+from conftest import power_grasp
+
+
+def _links(outcome):
+    return {n for i, n in enumerate(HAND_LINKS) if outcome.contact_links >> i & 1}
+
+
+def test_power_grasp_lifts_a_can(can_world):
+    world, scene = can_world
+    T, j = power_grasp(world.obj.extents)
+    out = GraspTrial(world).run(scene, T, j)
+    assert out.feasible and out.label and not out.unstable
+    assert out.lift_height > 0.13
+    assert "th_distal" in _links(out) and len(_links(out)) >= 3  # thumb opposing at least two fingers
+    assert out.slip < 0.04
+    assert out.max_penetration < 0.005
+
+
+def test_fingertip_pinch_lifts_a_small_box():
+    obj = ObjectSpec("pinch_box", "train", "box", box_parts(0.04, 0.04, 0.06), 0.1, 0.8)
+    world = SimWorld(obj)
+    scene = world.settle(0, xy_yaw=np.zeros(3))
+    R = np.column_stack([[0, 0, -1], [1, 0, 0], [0, -1, 0]])  # palm down, thumb towards +x
+    T = make_transform(R, np.array([0, -0.0375, 0.66 + 0.10]))
+    j = np.zeros(16)
+    j[[1, 5, 9]] = 1.3
+    j[12], j[13] = 1.396, 1.0
+    out = GraspTrial(world).run(scene, T, j)
+    assert out.label, out
+    links = _links(out)
+    assert "th_distal" in links and links <= {"ff_distal", "mf_distal", "rf_distal", "th_distal"}  # fingertips only
+
+
+def test_palm_far_away_never_succeeds(can_world):
+    world, scene = can_world
+    T, j = power_grasp(world.obj.extents)
+    T[0, 3] -= 0.30
+    out = GraspTrial(world).run(scene, T, j)
+    assert out.feasible and not out.label
+    assert abs(out.lift_height) < 0.01 and out.n_contacts == 0
+
+
+def test_preshape_inside_table_is_infeasible(can_world):
+    world, scene = can_world
+    T, j = power_grasp(world.obj.extents)
+    T[:3, 3] = (-0.15, 0.1, 0.6 - 0.01)
+    out = GraspTrial(world).run(scene, T, j)
+    assert not out.feasible and not out.label
+    assert out.infeasible_reason == "preshape_collides_with_table"
+    assert out.sim_time == 0.0
+
+
+def test_preshape_inside_object_is_infeasible(can_world):
+    world, scene = can_world
+    T, j = power_grasp(world.obj.extents)
+    T[:3, 3] = scene.world_T_object[:3, 3] + (0, 0, 0.05)
+    out = GraspTrial(world).run(scene, T, j)
+    assert not out.feasible and out.infeasible_reason.endswith("object")
+
+
+def test_approach_path_collision_is_infeasible(can_world):
+    world, scene = can_world
+    # palm just above the can top, facing +x: the approach from -x sweeps the fingers through the can
+    R = np.column_stack([[1, 0, 0], [0, 0, 1], [0, -1, 0]])
+    T = make_transform(R, np.array([0.06, 0.06, 0.6 + 0.10]))
+    reason = GraspTrial(world, TrialConfig(approach_distance=0.2)).check_collision(T, np.clip(np.zeros(16), 0.263 * (np.arange(16) == 12), None))
+    assert reason.startswith("approach") or reason.startswith("preshape")
+
+
+def test_same_input_same_outcome_bit_for_bit(can_world):
+    world, scene = can_world
+    T, j = power_grasp(world.obj.extents)
+    a = GraspTrial(world).run(scene, T, j).as_dict()
+    b = GraspTrial(world).run(scene, T, j).as_dict()
+    for k in ("physics_time", "wall_time"):
+        a.pop(k), b.pop(k)
+    assert a == b
+
+
+def test_trial_rejects_bad_preshape(can_world):
+    from activegrasp.errors import InputError
+
+    world, scene = can_world
+    with pytest.raises(InputError):
+        GraspTrial(world).run(scene, np.eye(3), np.zeros(16))
+    T, j = power_grasp(world.obj.extents)
+    j[0] = np.nan
+    with pytest.raises(InputError):
+        GraspTrial(world).run(scene, T, j)
+
+
+def test_hand_that_does_not_close_never_succeeds(can_world):
+    world, scene = can_world
+    T, j = power_grasp(world.obj.extents)
+    out = GraspTrial(world, TrialConfig(close_speed=0.0, thumb_close_speed=0.0, squeeze_offset=0.0)).run(scene, T, j)
+    assert out.feasible and not out.label and out.lift_height < 0.05
+
+
+def test_success_threshold_cannot_exceed_the_lift():
+    from activegrasp.errors import InputError
+
+    with pytest.raises(InputError):
+        TrialConfig(lift_height=0.08, success_lift=0.10)

@@ -112,6 +112,10 @@ class GraspTrial:
             sub = [b for b in range(m.nbody) if _is_descendant(body_parent, b, b0)]
             self._joint_subtree.append(np.array(sub))
         self._link_body = np.array([m.body(n).id for n in HAND_LINKS])
+        # (nbody, n_closing) True where a contact on that body stops that closing joint
+        self._subtree_mask = np.zeros((m.nbody, len(CLOSING_JOINTS)), dtype=bool)
+        for i, sub in enumerate(self._joint_subtree):
+            self._subtree_mask[sub, i] = True
         self._thumb_mask = np.array([j.startswith("th") for j in CLOSING_JOINTS])
         self._upper = world.hand_joint_range[:, 1]
 
@@ -221,48 +225,49 @@ class GraspTrial:
         max_pen = 0.0
         unstable = False
 
-        def step() -> None:
+        def step(n_ticks: int = 1) -> None:
             nonlocal phys, sim_t, max_pen, unstable
             t0 = time.perf_counter()
-            mujoco.mj_step(m, d, n_sub)
+            mujoco.mj_step(m, d, n_sub * n_ticks)
             phys += time.perf_counter() - t0
-            sim_t += dt
+            sim_t += dt * n_ticks
             if d.ncon:
                 max_pen = max(max_pen, float(-d.contact.dist[: d.ncon].min()))
-            if not np.isfinite(d.qacc).all() or max_pen > cfg.unstable_penetration or d.warning[mujoco.mjtWarning.mjWARN_BADQACC].number > 0:
+            if max_pen > cfg.unstable_penetration or d.warning[mujoco.mjtWarning.mjWARN_BADQACC].number > 0 or not np.isfinite(d.qacc).all():
                 unstable = True
 
         # ---- close: move until contact or stall, then squeeze
-        q_idx = w.hand_joint_qpos_adr[self._close_idx]
-        v_idx = w.hand_joint_dof_adr[self._close_idx]
+        ci = self._close_idx
+        q_idx = w.hand_joint_qpos_adr[ci]
+        v_idx = w.hand_joint_dof_adr[ci]
         target = d.ctrl.copy()
-        moving = np.ones(len(self._close_idx), dtype=bool)
-        stall_count = np.zeros(len(self._close_idx), dtype=int)
-        speed = np.where(self._thumb_mask, cfg.thumb_close_speed, cfg.close_speed)
-        upper = self._upper[self._close_idx]
+        cur = target[ci].copy()
+        moving = np.ones(len(ci), dtype=bool)
+        stall_count = np.zeros(len(ci), dtype=int)
+        speed = np.where(self._thumb_mask, cfg.thumb_close_speed, cfg.close_speed) * dt
+        upper = self._upper[ci]
         stall_ticks = max(1, int(round(cfg.stall_time / dt)))
         t = 0.0
         while moving.any() and t < cfg.close_max_time and not unstable:
-            cur = target[self._close_idx]
-            cur = np.where(moving, np.minimum(cur + speed * dt, upper), cur)
-            target[self._close_idx] = cur
+            cur = np.where(moving, np.minimum(cur + speed, upper), cur)
+            target[ci] = cur
             d.ctrl[:] = target
             step()
             t += dt
             bodies, _, _ = self._hand_contacts()
+            touching = self._subtree_mask[bodies].any(axis=0) if bodies.size else np.zeros(len(ci), dtype=bool)
             q = d.qpos[q_idx]
-            qd = d.qvel[v_idx]
-            for i in np.flatnonzero(moving):
-                touching = bodies.size and np.isin(bodies, self._joint_subtree[i]).any()
-                stalled = abs(qd[i]) < cfg.stall_speed and cur[i] - q[i] > 0.1
-                stall_count[i] = stall_count[i] + 1 if stalled else 0
-                at_limit = cur[i] >= upper[i] and abs(qd[i]) < cfg.stall_speed
-                if touching or stall_count[i] >= stall_ticks or at_limit:
-                    moving[i] = False
-                    target[self._close_idx[i]] = min(q[i] + cfg.squeeze_offset, upper[i] + cfg.squeeze_offset)
+            slow = np.abs(d.qvel[v_idx]) < cfg.stall_speed
+            stall_count = np.where(slow & (cur - q > 0.1), stall_count + 1, 0)
+            stop = moving & (touching | (stall_count >= stall_ticks) | ((cur >= upper) & slow))
+            if stop.any():
+                cur = np.where(stop, np.minimum(q + cfg.squeeze_offset, upper + cfg.squeeze_offset), cur)
+                moving &= ~stop
+        target[ci] = cur
         d.ctrl[:] = np.clip(target, m.actuator_ctrlrange[:, 0], m.actuator_ctrlrange[:, 1])
-        for _ in range(int(round(cfg.squeeze_time / dt))):
-            step()
+        chunk = 5  # ticks per step call where nothing is commanded (squeeze, hold)
+        for _ in range(max(1, int(round(cfg.squeeze_time / dt / chunk)))):
+            step(chunk)
         if on_moment:
             on_moment("closed", w)
         palm_T_obj_closed = self._palm_T_object()
@@ -276,10 +281,10 @@ class GraspTrial:
             step()
             if unstable:
                 break
-        for _ in range(int(round(cfg.hold_time / dt))):
+        for _ in range(int(round(cfg.hold_time / dt / chunk))):
             if unstable:
                 break
-            step()
+            step(chunk)
         if on_moment:
             on_moment("lifted", w)
 

@@ -1,0 +1,315 @@
+"""Versioned HDF5 grasp datasets (h5py), written append-only in SWMR mode.
+
+Layout (format ``activegrasp.grasps`` version 1)::
+
+    /            attrs: format, format_version, created_by, config (JSON of the collection request)
+    /scenes/*    one row per scene: object, seed, poses, size vector, voxel grids, timings, and
+                 grasp_start / grasp_count into /grasps
+    /grasps/*    one row per grasp trial: 14-D object-frame configuration, world palm pose, all 16
+                 joints, the outcome, the planner, timings
+    /commit      [n_scenes, n_grasps] committed so far
+
+A scene is committed by appending its grasp rows, then its scene row, flushing, then advancing
+``/commit`` and flushing again. Rows past ``/commit`` (from a process killed mid-scene) are ignored by
+readers and dropped on resume. SWMR keeps the file readable after a kill at any moment; a file whose
+writer died is recovered on the next open by copying its committed rows into a fresh file that then
+replaces it (same data, nothing lost).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from dataclasses import dataclass
+from pathlib import Path
+
+import h5py
+import numpy as np
+
+from activegrasp.errors import DatasetError
+
+FORMAT_NAME = "activegrasp.grasps"
+FORMAT_VERSION = 1
+GRID = (32, 32, 32)
+
+
+@dataclass(frozen=True)
+class Column:
+    name: str
+    dtype: str
+    shape: tuple[int, ...] = ()
+    compress: bool = False
+
+
+SCENE_COLUMNS = (
+    Column("scene_index", "i8"),
+    Column("object", "S64"),
+    Column("object_set", "S8"),
+    Column("seed", "i8"),
+    Column("placed_xy_yaw", "f8", (3,)),
+    Column("world_T_object_true", "f8", (4, 4)),
+    Column("world_T_object", "f8", (4, 4)),
+    Column("world_T_camera", "f8", (4, 4)),
+    Column("size", "f8", (3,)),
+    Column("voxel_edge", "f8"),
+    Column("voxel", "u1", GRID, compress=True),
+    Column("full_voxel", "u1", GRID, compress=True),
+    Column("n_object_points", "i8"),
+    Column("settled", "u1"),
+    Column("settle_time", "f8"),
+    Column("perception_time", "f8"),
+    Column("grasp_start", "i8"),
+    Column("grasp_count", "i8"),
+)
+GRASP_COLUMNS = (
+    Column("scene_row", "i8"),
+    Column("scene_index", "i8"),
+    Column("grasp_index", "i8"),
+    Column("config", "f8", (14,)),
+    Column("world_T_palm", "f8", (4, 4)),
+    Column("palm_pos", "f8", (3,)),
+    Column("palm_quat", "f8", (4,)),
+    Column("joints", "f8", (16,)),
+    Column("label", "i1"),
+    Column("feasible", "u1"),
+    Column("infeasible_reason", "S48"),
+    Column("lift_height", "f8"),
+    Column("n_contacts", "i4"),
+    Column("contact_links", "i8"),
+    Column("slip", "f8"),
+    Column("max_penetration", "f8"),
+    Column("sim_time", "f8"),
+    Column("unstable", "u1"),
+    Column("grasp_type", "S8"),
+    Column("planner", "S16"),
+    Column("face", "S8"),
+    Column("plan_time", "f8"),
+    Column("trial_time", "f8"),
+    Column("physics_time", "f8"),
+)
+TIMING_COLUMNS = {"settle_time", "perception_time", "plan_time", "trial_time", "physics_time"}
+"""Wall-clock columns: they differ between runs; everything else is reproducible from the seed."""
+
+
+def _create(path: Path, config: dict) -> None:
+    tmp = path.with_name(path.name + ".creating")
+    with h5py.File(tmp, "w", libver="latest") as f:
+        f.attrs["format"] = FORMAT_NAME
+        f.attrs["format_version"] = FORMAT_VERSION
+        from activegrasp import __version__
+
+        f.attrs["created_by"] = f"activegrasp {__version__}"
+        f.attrs["config"] = json.dumps(config, sort_keys=True)
+        for group, cols in (("scenes", SCENE_COLUMNS), ("grasps", GRASP_COLUMNS)):
+            g = f.create_group(group)
+            for c in cols:
+                kw = {"compression": "gzip", "compression_opts": 4} if c.compress else {}
+                chunk_rows = 1 if c.compress else 256
+                g.create_dataset(c.name, shape=(0, *c.shape), maxshape=(None, *c.shape), dtype=c.dtype,
+                                 chunks=(chunk_rows, *c.shape), **kw)
+        f.create_dataset("commit", data=np.zeros(2, dtype="i8"))
+    os.replace(tmp, path)
+
+
+def check_format(f: h5py.File, path: Path) -> None:
+    fmt = f.attrs.get("format")
+    if fmt != FORMAT_NAME:
+        raise DatasetError(f"{path} is not an activegrasp grasp dataset (format {fmt!r}, expected {FORMAT_NAME!r})")
+    ver = int(f.attrs.get("format_version", -1))
+    if ver != FORMAT_VERSION:
+        raise DatasetError(f"{path} has format version {ver}; this activegrasp reads version {FORMAT_VERSION}")
+
+
+def _is_hdf5(path: Path) -> bool:
+    try:
+        return h5py.is_hdf5(str(path))
+    except OSError:
+        return False
+
+
+def open_for_reading(path: str | os.PathLike) -> h5py.File:
+    """Open a dataset read-only (also while another process is writing it)."""
+    p = Path(path)
+    if not p.exists():
+        raise DatasetError(f"{p} does not exist")
+    if not _is_hdf5(p):
+        raise DatasetError(f"{p} is not an HDF5 file, so not an activegrasp dataset")
+    try:
+        f = h5py.File(p, "r", libver="latest", swmr=True)
+    except OSError:
+        try:
+            f = h5py.File(p, "r")
+        except OSError as exc:
+            raise DatasetError(f"cannot open {p}: {exc}") from None
+    check_format(f, p)
+    return f
+
+
+def _recover(path: Path) -> None:
+    """Rewrite a file whose writer died: committed rows copied to a fresh file that replaces it."""
+    with h5py.File(path, "r", libver="latest", swmr=True) as src:
+        check_format(src, path)
+        n_s, n_g = (int(x) for x in src["commit"][:])
+        tmp = path.with_name(path.name + ".recovering")
+        with h5py.File(tmp, "w", libver="latest") as dst:
+            for k, v in src.attrs.items():
+                dst.attrs[k] = v
+            for group, cols, n in (("scenes", SCENE_COLUMNS, n_s), ("grasps", GRASP_COLUMNS, n_g)):
+                g = dst.create_group(group)
+                for c in cols:
+                    kw = {"compression": "gzip", "compression_opts": 4} if c.compress else {}
+                    g.create_dataset(c.name, data=src[group][c.name][:n], maxshape=(None, *c.shape),
+                                     chunks=(1 if c.compress else 256, *c.shape), **kw)
+            dst.create_dataset("commit", data=np.array([n_s, n_g], dtype="i8"))
+    os.replace(tmp, path)
+
+
+class GraspStore:
+    """Append-only writer. ``GraspStore.open(path, config)`` creates the file or reopens it for
+    resuming when its stored configuration equals ``config``."""
+
+    def __init__(self, f: h5py.File, path: Path) -> None:
+        self._f = f
+        self.path = path
+
+    @classmethod
+    def open(cls, path: str | os.PathLike, config: dict) -> GraspStore:
+        p = Path(path)
+        config = json.loads(json.dumps(config, sort_keys=True))  # tuples -> lists, as stored
+        if p.exists():
+            if p.is_dir():
+                raise DatasetError(f"--out {p} is a folder; give a file name ending in .h5")
+            if not _is_hdf5(p):
+                raise DatasetError(f"{p} exists and is not an HDF5 file; refusing to overwrite it")
+            with open_for_reading(p) as f:
+                stored = json.loads(f.attrs.get("config", "{}"))
+            if stored != config:
+                diff = sorted(k for k in set(stored) | set(config) if stored.get(k) != config.get(k))
+                raise DatasetError(
+                    f"{p} was collected with a different request (differs in: {', '.join(diff)}); "
+                    "use another --out to start a new dataset"
+                )
+        else:
+            if not p.parent.exists():
+                p.parent.mkdir(parents=True, exist_ok=True)
+            _create(p, config)
+        try:
+            f = h5py.File(p, "a", libver="latest")
+        except OSError as exc:
+            msg = str(exc)
+            if "already open for write" in msg or "consistency flags" in msg:
+                _recover(p)
+                f = h5py.File(p, "a", libver="latest")
+            elif "lock" in msg:
+                raise DatasetError(f"{p} is being written by another process") from None
+            else:
+                raise DatasetError(f"cannot open {p} for writing: {exc}") from None
+        check_format(f, p)
+        store = cls(f, p)
+        store._truncate_to_commit()
+        f.swmr_mode = True
+        return store
+
+    @property
+    def n_scenes(self) -> int:
+        return int(self._f["commit"][0])
+
+    @property
+    def n_grasps(self) -> int:
+        return int(self._f["commit"][1])
+
+    def _truncate_to_commit(self) -> None:
+        n_s, n_g = self.n_scenes, self.n_grasps
+        for group, n in (("scenes", n_s), ("grasps", n_g)):
+            for ds in self._f[group].values():
+                if ds.shape[0] != n:
+                    ds.resize(n, axis=0)
+
+    def append_scene(self, scene: dict, grasps: list[dict]) -> None:
+        """Commit one scene row and its grasp rows (dicts keyed by column name)."""
+        f = self._f
+        n_s, n_g = self.n_scenes, self.n_grasps
+        k = len(grasps)
+        if k:
+            for c in GRASP_COLUMNS:
+                ds = f["grasps"][c.name]
+                ds.resize(n_g + k, axis=0)
+                ds[n_g:] = np.asarray([_enc(g[c.name], c) for g in grasps], dtype=c.dtype).reshape(k, *c.shape)
+        scene = {**scene, "grasp_start": n_g, "grasp_count": k}
+        for c in SCENE_COLUMNS:
+            ds = f["scenes"][c.name]
+            ds.resize(n_s + 1, axis=0)
+            ds[n_s] = _enc(scene[c.name], c)
+        f.flush()
+        f["commit"][:] = (n_s + 1, n_g + k)
+        f.flush()
+
+    def close(self) -> None:
+        if self._f.id.valid:
+            self._f.close()
+
+    def __enter__(self) -> GraspStore:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+
+def _enc(value, col: Column):
+    if col.dtype.startswith("S"):
+        return str(value).encode()[: int(col.dtype[1:])]
+    return value
+
+
+def read_table(f: h5py.File, group: str) -> dict[str, np.ndarray]:
+    """All committed rows of ``scenes`` or ``grasps`` as arrays (strings decoded)."""
+    n = int(f["commit"][0 if group == "scenes" else 1])
+    out = {}
+    for name, ds in f[group].items():
+        a = ds[:n]
+        if a.dtype.kind == "S":
+            a = a.astype(str)
+        out[name] = a
+    return out
+
+
+def dataset_info(path: str | os.PathLike) -> dict:
+    """Summary of a dataset: counts overall and per object."""
+    with open_for_reading(path) as f:
+        scenes = read_table(f, "scenes")
+        grasps = read_table(f, "grasps")
+        config = json.loads(f.attrs.get("config", "{}"))
+        version = int(f.attrs["format_version"])
+    obj_of_grasp = scenes["object"][grasps["scene_row"]] if len(grasps["scene_row"]) else np.array([], dtype=str)
+    objects = {}
+    for name in dict.fromkeys(scenes["object"].tolist()):
+        sel = obj_of_grasp == name
+        objects[name] = {
+            "n_scenes": int((scenes["object"] == name).sum()),
+            "n_grasps": int(sel.sum()),
+            "n_success": int(grasps["label"][sel].sum()),
+            "n_infeasible": int((grasps["feasible"][sel] == 0).sum()),
+        }
+    n = len(grasps["label"])
+    feas = grasps["feasible"].astype(bool)
+    expected = None
+    if config.get("objects_resolved") and config.get("scenes_per_object"):
+        expected = len(config["objects_resolved"]) * int(config["scenes_per_object"])
+    return {
+        "path": str(path),
+        "format": FORMAT_NAME,
+        "format_version": version,
+        "n_scenes": int(len(scenes["object"])),
+        "n_scenes_planned": expected,
+        "complete": expected is not None and len(scenes["object"]) >= expected,
+        "n_grasps": int(n),
+        "n_success": int(grasps["label"].sum()),
+        "n_infeasible": int((~feas).sum()),
+        "success_rate": float(grasps["label"].mean()) if n else 0.0,
+        "success_rate_feasible": float(grasps["label"][feas].mean()) if feas.any() else 0.0,
+        "n_side": int((grasps["grasp_type"] == "side").sum()),
+        "n_overhead": int((grasps["grasp_type"] == "overhead").sum()),
+        "planners": sorted(set(grasps["planner"].tolist())),
+        "seed": config.get("seed"),
+        "objects": objects,
+    }

@@ -31,3 +31,7 @@ class PerceptionError(InputError):
 
 class SimulationError(ActiveGraspError):
     """The physics could not do what was asked (not the user's fault)."""
+
+
+class ModelError(InputError):
+    """A model checkpoint of another format or version, or one that cannot be read."""

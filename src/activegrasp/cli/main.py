@@ -30,6 +30,23 @@ def _positive_int(text: str) -> int:
     return v
 
 
+def _nonneg_int(text: str) -> int:
+    v = _int(text)
+    if v < 0:
+        raise argparse.ArgumentTypeError(f"{v} is negative (expected an integer >= 0)")
+    return v
+
+
+def _positive_float(text: str) -> float:
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number (expected a positive number)") from None
+    if not v > 0:
+        raise argparse.ArgumentTypeError(f"{v} is not positive (expected a positive number)")
+    return v
+
+
 def _int(text: str) -> int:
     try:
         return int(text)
@@ -90,6 +107,25 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("file")
     _common(p, seed=False)
 
+    p = sub.add_parser("train", help="train the grasp model (encoder, success classifier, MDN prior) on datasets")
+    p.add_argument("--data", action="append", required=True, help="dataset file (.h5); repeat for several")
+    p.add_argument("--out", required=True, help="model file (.pt); curves, plot and metrics are written beside it")
+    p.add_argument("--epochs", type=_positive_int, default=90, help="epochs of the classifier and the prior (default 90)")
+    p.add_argument("--batch-size", type=_positive_int, default=128, help="classifier batch (default 128)")
+    p.add_argument("--prior-batch-size", type=_positive_int, default=64, help="MDN batch (default 64)")
+    p.add_argument("--lr", type=_positive_float, default=1e-3, help="classifier learning rate (default 1e-3, /10 at 1/3 and 2/3)")
+    p.add_argument("--prior-lr", type=_positive_float, default=1e-3, help="MDN learning rate (default 1e-3)")
+    p.add_argument("--ae-epochs", type=_nonneg_int, default=30, help="autoencoder pre-training epochs (default 30)")
+    p.add_argument("--ae-lr", type=_positive_float, default=1e-3)
+    p.add_argument("--encoder", default=None, help="reuse the frozen encoder of this model file instead of pre-training")
+    p.add_argument("--heldout-fraction", type=float, default=0.2, help="share of objects held out (default 0.2)")
+    p.add_argument("--heldout-objects", default="", help="comma-separated held-out objects (overrides the fraction)")
+    p.add_argument("--class-weight", default="none", choices=["none", "balanced"])
+    p.add_argument("--prior-data", default="all", choices=["all", "success"], help="grasps the prior is fitted to")
+    p.add_argument("--exclude-infeasible", action="store_true", help="leave colliding preshapes out of training")
+    p.add_argument("--device", default="cpu", help="cpu, cuda, cuda:N or auto (default cpu)")
+    _common(p)
+
     p = sub.add_parser("render", help="pictures of a scene and of heuristic grasp trials (PNG)")
     p.add_argument("--object", required=True)
     p.add_argument("--scene-seed", type=_int, default=0)
@@ -98,6 +134,18 @@ def build_parser() -> argparse.ArgumentParser:
     _objects_args(p)
     _common(p, seed=False)
     return ap
+
+
+def cmd_train(args) -> dict:
+    from activegrasp.training import TrainConfig, train_model
+
+    config = TrainConfig(
+        epochs=args.epochs, batch_size=args.batch_size, prior_batch_size=args.prior_batch_size, lr=args.lr,
+        prior_lr=args.prior_lr, ae_epochs=args.ae_epochs, ae_lr=args.ae_lr, heldout_fraction=args.heldout_fraction,
+        heldout_objects=tuple(s for s in args.heldout_objects.split(",") if s), class_weight=args.class_weight,
+        prior_data=args.prior_data, include_infeasible=not args.exclude_infeasible, seed=args.seed, device=args.device,
+    )
+    return train_model(args.data, args.out, config, encoder=args.encoder, quiet=args.quiet)
 
 
 def cmd_objects(args) -> dict:
@@ -159,6 +207,15 @@ def _human(command: str, r: dict) -> str:
         for name, o in r["objects"].items():
             lines.append(f"  {name:24s} {o['n_success']:4d}/{o['n_grasps']:<4d} success  {o['n_infeasible']:4d} infeasible")
         return "\n".join(lines)
+    if command == "train":
+        keys = ("roc_auc", "accuracy", "brier", "ece", "mdn_nll")
+        lines = [f"model {r['model']} ({r['n_train_grasps']} training grasps on {len(r['train_objects'])} objects, "
+                 f"{r['n_heldout_grasps']} held-out grasps on {len(r['heldout_objects'])} objects) in {r['wall_time_s']:.1f} s"]
+        for split in ("train", "heldout"):
+            if f"{split}.n" in r:
+                lines.append(f"  {split:8s} " + "  ".join(f"{k} {r[f'{split}.{k}']:.3f}" for k in keys))
+        lines.append(f"  curves: {r['curves_csv']}, {r['curves_png']}")
+        return "\n".join(lines)
     if command == "render":
         lines = [f"pictures in {r['out_dir']}: {', '.join(r['written'])}"]
         if r["mujoco_pictures"] != "written":
@@ -170,7 +227,7 @@ def _human(command: str, r: dict) -> str:
     return json.dumps(r, default=_jsonable)
 
 
-COMMANDS = {"objects": cmd_objects, "collect": cmd_collect, "info": cmd_info, "render": cmd_render}
+COMMANDS = {"objects": cmd_objects, "collect": cmd_collect, "info": cmd_info, "train": cmd_train, "render": cmd_render}
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -1,0 +1,1 @@
+"""Metrics and evaluation of grasp models and planners."""

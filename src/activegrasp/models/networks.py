@@ -1,0 +1,137 @@
+"""Network architectures of ref sections 3-4, in PyTorch.
+
+* :class:`VoxelEncoder`: 32^3 occupancy -> 100-D code. Conv 3^3 (no bias) + BN + ELU with 8/16/32/64
+  filters and strides 1/2/1/2 (valid/same/valid/same padding: 30^3, 15^3, 13^3, 7^3), then FC 343 and
+  FC 100, each with BN + ELU.
+* :class:`VoxelDecoder`: 100 -> FC 343 -> 7^3x1 -> conv 64 -> transposed conv (stride 2, valid) to
+  15^3x32 -> conv 16 -> transposed conv 4^3 (stride 2) to 32^3x8 -> conv 1 -> sigmoid (logits here).
+* :class:`SuccessClassifier`: object branch concat(code, size) -> 128 -> 64; config branch 14 -> 14 -> 8;
+  fusion 72 -> 64 -> 32 -> 1 (no bias). Every FC has no bias, then LayerNorm, then ReLU; Xavier init.
+* :class:`MDNPrior`: concat(code, size) -> 128 -> 32 (bias, LayerNorm, ReLU); 2 diagonal Gaussian
+  components over the 14-D configuration: means, log standard deviations, mixture logits.
+"""
+
+from __future__ import annotations
+
+import math
+
+import torch
+from torch import nn
+
+CODE_DIM = 100
+CONFIG_DIM = 14
+SIZE_DIM = 3
+
+
+def _conv(cin: int, cout: int, stride: int, same: bool) -> nn.Sequential:
+    # "same" for a stride-2 3^3 conv as in TensorFlow: output ceil(n / 2) (30 -> 15, 13 -> 7)
+    return nn.Sequential(nn.Conv3d(cin, cout, 3, stride=stride, padding=1 if same else 0, bias=False), nn.BatchNorm3d(cout), nn.ELU())
+
+
+class VoxelEncoder(nn.Module):
+    """(B, 32, 32, 32) occupancy in [0, 1] -> (B, 100) code."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.convs = nn.Sequential(_conv(1, 8, 1, False), _conv(8, 16, 2, True), _conv(16, 32, 1, False), _conv(32, 64, 2, True))
+        self.fc = nn.Sequential(
+            nn.Linear(64 * 7**3, 343), nn.BatchNorm1d(343), nn.ELU(),
+            nn.Linear(343, CODE_DIM), nn.BatchNorm1d(CODE_DIM), nn.ELU(),
+        )
+
+    def forward(self, voxels: torch.Tensor) -> torch.Tensor:
+        x = voxels.float().unsqueeze(1)
+        return self.fc(self.convs(x).flatten(1))
+
+
+class VoxelDecoder(nn.Module):
+    """(B, 100) code -> (B, 32, 32, 32) occupancy logits."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.fc = nn.Sequential(nn.Linear(CODE_DIM, 343), nn.ELU())
+        self.net = nn.Sequential(
+            nn.Conv3d(1, 64, 3, padding=1), nn.ELU(),
+            nn.ConvTranspose3d(64, 32, 3, stride=2), nn.ELU(),  # 7 -> 15
+            nn.Conv3d(32, 16, 3, padding=1), nn.ELU(),
+            nn.ConvTranspose3d(16, 8, 4, stride=2), nn.ELU(),  # 15 -> 32
+        )
+        self.out = nn.Conv3d(8, 1, 3, padding=1)
+
+    def forward(self, code: torch.Tensor) -> torch.Tensor:
+        x = self.fc(code).view(-1, 1, 7, 7, 7)
+        return self.out(self.net(x)).squeeze(1)
+
+
+class ShapeCompletionAE(nn.Module):
+    """Partial-view grid -> full-object grid logits; pre-trains the encoder."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.encoder = VoxelEncoder()
+        self.decoder = VoxelDecoder()
+
+    def forward(self, partial: torch.Tensor) -> torch.Tensor:
+        return self.decoder(self.encoder(partial))
+
+
+def _fc(cin: int, cout: int, bias: bool = False) -> nn.Sequential:
+    lin = nn.Linear(cin, cout, bias=bias)
+    nn.init.xavier_uniform_(lin.weight)
+    if bias:
+        nn.init.zeros_(lin.bias)
+    return nn.Sequential(lin, nn.LayerNorm(cout), nn.ReLU())
+
+
+class SuccessClassifier(nn.Module):
+    """logit of p(success | q, z): (B, 14) normalised configuration, (B, 103) object input -> (B,)."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.obj = nn.Sequential(_fc(CODE_DIM + SIZE_DIM, 128), _fc(128, 64))
+        self.cfg = nn.Sequential(_fc(CONFIG_DIM, 14), _fc(14, 8))
+        self.fuse = nn.Sequential(_fc(72, 64), _fc(64, 32))
+        self.out = nn.Linear(32, 1, bias=False)
+        nn.init.xavier_uniform_(self.out.weight)
+
+    def forward(self, q: torch.Tensor, obj: torch.Tensor) -> torch.Tensor:
+        h = torch.cat([self.obj(obj), self.cfg(q)], dim=-1)
+        return self.out(self.fuse(h)).squeeze(-1)
+
+
+class MDNPrior(nn.Module):
+    """Mixture density network p(q | z): 2 diagonal Gaussians over the normalised configuration."""
+
+    def __init__(self, n_components: int = 2) -> None:
+        super().__init__()
+        self.k = n_components
+        self.body = nn.Sequential(_fc(CODE_DIM + SIZE_DIM, 128, bias=True), _fc(128, 32, bias=True))
+        self.mean = nn.Linear(32, n_components * CONFIG_DIM)
+        self.log_std = nn.Linear(32, n_components * CONFIG_DIM)
+        self.logits = nn.Linear(32, n_components)
+
+    def params(self, obj: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """(B, K, 14) means, (B, K, 14) log standard deviations, (B, K) log mixture weights."""
+        h = self.body(obj)
+        mean = self.mean(h).view(-1, self.k, CONFIG_DIM)
+        log_std = self.log_std(h).view(-1, self.k, CONFIG_DIM).clamp(-7.0, 3.0)
+        log_w = torch.log_softmax(self.logits(h), dim=-1)
+        return mean, log_std, log_w
+
+    def log_prob(self, q: torch.Tensor, obj: torch.Tensor) -> torch.Tensor:
+        """(B,) log density of (B, 14) normalised configurations."""
+        mean, log_std, log_w = self.params(obj)
+        z = (q.unsqueeze(1) - mean) * torch.exp(-log_std)
+        comp = -0.5 * (z**2).sum(-1) - log_std.sum(-1) - 0.5 * CONFIG_DIM * math.log(2 * math.pi)
+        return torch.logsumexp(log_w + comp, dim=-1)
+
+    def sample(self, obj: torch.Tensor, n: int, generator: torch.Generator | None = None) -> torch.Tensor:
+        """(B, n, 14) normalised samples."""
+        mean, log_std, log_w = self.params(obj)
+        b = mean.shape[0]
+        comp = torch.multinomial(log_w.exp(), n, replacement=True, generator=generator)  # (B, n)
+        idx = comp.unsqueeze(-1).expand(b, n, CONFIG_DIM)
+        mu = torch.gather(mean, 1, idx)
+        sd = torch.gather(log_std, 1, idx).exp()
+        eps = torch.randn(mu.shape, generator=generator, dtype=mu.dtype, device=mu.device)
+        return mu + sd * eps

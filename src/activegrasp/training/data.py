@@ -1,0 +1,79 @@
+"""Grasp datasets -> arrays for training (one or several HDF5 files of ``activegrasp collect``)."""
+
+from __future__ import annotations
+
+import hashlib
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from activegrasp.data.store import open_for_reading, read_table
+from activegrasp.errors import DatasetError
+
+
+@dataclass
+class GraspData:
+    """Scenes (S) and grasps (N) of all given datasets, concatenated."""
+
+    voxels: np.ndarray  # (S, 32, 32, 32) uint8 partial view
+    full_voxels: np.ndarray  # (S, 32, 32, 32) uint8 full object
+    sizes: np.ndarray  # (S, 3) [m]
+    scene_object: np.ndarray  # (S,) object names
+    configs: np.ndarray  # (N, 14)
+    labels: np.ndarray  # (N,) 0/1
+    feasible: np.ndarray  # (N,) bool
+    grasp_scene: np.ndarray  # (N,) index into the scenes
+    grasp_type: np.ndarray  # (N,) "side" / "overhead"
+    sources: list[dict]
+
+    @property
+    def grasp_object(self) -> np.ndarray:
+        return self.scene_object[self.grasp_scene]
+
+    def objects(self) -> list[str]:
+        return sorted(set(self.scene_object.tolist()))
+
+
+def file_sha256(path: Path) -> str:
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for chunk in iter(lambda: f.read(1 << 20), b""):
+            h.update(chunk)
+    return h.hexdigest()
+
+
+def load_grasp_data(paths: list[str | Path], require_both_labels: bool = True) -> GraspData:
+    if not paths:
+        raise DatasetError("no dataset given (--data FILE)")
+    parts = []
+    offset = 0
+    for p in map(Path, paths):
+        with open_for_reading(p) as f:
+            s = read_table(f, "scenes")
+            g = read_table(f, "grasps")
+        if len(g["label"]) == 0:
+            raise DatasetError(f"{p} holds no grasps")
+        parts.append((p, s, g, offset))
+        offset += len(s["object"])
+    cat = np.concatenate
+    data = GraspData(
+        voxels=cat([s["voxel"] for _, s, _, _ in parts]),
+        full_voxels=cat([s["full_voxel"] for _, s, _, _ in parts]),
+        sizes=cat([s["size"] for _, s, _, _ in parts]).astype(np.float32),
+        scene_object=cat([s["object"] for _, s, _, _ in parts]),
+        configs=cat([g["config"] for _, _, g, _ in parts]).astype(np.float32),
+        labels=cat([g["label"] for _, _, g, _ in parts]).astype(np.int64),
+        feasible=cat([g["feasible"] for _, _, g, _ in parts]).astype(bool),
+        grasp_scene=cat([g["scene_row"] + off for _, _, g, off in parts]).astype(np.int64),
+        grasp_type=cat([g["grasp_type"] for _, _, g, _ in parts]),
+        sources=[{"path": str(p.resolve()), "sha256": file_sha256(p), "n_scenes": int(len(s["object"])),
+                  "n_grasps": int(len(g["label"]))} for p, s, g, _ in parts],
+    )
+    if require_both_labels:
+        n_pos = int(data.labels.sum())
+        if n_pos == 0:
+            raise DatasetError("the data hold no successful grasp; a success classifier needs both labels")
+        if n_pos == len(data.labels):
+            raise DatasetError("the data hold no failed grasp; a success classifier needs both labels")
+    return data

@@ -1,0 +1,333 @@
+"""Supervised training of the grasp model (``activegrasp train``), one linear loop.
+
+1. Load the datasets; hold out whole objects (no object in both splits).
+2. Encoder: reuse one (``encoder``) or pre-train the shape-completion autoencoder (partial -> full
+   grid, binary cross-entropy + L2 on the last decoder kernel) on the training objects' scenes; then
+   freeze it and compute every scene's 100-D code once.
+3. Success classifier on (q, code, size), sigmoid cross-entropy, Adam, learning rate divided by 10 at
+   1/3 and 2/3 of the epochs (the authors' 1e-3 / 1e-4 / 1e-5 at epochs 0 / 30 / 60 of 90).
+4. MDN prior on the same codes, negative log-likelihood, same schedule.
+5. Metrics on training and held-out objects; checkpoint, curves (CSV + PNG) and metrics beside it.
+
+Class imbalance (about a third successes): by default the loss is *not* re-weighted, so the output
+stays a calibrated probability, which the planner's log p(success) and the uncertainty arm's
+p = 0.5 rely on; ranking (ROC-AUC) is unaffected by the prior class ratio. ``class_weight="balanced"``
+weights successes by n_fail / n_success instead; the metrics file shows what each choice gives.
+"""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+import json
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+from torch import nn
+
+from activegrasp.errors import DatasetError, InputError
+from activegrasp.evaluation.metrics import classification_metrics
+from activegrasp.models.grasp_model import GraspModel, load_model, save_model
+from activegrasp.models.networks import ShapeCompletionAE
+from activegrasp.training.data import GraspData, load_grasp_data
+
+CLASS_WEIGHTS = ("none", "balanced")
+PRIOR_DATA = ("all", "success")
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    epochs: int = 90
+    batch_size: int = 128
+    prior_batch_size: int = 64
+    lr: float = 1e-3
+    prior_lr: float = 1e-3
+    ae_epochs: int = 30
+    ae_batch_size: int = 64
+    ae_lr: float = 1e-3
+    ae_l2: float = 1e-4
+    heldout_fraction: float = 0.2
+    heldout_objects: tuple[str, ...] = ()
+    class_weight: str = "none"
+    prior_data: str = "all"
+    include_infeasible: bool = True
+    seed: int = 0
+    device: str = "cpu"
+
+    def __post_init__(self) -> None:
+        for k in ("epochs", "batch_size", "prior_batch_size", "ae_batch_size"):
+            if getattr(self, k) < 1:
+                raise InputError(f"{k.replace('_', '-')} must be a positive integer, got {getattr(self, k)}")
+        if self.ae_epochs < 0:
+            raise InputError(f"ae-epochs must be >= 0, got {self.ae_epochs}")
+        for k in ("lr", "prior_lr", "ae_lr"):
+            if not getattr(self, k) > 0:
+                raise InputError(f"{k.replace('_', '-')} must be positive, got {getattr(self, k)}")
+        if not 0.0 <= self.heldout_fraction < 1.0:
+            raise InputError(f"heldout-fraction must be in [0, 1), got {self.heldout_fraction}")
+        if self.class_weight not in CLASS_WEIGHTS:
+            raise InputError(f"class-weight must be one of {CLASS_WEIGHTS}, got {self.class_weight!r}")
+        if self.prior_data not in PRIOR_DATA:
+            raise InputError(f"prior-data must be one of {PRIOR_DATA}, got {self.prior_data!r}")
+
+
+def resolve_device(name: str) -> torch.device:
+    if name == "auto":
+        return torch.device("cuda" if torch.cuda.is_available() else "cpu")
+    if name.startswith("cuda") and not torch.cuda.is_available():
+        raise InputError(f"--device {name}: CUDA is not available here; use cpu or auto")
+    if name != "cpu" and not name.startswith("cuda"):
+        raise InputError(f"--device must be cpu, cuda, cuda:N or auto, got {name!r}")
+    return torch.device(name)
+
+
+def split_objects(objects: list[str], config: TrainConfig) -> tuple[list[str], list[str]]:
+    """(training objects, held-out objects), disjoint; seeded."""
+    if config.heldout_objects:
+        unknown = sorted(set(config.heldout_objects) - set(objects))
+        if unknown:
+            raise InputError(f"held-out objects not in the data: {', '.join(unknown)}")
+        held = sorted(config.heldout_objects)
+    else:
+        n = int(round(config.heldout_fraction * len(objects)))
+        if config.heldout_fraction > 0 and len(objects) > 1:
+            n = max(1, n)
+        perm = np.random.default_rng(config.seed).permutation(len(objects))
+        held = sorted(objects[i] for i in perm[:n])
+    train = [o for o in objects if o not in held]
+    if not train:
+        raise InputError("no training objects left after the held-out split")
+    return train, held
+
+
+def _lr_at(epoch: int, epochs: int, lr: float) -> float:
+    return lr * (0.1 ** int(3 * epoch / max(epochs, 1)))
+
+
+def _batches(n: int, size: int, gen: torch.Generator) -> list[torch.Tensor]:
+    perm = torch.randperm(n, generator=gen)
+    return [perm[i : i + size] for i in range(0, n, size)]
+
+
+def train_autoencoder(data: GraspData, scenes: np.ndarray, config: TrainConfig, device, progress) -> tuple[ShapeCompletionAE, list[dict]]:
+    ae = ShapeCompletionAE().to(device)
+    opt = torch.optim.Adam(ae.parameters(), lr=config.ae_lr)
+    gen = torch.Generator().manual_seed(config.seed + 1)
+    partial = torch.from_numpy(data.voxels[scenes]).float()
+    full = torch.from_numpy(data.full_voxels[scenes]).float()
+    curve = []
+    for epoch in progress(range(config.ae_epochs), "autoencoder"):
+        for g in opt.param_groups:
+            g["lr"] = _lr_at(epoch, config.ae_epochs, config.ae_lr)
+        ae.train()
+        total = 0.0
+        for idx in _batches(len(scenes), config.ae_batch_size, gen):
+            if len(idx) < 2:
+                continue  # batch norm needs two samples
+            x, y = partial[idx].to(device), full[idx].to(device)
+            loss = nn.functional.binary_cross_entropy_with_logits(ae(x), y)
+            loss = loss + config.ae_l2 * (ae.decoder.out.weight**2).sum()
+            opt.zero_grad()
+            loss.backward()
+            opt.step()
+            total += loss.item() * len(idx)
+        curve.append({"epoch": epoch, "ae_loss": total / max(1, len(scenes))})
+    return ae, curve
+
+
+def _clf_eval(model: GraspModel, q: torch.Tensor, obj: torch.Tensor, y: torch.Tensor) -> tuple[float, np.ndarray]:
+    with torch.no_grad():
+        logit = model.logit_success(q, obj)
+        loss = float(nn.functional.binary_cross_entropy_with_logits(logit, y.float()))
+    return loss, torch.sigmoid(logit).cpu().numpy()
+
+
+def train_model(data_paths: list[str], out: str | Path, config: TrainConfig, encoder: str | None = None,
+                quiet: bool = False) -> dict:
+    """Train and save a grasp model; returns the JSON summary (metrics with plain keys)."""
+    from tqdm import tqdm
+
+    t_start = time.perf_counter()
+    out = Path(out)
+    if out.suffix != ".pt":
+        raise InputError(f"--out {out} must end in .pt")
+    device = resolve_device(config.device)
+    torch.manual_seed(config.seed)
+    np.random.seed(config.seed)
+
+    def progress(it, desc):
+        return tqdm(it, desc=desc, unit="epoch", file=sys.stderr, disable=quiet or not sys.stderr.isatty())
+
+    # ---- data and the split by object
+    data = load_grasp_data(data_paths)
+    train_objs, held_objs = split_objects(data.objects(), config)
+    use = np.ones(len(data.labels), dtype=bool) if config.include_infeasible else data.feasible
+    g_obj = data.grasp_object
+    tr = np.flatnonzero(use & np.isin(g_obj, train_objs))
+    ho = np.flatnonzero(use & np.isin(g_obj, held_objs))
+    if len(tr) == 0 or data.labels[tr].min() == data.labels[tr].max():
+        raise DatasetError("the training objects' grasps need both successes and failures")
+    train_scenes = np.flatnonzero(np.isin(data.scene_object, train_objs))
+
+    # ---- encoder: reuse or pre-train as a shape-completion autoencoder, then freeze
+    model = GraspModel().to(device)
+    ae_curve: list[dict] = []
+    if encoder:
+        enc_model, _ = load_model(encoder, device)
+        model.encoder.load_state_dict(enc_model.encoder.state_dict())
+    else:
+        ae, ae_curve = train_autoencoder(data, train_scenes, config, device, progress)
+        model.encoder.load_state_dict(ae.encoder.state_dict())
+    for p in model.encoder.parameters():
+        p.requires_grad_(False)
+    model.set_normalisation(torch.from_numpy(data.configs[tr]).to(device), torch.from_numpy(data.sizes[train_scenes]).to(device))
+    t0 = time.perf_counter()
+    obj_all = model.object_features(torch.from_numpy(data.voxels).float(), torch.from_numpy(data.sizes).to(device))
+    encode_time = (time.perf_counter() - t0) / len(data.voxels)
+
+    q_all = torch.from_numpy(data.configs).to(device)
+    y_all = torch.from_numpy(data.labels).to(device)
+    scene_all = torch.from_numpy(data.grasp_scene).to(device)
+
+    def subset(idx):
+        i = torch.from_numpy(idx).to(device)
+        return q_all[i], obj_all[scene_all[i]], y_all[i]
+
+    q_tr, o_tr, y_tr = subset(tr)
+    q_ho, o_ho, y_ho = subset(ho)
+
+    # ---- success classifier
+    n_pos = float(y_tr.sum())
+    pos_weight = torch.tensor((len(y_tr) - n_pos) / n_pos if config.class_weight == "balanced" else 1.0, device=device)
+    opt = torch.optim.Adam(model.classifier.parameters(), lr=config.lr)
+    gen = torch.Generator().manual_seed(config.seed + 2)
+    curve = []
+    t_heads = time.perf_counter()
+    for epoch in progress(range(config.epochs), "classifier"):
+        for g in opt.param_groups:
+            g["lr"] = _lr_at(epoch, config.epochs, config.lr)
+        model.classifier.train()
+        total = 0.0
+        for idx in _batches(len(tr), config.batch_size, gen):
+            logit = model.logit_success(q_tr[idx], o_tr[idx])
+            loss = nn.functional.binary_cross_entropy_with_logits(logit, y_tr[idx].float(), pos_weight=pos_weight)
+            opt.zero_grad()
+            loss.backward()
+            opt.step()
+            total += loss.item() * len(idx)
+        model.classifier.eval()
+        row = {"epoch": epoch, "clf_train_loss": total / len(tr)}
+        if len(ho):
+            row["clf_heldout_loss"], p_ho = _clf_eval(model, q_ho, o_ho, y_ho)
+            row["heldout_roc_auc"] = classification_metrics(y_ho.cpu().numpy(), p_ho)["roc_auc"]
+        curve.append(row)
+    clf_time = time.perf_counter() - t_heads
+
+    # ---- MDN prior
+    ptr = tr if config.prior_data == "all" else tr[data.labels[tr] == 1]
+    pho = ho if config.prior_data == "all" else ho[data.labels[ho] == 1]
+    qp_tr, op_tr, _ = subset(ptr)
+    qp_ho, op_ho, _ = subset(pho)
+    opt = torch.optim.Adam(model.prior.parameters(), lr=config.prior_lr)
+    t_prior = time.perf_counter()
+    for epoch in progress(range(config.epochs), "prior"):
+        for g in opt.param_groups:
+            g["lr"] = _lr_at(epoch, config.epochs, config.prior_lr)
+        model.prior.train()
+        total = 0.0
+        for idx in _batches(len(ptr), config.prior_batch_size, gen):
+            loss = -model.log_prior(qp_tr[idx], op_tr[idx]).mean()
+            opt.zero_grad()
+            loss.backward()
+            opt.step()
+            total += loss.item() * len(idx)
+        model.prior.eval()
+        curve[epoch]["prior_train_nll"] = total / len(ptr)
+        if len(pho):
+            with torch.no_grad():
+                curve[epoch]["prior_heldout_nll"] = float(-model.log_prior(qp_ho, op_ho).mean())
+    prior_time = time.perf_counter() - t_prior
+    model.eval()
+
+    # ---- metrics, checkpoint, curves
+    metrics: dict = {}
+    for split, q, o, y, qp, op in (("train", q_tr, o_tr, y_tr, qp_tr, op_tr), ("heldout", q_ho, o_ho, y_ho, qp_ho, op_ho)):
+        if len(y) == 0:
+            continue
+        _, p = _clf_eval(model, q, o, y)
+        for k, v in classification_metrics(y.cpu().numpy(), p).items():
+            metrics[f"{split}.{k}"] = v
+        with torch.no_grad():
+            metrics[f"{split}.mdn_nll"] = float(-model.log_prior(qp, op).mean()) if len(qp) else float("nan")
+    cfg = dataclasses.asdict(config)
+    cfg["heldout_objects_resolved"] = held_objs
+    cfg["train_objects"] = train_objs
+    cfg["encoder_from"] = str(Path(encoder).resolve()) if encoder else None
+    save_model(out, model, cfg, data.sources, metrics)
+    stem = out.with_suffix("")
+    _write_curves(stem.with_name(stem.name + ".curves.csv"), curve, ae_curve)
+    plot = _plot_curves(stem.with_name(stem.name + ".curves.png"), curve, ae_curve)
+    summary = {
+        "model": str(out),
+        **metrics,
+        "n_train_grasps": int(len(tr)),
+        "n_heldout_grasps": int(len(ho)),
+        "train_objects": train_objs,
+        "heldout_objects": held_objs,
+        "class_weight": config.class_weight,
+        "encoder_time_per_scene_s": encode_time,
+        "classifier_time_s": clf_time,
+        "prior_time_s": prior_time,
+        "wall_time_s": time.perf_counter() - t_start,
+        "device": str(device),
+        "datasets": data.sources,
+        "curves_csv": str(stem.with_name(stem.name + ".curves.csv")),
+        "curves_png": plot,
+    }
+    stem.with_name(stem.name + ".metrics.json").write_text(json.dumps(summary, indent=1, default=float))
+    return summary
+
+
+def _write_curves(path: Path, curve: list[dict], ae_curve: list[dict]) -> None:
+    rows = [{**r} for r in curve]
+    for r in ae_curve:
+        if r["epoch"] < len(rows):
+            rows[r["epoch"]]["ae_loss"] = r["ae_loss"]
+        else:
+            rows.append(dict(r))
+    keys = sorted({k for r in rows for k in r}, key=lambda k: (k != "epoch", k))
+    with open(path, "w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=keys)
+        w.writeheader()
+        w.writerows(rows)
+
+
+def _plot_curves(path: Path, curve: list[dict], ae_curve: list[dict]) -> str:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, 3, figsize=(13, 3.6))
+    ep = [r["epoch"] for r in curve]
+    for k, ax in (("clf_train_loss", axes[0]), ("clf_heldout_loss", axes[0]), ("prior_train_nll", axes[1]), ("prior_heldout_nll", axes[1])):
+        if k in curve[0]:
+            ax.plot(ep, [r.get(k, np.nan) for r in curve], label=k)
+    if "heldout_roc_auc" in curve[0]:
+        axes[2].plot(ep, [r["heldout_roc_auc"] for r in curve], label="held-out ROC-AUC")
+    if ae_curve:
+        ax2 = axes[2].twinx()
+        ax2.plot([r["epoch"] for r in ae_curve], [r["ae_loss"] for r in ae_curve], color="tab:red", label="autoencoder loss")
+        ax2.legend(loc="upper right", fontsize=8)
+    for ax, t in zip(axes, ("success classifier (BCE)", "MDN prior (NLL)", "held-out ROC-AUC")):
+        ax.set_title(t, fontsize=9)
+        ax.set_xlabel("epoch")
+        ax.legend(fontsize=8, loc="lower left" if ax is axes[2] else "upper right")
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+    return str(path)

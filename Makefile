@@ -3,6 +3,7 @@ PY ?= python3
 VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
+TORCH_VERSION ?= 2.13.0
 export MUJOCO_GL ?= osmesa
 
 .PHONY: demo test test-all lint bench clean
@@ -10,6 +11,8 @@ export MUJOCO_GL ?= osmesa
 $(STAMP): pyproject.toml
 	$(PY) -m venv $(VENV)
 	$(BIN)/pip install -q --upgrade pip
+	# pin torch first: an open-ended requirement would pull a multi-GB CUDA build on CPU machines
+	$(BIN)/pip install -q "torch==$(TORCH_VERSION)"
 	$(BIN)/pip install -q -e '.[dev]'
 	touch $(STAMP)
 

@@ -47,3 +47,22 @@ def power_grasp(obj_extents, table_height=0.6):
     j = np.zeros(16)
     j[12], j[13] = 1.2, 0.3
     return T, j
+
+
+@pytest.fixture(scope="session")
+def tiny_dataset(tmp_path_factory):
+    """A real heuristic dataset: 4 objects x 2 scenes x 4 grasps (both labels present)."""
+    from activegrasp.collect import CollectConfig, collect
+
+    out = tmp_path_factory.mktemp("data") / "tiny.h5"
+    collect(CollectConfig(objects=("can_01", "bottle_02", "box_02", "jar_00"), scenes_per_object=2, grasps_per_scene=4, seed=5), out, quiet=True)
+    return out
+
+
+@pytest.fixture(scope="session")
+def tiny_model(tiny_dataset, tmp_path_factory):
+    from activegrasp.training import TrainConfig, train_model
+
+    out = tmp_path_factory.mktemp("model") / "tiny.pt"
+    summary = train_model([str(tiny_dataset)], out, TrainConfig(epochs=4, ae_epochs=1, heldout_objects=("jar_00",)), quiet=True)
+    return out, summary

@@ -40,7 +40,7 @@ class VoxelEncoder(nn.Module):
         )
 
     def forward(self, voxels: torch.Tensor) -> torch.Tensor:
-        x = voxels.float().unsqueeze(1)
+        x = voxels.to(self.fc[0].weight.dtype).unsqueeze(1)
         return self.fc(self.convs(x).flatten(1))
 
 

@@ -1,0 +1,80 @@
+"""Training speed figures (measured, not asserted): encoder time per scene, head training time per
+epoch per 1,000 grasps (cached codes), inference time per batch of 64 configurations.
+
+    python benchmarks/bench_train.py [--out benchmarks/results/bench_train.json] [--device cpu]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import time
+from pathlib import Path
+
+import torch
+from torch import nn
+
+from activegrasp.models import GraspModel
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--out", default="benchmarks/results/bench_train.json")
+    ap.add_argument("--device", default="cpu")
+    ap.add_argument("--grasps", type=int, default=10000)
+    args = ap.parse_args()
+    dev = torch.device(args.device)
+    torch.manual_seed(0)
+    model = GraspModel().to(dev).eval()
+    vox = (torch.rand(256, 32, 32, 32) > 0.93).float()
+    sizes = torch.rand(256, 3) * 0.2 + 0.04
+    model.object_features(vox[:8].to(dev), sizes[:8].to(dev))  # warm up
+    t0 = time.perf_counter()
+    obj = model.object_features(vox.to(dev), sizes.to(dev))
+    enc = (time.perf_counter() - t0) / len(vox)
+
+    n = args.grasps
+    q = torch.randn(n, 14, device=dev)
+    y = (torch.rand(n, device=dev) < 0.3).float()
+    o = obj[torch.randint(0, len(obj), (n,))]
+    opt = torch.optim.Adam(list(model.classifier.parameters()) + list(model.prior.parameters()), lr=1e-3)
+    times = {"classifier": [], "prior": []}
+    for _ in range(3):
+        for head, bs in (("classifier", 128), ("prior", 64)):
+            t0 = time.perf_counter()
+            perm = torch.randperm(n, device=dev)
+            for i in range(0, n, bs):
+                idx = perm[i : i + bs]
+                if head == "classifier":
+                    loss = nn.functional.binary_cross_entropy_with_logits(model.logit_success(q[idx], o[idx]), y[idx])
+                else:
+                    loss = -model.log_prior(q[idx], o[idx]).mean()
+                opt.zero_grad()
+                loss.backward()
+                opt.step()
+            times[head].append(time.perf_counter() - t0)
+    q64 = torch.randn(64, 14, device=dev, requires_grad=True)
+    o1 = obj[:1]
+    reps = 200
+    t0 = time.perf_counter()
+    for _ in range(reps):
+        (model.log_p_success(q64, o1) + 0.5 * model.log_prior(q64, o1)).sum().backward()
+    infer = (time.perf_counter() - t0) / reps
+    res = {
+        "machine": {"cpu_count": os.cpu_count(), "platform": platform.platform(), "torch": torch.__version__,
+                    "device": str(dev), "threads": torch.get_num_threads()},
+        "encoder_time_per_scene_s": round(enc, 5),
+        "classifier_epoch_per_1000_grasps_s": round(min(times["classifier"]) / n * 1000, 4),
+        "prior_epoch_per_1000_grasps_s": round(min(times["prior"]) / n * 1000, 4),
+        "heads_epoch_10000_grasps_s": round((min(times["classifier"]) + min(times["prior"])) / n * 10000, 3),
+        "objective_and_gradient_batch_64_s": round(infer, 6),
+    }
+    Path(args.out).parent.mkdir(parents=True, exist_ok=True)
+    Path(args.out).write_text(json.dumps(res, indent=2))
+    print(json.dumps(res, indent=2))
+
+
+if __name__ == "__main__":
+    main()

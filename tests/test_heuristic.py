@@ -49,7 +49,7 @@ def test_preshapes_are_valid_and_reproducible(observed):
     a = planner.plan(obs, 9, seed=42)
     b = planner.plan(obs, 9, seed=42)
     c = planner.plan(obs, 9, seed=43)
-    assert all(np.array_equal(x.world_T_palm, y.world_T_palm) and np.array_equal(x.joints, y.joints) for x, y in zip(a, b))
+    assert all(np.array_equal(x.world_T_palm, y.world_T_palm) and np.array_equal(x.joints, y.joints) for x, y in zip(a, b, strict=False))
     assert not np.array_equal(a[0].world_T_palm, c[0].world_T_palm)
     for p in a:
         R = p.world_T_palm[:3, :3]

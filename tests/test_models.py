@@ -88,7 +88,7 @@ def test_same_seed_same_model(tiny_dataset, tmp_path):
     train_model([str(tiny_dataset)], tmp_path / "b.pt", cfg, quiet=True)
     a, _ = load_model(tmp_path / "a.pt")
     b, _ = load_model(tmp_path / "b.pt")
-    for (k, va), (_, vb) in zip(a.state_dict().items(), b.state_dict().items()):
+    for (k, va), (_, vb) in zip(a.state_dict().items(), b.state_dict().items(), strict=False):
         assert torch.equal(va, vb), k
 
 

@@ -25,8 +25,8 @@ def _scene_cloud(rng, box=(0.10, 0.04, 0.15), yaw=0.3, centre=(0.05, -0.02), tab
     return np.concatenate([table, p])
 
 
-def test_table_plane_is_found(rng=np.random.default_rng(0)):
-    cloud = _scene_cloud(rng)
+def test_table_plane_is_found():
+    cloud = _scene_cloud(np.random.default_rng(0))
     n, off, inl = fit_table_plane(cloud, seed=0)
     assert n == pytest.approx([0, 0, 1], abs=1e-3) and off == pytest.approx(0.6, abs=1e-3)
     assert inl.sum() >= 6000

@@ -8,14 +8,11 @@ a resume. Results are committed to the HDF5 store in job order, one scene at a t
 from __future__ import annotations
 
 import dataclasses
-import os
+import functools
 import sys
 import time
 import zlib
-from collections.abc import Iterator
-from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, field
-from multiprocessing import get_context
 from pathlib import Path
 
 import numpy as np
@@ -23,6 +20,7 @@ import numpy as np
 from activegrasp.data.store import GraspStore, dataset_info
 from activegrasp.errors import InputError
 from activegrasp.geometry.transforms import matrix_to_quat_wxyz
+from activegrasp.parallel import ordered_map
 from activegrasp.perception.observation import PerceptionConfig, full_object_grid, perceive
 from activegrasp.planning.heuristic import HeuristicConfig, HeuristicPlanner
 from activegrasp.rng import child_seed
@@ -150,44 +148,6 @@ class SceneRunner:
         return row, grasps
 
 
-_RUNNER: SceneRunner | None = None
-_THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
-
-
-def _init_worker(config: CollectConfig, cache_dir: str | None) -> None:
-    global _RUNNER
-    _RUNNER = SceneRunner(config, cache_dir)
-
-
-def _run_job(job: SceneJob) -> tuple[dict, list[dict]]:
-    assert _RUNNER is not None
-    return _RUNNER.run(job)
-
-
-def _results(config: CollectConfig, jobs: list[SceneJob], workers: int, cache_dir: str | None,
-             runner: SceneRunner) -> Iterator[tuple[dict, list[dict]]]:
-    if workers <= 1 or len(jobs) <= 1:
-        for job in jobs:
-            yield runner.run(job)
-        return
-    ctx = get_context("spawn")
-    # one BLAS thread per worker: the workers already fill the cores, and spinning BLAS threads of
-    # several processes on the same cores cost more than they give (measured: 60% more CPU time)
-    saved = {k: os.environ.get(k) for k in _THREAD_VARS}
-    os.environ.update({k: "1" for k in _THREAD_VARS if saved[k] is None})
-    try:
-        with ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=_init_worker, initargs=(config, cache_dir)) as ex:
-            try:
-                yield from ex.map(_run_job, jobs, chunksize=1)
-            except BaseException:
-                ex.shutdown(wait=False, cancel_futures=True)
-                raise
-    finally:
-        for k, v in saved.items():
-            if v is None:
-                os.environ.pop(k, None)
-
-
 def collect(config: CollectConfig, out: str | Path, workers: int = 1, quiet: bool = False,
             cache_dir: str | None = None) -> dict:
     """Run (or resume) a collection into ``out``; returns the dataset summary plus run figures."""
@@ -204,7 +164,8 @@ def collect(config: CollectConfig, out: str | Path, workers: int = 1, quiet: boo
         bar = tqdm(total=len(jobs), initial=done, unit="scene", file=sys.stderr,
                    disable=quiet or not sys.stderr.isatty(), desc="collect")
         n_trials = 0
-        for row, grasps in _results(config, todo, workers, cache_dir, runner):
+        factory = functools.partial(SceneRunner, config, cache_dir)
+        for row, grasps in ordered_map(factory, todo, workers, runner):
             for g in grasps:
                 g["scene_row"] = store.n_scenes
             store.append_scene(row, grasps)

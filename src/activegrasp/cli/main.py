@@ -85,6 +85,21 @@ def _objects_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--cache-dir", default=None, help="where convex decompositions are cached (default ~/.cache/activegrasp)")
 
 
+def _map_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--prior-weight", type=float, default=0.5, help="weight of log p(q | z) in the objective (default 0.5)")
+    p.add_argument("--starts", type=_positive_int, default=8, help="prior samples optimised together (default 8)")
+    p.add_argument("--max-iter", type=_positive_int, default=40, help="L-BFGS-B iterations (default 40)")
+    p.add_argument("--position-margin", type=_positive_float, default=0.15, help="palm box: object extents / 2 + this [m]")
+    p.add_argument("--max-replans", type=_positive_int, default=5, help="plans tried when the preshape collides (default 5)")
+
+
+def _map_config(args):
+    from activegrasp.planning.map_inference import MapConfig
+
+    return MapConfig(prior_weight=args.prior_weight, n_starts=args.starts, max_iter=args.max_iter,
+                     position_margin=args.position_margin, max_replans=args.max_replans)
+
+
 def build_parser() -> argparse.ArgumentParser:
     ap = _Parser(prog="activegrasp", description="Multi-fingered active grasp learning in MuJoCo simulation.")
     sub = ap.add_subparsers(dest="command", required=True, parser_class=_Parser)
@@ -126,6 +141,30 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--device", default="cpu", help="cpu, cuda, cuda:N or auto (default cpu)")
     _common(p)
 
+    p = sub.add_parser("plan", help="plan one grasp by MAP inference in a model (simulated scene or real cloud)")
+    p.add_argument("--model", required=True, help="model file (.pt) from activegrasp train")
+    p.add_argument("--object", default=None, help="a simulated scene of this object ...")
+    p.add_argument("--scene-seed", type=_int, default=0, help="... placed as collect places scene seed S")
+    p.add_argument("--cloud", default=None, help="... or a sensor's point cloud (.npy, .ply, .pcd) in metres")
+    p.add_argument("--camera-pose", default=None, help="world_T_camera of the cloud: x,y,z,qw,qx,qy,qz or a 4x4 .npy/.txt "
+                   "(without it the cloud's z axis must point up from the table)")
+    p.add_argument("--execute", action="store_true", help="run the grasp trial in simulation and add the outcome")
+    p.add_argument("--render", default=None, help="write a PNG of the planned grasp here")
+    _objects_args(p)
+    _map_args(p)
+    _common(p)
+
+    p = sub.add_parser("evaluate", help="success rates of a model or the heuristic on an object set, same scenes for all")
+    g = p.add_mutually_exclusive_group(required=True)
+    g.add_argument("--model", default=None, help="model file (.pt)")
+    g.add_argument("--planner", default=None, choices=["heuristic"], help="evaluate the heuristic planner instead")
+    p.add_argument("--objects", default="test", help="test, train, dir, all or a comma-separated list (default test)")
+    p.add_argument("--poses-per-object", type=_positive_int, default=5)
+    p.add_argument("--out", default=None, help="write the full results (every scene) to this JSON file")
+    _objects_args(p)
+    _map_args(p)
+    _common(p, workers=True)
+
     p = sub.add_parser("render", help="pictures of a scene and of heuristic grasp trials (PNG)")
     p.add_argument("--object", required=True)
     p.add_argument("--scene-seed", type=_int, default=0)
@@ -146,6 +185,32 @@ def cmd_train(args) -> dict:
         prior_data=args.prior_data, include_infeasible=not args.exclude_infeasible, seed=args.seed, device=args.device,
     )
     return train_model(args.data, args.out, config, encoder=args.encoder, quiet=args.quiet)
+
+
+def cmd_plan(args) -> dict:
+    from activegrasp.plan import plan_grasp
+
+    return plan_grasp(args.model, object_name=args.object, scene_seed=args.scene_seed, cloud=args.cloud,
+                      camera_pose=args.camera_pose, objects_dir=args.objects_dir, execute=args.execute,
+                      render=args.render, seed=args.seed, map_config=_map_config(args), cache_dir=args.cache_dir)
+
+
+def cmd_evaluate(args) -> dict:
+    from activegrasp.evaluation.evaluate import EvalConfig, evaluate
+    from activegrasp.sim.objects import ObjectRegistry
+
+    reg = ObjectRegistry.default(args.objects_dir, cache_dir=args.cache_dir)
+    names = tuple(o.name for o in reg.select(args.objects))
+    config = EvalConfig(objects=names, poses_per_object=args.poses_per_object,
+                        planner="model" if args.model else "heuristic",
+                        model_path=str(Path(args.model).resolve()) if args.model else None, seed=args.seed,
+                        objects_dir=str(Path(args.objects_dir).resolve()) if args.objects_dir else None,
+                        map=_map_config(args))
+    if args.model:
+        from activegrasp.models import load_model
+
+        load_model(config.model_path)  # fail early on a bad model file
+    return evaluate(config, args.out, workers=args.workers, quiet=args.quiet, cache_dir=args.cache_dir)
 
 
 def cmd_objects(args) -> dict:
@@ -216,6 +281,35 @@ def _human(command: str, r: dict) -> str:
                 lines.append(f"  {split:8s} " + "  ".join(f"{k} {r[f'{split}.{k}']:.3f}" for k in keys))
         lines.append(f"  curves: {r['curves_csv']}, {r['curves_png']}")
         return "\n".join(lines)
+    if command == "plan":
+        if r["planning_failure"]:
+            return f"planning failure after {r['n_attempts']} attempts: {', '.join(r['rejected'])}"
+        pos = ", ".join(f"{v:.3f}" for v in r["palm_position_world"])
+        quat = ", ".join(f"{v:.3f}" for v in r["palm_quaternion_world_wxyz"])
+        lines = [f"{r['grasp_type']} grasp, p(success) {r['p_success']:.3f}, log prior {r['log_prior']:.2f}, "
+                 f"objective {r['objective']:.2f}, planned in {r['time_s']:.3f} s ({r['n_attempts']} attempt(s))",
+                 f"  palm position [m] ({pos}), quaternion w,x,y,z ({quat})",
+                 "  joints [rad] " + " ".join(f"{k}={v:.2f}" for k, v in r["joints"].items())]
+        if "outcome" in r:
+            o = r["outcome"]
+            lines.append(f"  executed: {'SUCCESS' if o['label'] else 'failure'}, lift {o['lift_height']:.3f} m")
+        if "picture" in r:
+            lines.append(f"  picture: {r['picture']}")
+        return "\n".join(lines)
+    if command == "evaluate":
+        def fmt(b):
+            if not b["n"]:
+                return "   -   "
+            return f"{b['success_rate']:6.1%} [{b['ci95'][0]:.0%}, {b['ci95'][1]:.0%}] ({b['successes']}/{b['n']})"
+        lines = [f"{'object':24s} {'success':>24s}   {'side':>24s}   {'overhead':>24s}  plan fails"]
+        for name, b in [*r["objects"].items(), ("ALL", r["overall"])]:
+            lines.append(f"{name:24s} {fmt(b):>24s}   {fmt(b['side']):>24s}   {fmt(b['overhead']):>24s}  {b['planning_failures']}")
+        t = r["plan_time_s"]
+        lines.append(f"planning time per grasp: median {t['p50']:.3f} s, 90th percentile {t['p90']:.3f} s")
+        if r["overall"]["mean_predicted_success"] is not None:
+            lines.append(f"mean predicted success {r['overall']['mean_predicted_success']:.3f} vs observed "
+                         f"{r['overall']['observed_success_executed']:.3f} (executed grasps)")
+        return "\n".join(lines)
     if command == "render":
         lines = [f"pictures in {r['out_dir']}: {', '.join(r['written'])}"]
         if r["mujoco_pictures"] != "written":
@@ -227,7 +321,8 @@ def _human(command: str, r: dict) -> str:
     return json.dumps(r, default=_jsonable)
 
 
-COMMANDS = {"objects": cmd_objects, "collect": cmd_collect, "info": cmd_info, "train": cmd_train, "render": cmd_render}
+COMMANDS = {"objects": cmd_objects, "collect": cmd_collect, "info": cmd_info, "train": cmd_train, "plan": cmd_plan,
+            "evaluate": cmd_evaluate, "render": cmd_render}
 
 
 def main(argv: list[str] | None = None) -> int:

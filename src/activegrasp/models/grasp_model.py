@@ -26,7 +26,13 @@ import torch
 from torch import nn
 
 from activegrasp.errors import ModelError
-from activegrasp.models.networks import CONFIG_DIM, SIZE_DIM, MDNPrior, SuccessClassifier, VoxelEncoder
+from activegrasp.models.networks import (
+    CONFIG_DIM,
+    SIZE_DIM,
+    MDNPrior,
+    SuccessClassifier,
+    VoxelEncoder,
+)
 
 MODEL_FORMAT = "activegrasp.model"
 MODEL_FORMAT_VERSION = 1

@@ -92,54 +92,60 @@ class HeuristicPlanner:
 
     def plan(self, obs: ObjectObservation, n_grasps: int, seed: Seed = None) -> list[Preshape]:
         """``n_grasps`` preshapes, grasp k on face ``k mod n_faces``."""
-        cfg = self.config
         rng = make_rng(seed)
         faces = self.faces(obs)
+        tree = cKDTree(obs.points_world)
+        return [self._grasp(obs, faces[k % len(faces)], tree, rng) for k in range(n_grasps)]
+
+    def plan_one(self, obs: ObjectObservation, seed: Seed = None) -> Preshape:
+        """One preshape on a face drawn uniformly from the candidates (for evaluation)."""
+        rng = make_rng(seed)
+        faces = self.faces(obs)
+        return self._grasp(obs, faces[int(rng.integers(len(faces)))], cKDTree(obs.points_world), rng)
+
+    def _grasp(self, obs: ObjectObservation, face, tree: cKDTree, rng: np.random.Generator) -> Preshape:
+        cfg = self.config
         pts = obs.points_world
-        tree = cKDTree(pts)
         R = obs.world_T_object[:3, :3]
-        out = []
-        for k in range(n_grasps):
-            name, centre, face_n, axis = faces[k % len(faces)]
-            if name == "top":
-                point, n = centre, face_n
-                d = cfg.top_standoff + rng.normal(0, cfg.standoff_std)
-                a1, a2 = [R[:, i] for i in range(3) if i != axis]
-                hint = -(a1 + a2)
-                away = centre - self.camera_position
-                away[2] = 0.0
-                if hint @ away < 0:
-                    hint = -hint
-            else:
-                _, i = tree.query(centre)
-                point = pts[i]
-                n = self._normal(pts, tree, point, face_n)
-                d = cfg.side_standoff + rng.normal(0, cfg.standoff_std)
-                in_plane = [R[:, j] for j in range(3) if j != axis]
-                hint = max(in_plane, key=lambda v: abs(v[2]))
-                if hint[2] < 0:
-                    hint = -hint
-            pos = point + d * n + rng.normal(0, cfg.pos_std, 3)
-            x = -n / np.linalg.norm(n)
-            y = hint + rng.normal(0, cfg.thumb_hint_std, 3)
-            y -= (y @ x) * x
-            y /= np.linalg.norm(y)
-            z = np.cross(x, y)
-            world_T_palm = make_transform(np.column_stack([x, y, z]), pos)
-            table_z = obs.table_offset / obs.table_normal[2]
-            low = transform_points(world_T_palm, self._corners)[:, 2].min()
-            if low < table_z + cfg.min_clearance:
-                world_T_palm[2, 3] += table_z + rng.uniform(cfg.min_clearance, cfg.max_clearance) - low
-            joints = np.zeros(16)
-            for f in range(3):
-                joints[4 * f] = rng.uniform(*cfg.finger_j0)
-                joints[4 * f + 1] = rng.uniform(*cfg.finger_j1)
-            joints[12] = cfg.thumb_j0
-            joints[13] = rng.uniform(*cfg.thumb_j1)
-            joints = np.clip(joints, JOINT_LOWER, JOINT_UPPER)
-            q = config_from_pose(invert_transform(obs.world_T_object) @ world_T_palm, joints)
-            out.append(Preshape(world_T_palm, joints, q, self.name, grasp_type(world_T_palm), {"face": name}))
-        return out
+        name, centre, face_n, axis = face
+        if name == "top":
+            point, n = centre, face_n
+            d = cfg.top_standoff + rng.normal(0, cfg.standoff_std)
+            a1, a2 = [R[:, i] for i in range(3) if i != axis]
+            hint = -(a1 + a2)
+            away = centre - self.camera_position
+            away[2] = 0.0
+            if hint @ away < 0:
+                hint = -hint
+        else:
+            _, i = tree.query(centre)
+            point = pts[i]
+            n = self._normal(pts, tree, point, face_n)
+            d = cfg.side_standoff + rng.normal(0, cfg.standoff_std)
+            in_plane = [R[:, j] for j in range(3) if j != axis]
+            hint = max(in_plane, key=lambda v: abs(v[2]))
+            if hint[2] < 0:
+                hint = -hint
+        pos = point + d * n + rng.normal(0, cfg.pos_std, 3)
+        x = -n / np.linalg.norm(n)
+        y = hint + rng.normal(0, cfg.thumb_hint_std, 3)
+        y -= (y @ x) * x
+        y /= np.linalg.norm(y)
+        z = np.cross(x, y)
+        world_T_palm = make_transform(np.column_stack([x, y, z]), pos)
+        table_z = obs.table_offset / obs.table_normal[2]
+        low = transform_points(world_T_palm, self._corners)[:, 2].min()
+        if low < table_z + cfg.min_clearance:
+            world_T_palm[2, 3] += table_z + rng.uniform(cfg.min_clearance, cfg.max_clearance) - low
+        joints = np.zeros(16)
+        for f in range(3):
+            joints[4 * f] = rng.uniform(*cfg.finger_j0)
+            joints[4 * f + 1] = rng.uniform(*cfg.finger_j1)
+        joints[12] = cfg.thumb_j0
+        joints[13] = rng.uniform(*cfg.thumb_j1)
+        joints = np.clip(joints, JOINT_LOWER, JOINT_UPPER)
+        q = config_from_pose(invert_transform(obs.world_T_object) @ world_T_palm, joints)
+        return Preshape(world_T_palm, joints, q, self.name, grasp_type(world_T_palm), {"face": name})
 
     def _normal(self, pts: np.ndarray, tree: cKDTree, point: np.ndarray, outward: np.ndarray) -> np.ndarray:
         k = min(self.config.normal_neighbours, len(pts))

@@ -75,9 +75,10 @@ def object_inertial(obj: ObjectSpec) -> tuple[np.ndarray, np.ndarray]:
     if vol < 1e-12:
         raise InputError(f"object {obj.name!r} has no volume")
     props = m.mass_properties
-    I = np.asarray(props["inertia"]) * (obj.mass / props["mass"]) * np.sign(props["mass"])
+    inertia_tensor = np.asarray(props["inertia"]) * (obj.mass / props["mass"]) * np.sign(props["mass"])
     com = np.asarray(props["center_mass"])
-    return com, np.array([I[0, 0], I[1, 1], I[2, 2], I[0, 1], I[0, 2], I[1, 2]])
+    i = inertia_tensor
+    return com, np.array([i[0, 0], i[1, 1], i[2, 2], i[0, 1], i[0, 2], i[1, 2]])
 
 
 def build_scene_xml(obj: ObjectSpec, config: SceneConfig) -> tuple[str, dict[str, bytes]]:
@@ -262,6 +263,18 @@ class SimWorld:
             settle_time=t,
             settled=settled,
         )
+
+    def place(self, world_T_object: np.ndarray) -> SettledScene:
+        """Put the object at a given pose without simulating (e.g. a proxy built from a real cloud)."""
+        m, d = self.model, self.data
+        mujoco.mj_resetData(m, d)
+        self.park_hand()
+        a = self.object_qpos_adr
+        d.qpos[a : a + 3] = world_T_object[:3, 3]
+        d.qpos[a + 3 : a + 7] = matrix_to_quat_wxyz(world_T_object[:3, :3])
+        mujoco.mj_forward(m, d)
+        return SettledScene(self.obj.name, -1, d.qpos.copy(), d.qvel.copy(), self.object_pose(),
+                            np.zeros(3), 0.0, True)
 
     def restore(self, scene: SettledScene) -> None:
         """Reset the physics to the settled state (hand parked)."""

@@ -157,7 +157,6 @@ def train_model(data_paths: list[str], out: str | Path, config: TrainConfig, enc
         raise InputError(f"--out {out} must end in .pt")
     device = resolve_device(config.device)
     torch.manual_seed(config.seed)
-    np.random.seed(config.seed)
 
     def progress(it, desc):
         return tqdm(it, desc=desc, unit="epoch", file=sys.stderr, disable=quiet or not sys.stderr.isatty())
@@ -323,7 +322,7 @@ def _plot_curves(path: Path, curve: list[dict], ae_curve: list[dict]) -> str:
         ax2 = axes[2].twinx()
         ax2.plot([r["epoch"] for r in ae_curve], [r["ae_loss"] for r in ae_curve], color="tab:red", label="autoencoder loss")
         ax2.legend(loc="upper right", fontsize=8)
-    for ax, t in zip(axes, ("success classifier (BCE)", "MDN prior (NLL)", "held-out ROC-AUC")):
+    for ax, t in zip(axes, ("success classifier (BCE)", "MDN prior (NLL)", "held-out ROC-AUC"), strict=False):
         ax.set_title(t, fontsize=9)
         ax.set_xlabel("epoch")
         ax.legend(fontsize=8, loc="lower left" if ax is axes[2] else "upper right")

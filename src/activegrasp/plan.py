@@ -1,0 +1,127 @@
+"""Plan one grasp with a model (``activegrasp plan``): in a simulated scene or from a sensor's cloud.
+
+With a real cloud there is no simulator to ask about collisions, so the preshape is checked against a
+proxy world made from what was seen: the table plane and the convex hull of the object points
+extruded down to the table.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import trimesh
+
+from activegrasp.collect import CollectConfig, SceneRunner
+from activegrasp.errors import InputError
+from activegrasp.geometry.transforms import invert_transform, make_transform, matrix_to_quat_wxyz
+from activegrasp.hand_spec import JOINT_NAMES
+from activegrasp.perception.cloud_io import cloud_to_world, load_cloud, parse_camera_pose
+from activegrasp.perception.observation import ObjectObservation, perceive
+from activegrasp.planning.map_inference import MapConfig
+from activegrasp.sim.objects import ObjectSpec, Part
+from activegrasp.sim.scene import SceneConfig, SimWorld
+from activegrasp.sim.trial import GraspTrial
+
+
+def proxy_world(obs: ObjectObservation) -> tuple[SimWorld, object]:
+    """A SimWorld holding the observed table and a hull of the observed object, and its state."""
+    pts = obs.points_object.copy()
+    bottom = pts.copy()
+    bottom[:, 2] = -obs.size[2] / 2
+    hull_pts = np.concatenate([pts, bottom]) + [0.0, 0.0, obs.size[2] / 2]
+    hull = trimesh.convex.convex_hull(hull_pts)  # kept in the perceived frame (bottom at z = 0)
+    parts = (Part("mesh", vertices=np.asarray(hull.vertices), faces=np.asarray(hull.faces)),)
+    spec = ObjectSpec("observed_object", "dir", "proxy", parts, mass=0.3)
+    table_z = obs.table_offset / obs.table_normal[2]
+    c = obs.world_T_object[:3, 3]
+    world = SimWorld(spec, SceneConfig(table_height=float(table_z)))
+    T = make_transform(obs.world_T_object[:3, :3], c - obs.world_T_object[:3, 2] * obs.size[2] / 2)
+    return world, world.place(T)
+
+
+def _result(p, obs: ObjectObservation, attempts) -> dict:
+    T = p.world_T_palm
+    return {
+        "palm_position_world": T[:3, 3].tolist(),
+        "palm_quaternion_world_wxyz": matrix_to_quat_wxyz(T[:3, :3]).tolist(),
+        "joints": {n: float(v) for n, v in zip(JOINT_NAMES, p.joints, strict=False)},
+        "config": p.config.tolist(),
+        "p_success": p.meta["p_success"],
+        "log_prior": p.meta["log_prior"],
+        "log_p_success": p.meta["log_p_success"],
+        "objective": p.meta["objective"],
+        "grasp_type": p.grasp_type,
+        "time_s": attempts.time_s,
+        "n_attempts": attempts.n_attempts,
+        "rejected": attempts.reasons,
+        "object_frame_world": obs.world_T_object.tolist(),
+        "object_size_m": obs.size.tolist(),
+    }
+
+
+def plan_grasp(model_path: str, object_name: str | None = None, scene_seed: int = 0, cloud: str | None = None,
+               camera_pose: str | None = None, objects_dir: str | None = None, execute: bool = False,
+               render: str | None = None, seed: int = 0, map_config: MapConfig | None = None,
+               cache_dir: str | None = None) -> dict:
+    from activegrasp.models import load_model
+    from activegrasp.planning.model_planner import ModelPlanner, plan_feasible
+
+    if (object_name is None) == (cloud is None):
+        raise InputError("give either --object NAME (a simulated scene) or --cloud FILE (a sensor's point cloud)")
+    if execute and cloud is not None:
+        raise InputError("--execute needs a simulated scene (--object NAME), not a cloud")
+    map_config = map_config or MapConfig()
+    model, _ = load_model(model_path)
+    planner = ModelPlanner(model, map_config)
+    scene = None
+    if object_name is not None:
+        runner = SceneRunner(CollectConfig(objects=(object_name,), scenes_per_object=1, grasps_per_scene=1,
+                                           seed=scene_seed, objects_dir=objects_dir), cache_dir)
+        world, trial = runner.world(object_name)
+        s_place, s_cam, s_perc, _, _ = np.random.SeedSequence(scene_seed).generate_state(5)
+        scene = world.settle(int(s_place))
+        img = runner.camera.capture(world, int(s_cam))
+        obs = perceive(img.points, img.world_T_camera[:3, 3], runner.config.perception, seed=int(s_perc))
+    else:
+        pts = load_cloud(cloud)
+        T = parse_camera_pose(camera_pose) if camera_pose else None
+        cam_pos = None if T is None else T[:3, 3]
+        obs = perceive(cloud_to_world(pts, T), cam_pos)
+        world, scene = proxy_world(obs)
+        trial = GraspTrial(world)
+
+    attempts = plan_feasible(lambda s: planner.plan_one(obs, s), lambda p: trial.check_collision(p.world_T_palm, p.joints),
+                             seed, map_config.max_replans)
+    if attempts.preshape is None:
+        return {"planning_failure": True, "n_attempts": attempts.n_attempts, "rejected": attempts.reasons,
+                "time_s": attempts.time_s, "object_size_m": obs.size.tolist()}
+    p = attempts.preshape
+    result = {"planning_failure": False, **_result(p, obs, attempts)}
+    if execute:
+        out = trial.run(scene, p.world_T_palm, p.joints)
+        result["outcome"] = out.as_dict()
+    if render:
+        result["picture"] = _render(world, trial, scene, p, Path(render), obs)
+    return result
+
+
+def _render(world, trial, scene, p, path: Path, obs) -> str:
+    import mujoco
+
+    from activegrasp.pictures import _label, _save_png
+    from activegrasp.sim.render import SceneRenderer, gl_available
+
+    problem = gl_available()
+    if problem:
+        return "skipped: " + problem
+    world.restore(scene)
+    trial._set_hand(p.world_T_palm @ invert_transform(world.body_T_site), p.joints)
+    mujoco.mj_forward(world.model, world.data)
+    with SceneRenderer(world, 640, 480) as r:
+        c = obs.world_T_object[:3, 3]
+        imgs = [r.render(r.free_camera(c + [0, 0, 0.05], 0.6, az, -25)) for az in (150.0, 240.0)]
+    world.restore(scene)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    _save_png(path, _label(np.concatenate(imgs, axis=1), f"planned {p.grasp_type} grasp, p(success) = {p.meta['p_success']:.2f}"))
+    return str(path)

@@ -1,0 +1,203 @@
+"""MAP inference, re-planning, the plan and evaluate commands, and real-cloud input."""
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+import torch
+from scipy.optimize import check_grad
+
+from activegrasp.geometry.grasp import CONFIG_DIM
+from activegrasp.models import GraspModel, load_model
+from activegrasp.planning.map_inference import MapConfig, MapPlanner
+from activegrasp.planning.model_planner import plan_feasible
+from activegrasp.types import Preshape
+
+SIZE = np.array([0.08, 0.06, 0.18])
+
+
+@pytest.fixture(scope="module")
+def random_model():
+    torch.manual_seed(1)
+    m = GraspModel().eval()
+    m.set_normalisation(torch.randn(100, 14) * 0.2, torch.rand(10, 3) * 0.2 + 0.05)
+    obj = m.object_features((torch.rand(1, 32, 32, 32) > 0.9).float(), torch.tensor([SIZE.tolist()], dtype=torch.float32))
+    return m, obj
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_plan_stays_in_bounds_and_never_loses_to_its_starts(random_model, seed):
+    m, obj = random_model
+    planner = MapPlanner(m, MapConfig(n_starts=4, max_iter=25))
+    r = planner.plan(obj, SIZE, seed=seed)
+    lo, hi = planner.bounds(SIZE)
+    assert np.all(r.q >= lo) and np.all(r.q <= hi)
+    assert r.objective >= r.start_objectives.max() - 1e-9
+    assert np.all(r.final_objectives >= r.start_objectives - 1e-9)
+    assert r.objective == pytest.approx(r.log_p_success + 0.5 * r.log_prior)
+
+
+def test_starts_outside_the_bounds_are_clipped(random_model):
+    m, obj = random_model
+    planner = MapPlanner(m, MapConfig(n_starts=2, max_iter=10))
+    lo, hi = planner.bounds(SIZE)
+    r = planner.optimise(obj, SIZE, np.stack([hi + 5.0, lo - 5.0]))
+    assert np.all(r.q >= lo) and np.all(r.q <= hi)
+
+
+def test_objective_gradient_matches_finite_differences(random_model):
+    m, obj = random_model
+    planner = MapPlanner(m)
+    o = obj.double()
+
+    def f(x):
+        with torch.no_grad():
+            return float(planner.objective(torch.from_numpy(x)[None], o)[0])
+
+    def g(x):
+        q = torch.from_numpy(x)[None].requires_grad_()
+        (grad,) = torch.autograd.grad(planner.objective(q, o)[0].sum(), q)
+        return grad[0].numpy()
+
+    rng = np.random.default_rng(0)
+    for _ in range(3):
+        x = m.q_mean.double().numpy() + rng.normal(size=CONFIG_DIM) * 0.1
+        assert check_grad(f, g, x, epsilon=1e-6) < 1e-4 * max(1.0, np.linalg.norm(g(x)))
+
+
+def _fake_preshape(k):
+    return Preshape(np.eye(4), np.zeros(16), np.zeros(14), "fake", "side", {"k": k})
+
+
+def test_replanning_stops_at_the_first_feasible_plan():
+    seen = []
+    out = plan_feasible(lambda s: _fake_preshape(s), lambda p: "" if p.meta["k"] == 12 else (seen.append(p.meta["k"]) or "collides"), 10, 5)
+    assert out.preshape is not None and out.preshape.meta["k"] == 12 and seen == [10, 11] and out.n_attempts == 3
+
+
+def test_replanning_gives_up_after_five_attempts():
+    out = plan_feasible(lambda s: _fake_preshape(s), lambda p: "preshape_collides_with_table", 0, 5)
+    assert out.preshape is None and len(out.reasons) == 5
+
+
+def run(*args, check=True):
+    p = subprocess.run([sys.executable, "-m", "activegrasp", *args], capture_output=True, text=True)
+    if check:
+        assert p.returncode == 0, p.stderr
+    return p
+
+
+def last_json(p):
+    return json.loads(p.stdout.strip().splitlines()[-1])
+
+
+def test_plan_in_a_simulated_scene(tiny_model, tmp_path):
+    path, _ = tiny_model
+    r = last_json(run("plan", "--model", str(path), "--object", "can_01", "--scene-seed", "2", "--execute",
+                      "--render", str(tmp_path / "g.png"), "--starts", "4", "--max-iter", "15", "--json"))
+    if r["planning_failure"]:
+        pytest.skip("the tiny model found no feasible grasp here")
+    for k in ("palm_position_world", "palm_quaternion_world_wxyz", "joints", "config", "p_success", "log_prior",
+              "objective", "grasp_type", "time_s", "outcome"):
+        assert k in r
+    assert len(r["joints"]) == 16 and len(r["config"]) == 14 and 0 <= r["p_success"] <= 1
+    assert r["grasp_type"] in ("side", "overhead")
+    assert abs(np.linalg.norm(r["palm_quaternion_world_wxyz"]) - 1) < 1e-9
+    assert isinstance(r["outcome"]["label"], bool)
+    assert r["picture"].startswith("skipped") or (tmp_path / "g.png").stat().st_size > 1000
+
+
+@pytest.fixture(scope="module")
+def sim_cloud(tmp_path_factory, registry):
+    from activegrasp.sim.camera import DepthCamera
+    from activegrasp.sim.scene import SimWorld
+
+    w = SimWorld(registry.get("sugar_box"))
+    w.settle(4)
+    img = DepthCamera().capture(w, 0)
+    d = tmp_path_factory.mktemp("clouds")
+    np.save(d / "world.npy", img.points)
+    cam = np.linalg.inv(img.world_T_camera)
+    np.save(d / "camera.npy", img.points @ cam[:3, :3].T + cam[:3, 3])
+    np.save(d / "camera_pose.npy", img.world_T_camera)
+    return d
+
+
+def test_plan_from_a_cloud_in_world_and_camera_frames(tiny_model, sim_cloud):
+    path, _ = tiny_model
+    a = last_json(run("plan", "--model", str(path), "--cloud", str(sim_cloud / "world.npy"), "--starts", "2", "--max-iter", "10", "--json"))
+    b = last_json(run("plan", "--model", str(path), "--cloud", str(sim_cloud / "camera.npy"),
+                      "--camera-pose", str(sim_cloud / "camera_pose.npy"), "--starts", "2", "--max-iter", "10", "--json"))
+    np.testing.assert_allclose(a["object_size_m"], b["object_size_m"], atol=2e-3)
+
+
+def test_cloud_file_formats_read_the_same_points(sim_cloud, tmp_path):
+    import trimesh
+
+    from activegrasp.perception.cloud_io import load_cloud
+
+    pts = np.load(sim_cloud / "world.npy")[:500]
+    trimesh.PointCloud(pts).export(tmp_path / "c.ply")
+    header = "# .PCD v0.7\nVERSION 0.7\nFIELDS x y z\nSIZE 4 4 4\nTYPE F F F\nCOUNT 1 1 1\nWIDTH {n}\nHEIGHT 1\nVIEWPOINT 0 0 0 1 0 0 0\nPOINTS {n}\nDATA {mode}\n"
+    (tmp_path / "a.pcd").write_text(header.format(n=len(pts), mode="ascii") + "\n".join(" ".join(f"{v:.6f}" for v in p) for p in pts))
+    (tmp_path / "b.pcd").write_bytes(header.format(n=len(pts), mode="binary").encode() + pts.astype("<f4").tobytes())
+    for f in ("c.ply", "a.pcd", "b.pcd"):
+        np.testing.assert_allclose(load_cloud(tmp_path / f), pts, atol=1e-5)
+
+
+@pytest.mark.parametrize("kind, expect", [
+    ("nan", "NaN"), ("shape", "(N, 3)"), ("no_table", "table"), ("no_object", "no object"), ("huge", "fits the hand"),
+])
+def test_bad_clouds_exit_2(kind, expect, tiny_model, tmp_path):
+    path, _ = tiny_model
+    rng = np.random.default_rng(0)
+    table = np.column_stack([rng.uniform(-0.4, 0.4, (8000, 2)), np.full(8000, 0.6)])
+    clouds = {
+        "nan": np.full((100, 3), np.nan),
+        "shape": np.zeros((100, 4)),
+        "no_table": rng.uniform(-1, 1, (5000, 3)),
+        "no_object": table,
+        "huge": np.concatenate([table, np.column_stack([rng.uniform(-0.3, 0.3, (3000, 2)), np.full(3000, 0.7)])]),
+    }
+    np.save(tmp_path / "c.npy", clouds[kind])
+    p = run("plan", "--model", str(path), "--cloud", str(tmp_path / "c.npy"), check=False)
+    assert p.returncode == 2 and len(p.stderr.strip().splitlines()) == 1 and expect in p.stderr, p.stderr
+
+
+def test_plan_needs_one_scene_source_and_a_real_model(tiny_model, tmp_path):
+    path, _ = tiny_model
+    for args, expect in (([], "either --object"), (["--object", "mug", "--cloud", "x.npy"], "either --object")):
+        p = run("plan", "--model", str(path), *args, check=False)
+        assert p.returncode == 2 and expect in p.stderr
+    fake = tmp_path / "fake.pt"
+    fake.write_text("not a model")
+    p = run("plan", "--model", str(fake), "--object", "mug", check=False)
+    assert p.returncode == 2 and "not an activegrasp model" in p.stderr
+
+
+def test_evaluate_compares_planners_on_identical_scenes(tiny_model, tmp_path):
+    path, _ = tiny_model
+    h = last_json(run("evaluate", "--planner", "heuristic", "--objects", "can_01,lego", "--poses-per-object", "2",
+                      "--out", str(tmp_path / "h.json"), "--json"))
+    m = last_json(run("evaluate", "--model", str(path), "--objects", "can_01,lego", "--poses-per-object", "2",
+                      "--starts", "2", "--max-iter", "10", "--out", str(tmp_path / "m.json"), "--json"))
+    for r in (h, m):
+        o = r["overall"]
+        assert o["n"] == 4 and 0 <= o["ci95"][0] <= o["ci95"][1] <= 1
+        assert set(r["objects"]) == {"can_01", "lego"} and {"side", "overhead", "planning_failures"} <= set(o)
+        assert {"p50", "p90"} <= set(r["plan_time_s"])
+    hs = json.loads((tmp_path / "h.json").read_text())["scenes"]
+    ms = json.loads((tmp_path / "m.json").read_text())["scenes"]
+    assert [s["scene_seed"] for s in hs] == [s["scene_seed"] for s in ms]
+    assert m["overall"]["mean_predicted_success"] is not None
+
+
+def test_loaded_model_plans_deterministically(tiny_model):
+    path, _ = tiny_model
+    m, _ = load_model(path)
+    obj = m.object_features(torch.zeros(1, 32, 32, 32), torch.tensor([SIZE.tolist()], dtype=torch.float32))
+    a = MapPlanner(m, MapConfig(n_starts=3, max_iter=10)).plan(obj, SIZE, seed=5)
+    b = MapPlanner(m, MapConfig(n_starts=3, max_iter=10)).plan(obj, SIZE, seed=5)
+    assert np.array_equal(a.q, b.q)

@@ -17,10 +17,14 @@ $(STAMP): pyproject.toml
 	touch $(STAMP)
 
 demo: $(STAMP)
-	$(BIN)/activegrasp collect --objects train --scenes-per-object 1 --grasps-per-scene 3 \
+	$(BIN)/activegrasp collect --objects train --scenes-per-object 2 --grasps-per-scene 3 \
 		--planner heuristic --out demo/geo.h5 --seed 0 --workers 2
 	$(BIN)/activegrasp info demo/geo.h5
-	$(BIN)/activegrasp render --object sugar_box --scene-seed 0 --grasps 2 --out demo/pictures
+	$(BIN)/activegrasp train --data demo/geo.h5 --out demo/model.pt --epochs 30 --ae-epochs 4
+	$(BIN)/activegrasp evaluate --planner heuristic --objects test --poses-per-object 2 --workers 2 --out demo/eval_heuristic.json
+	$(BIN)/activegrasp evaluate --model demo/model.pt --objects test --poses-per-object 2 --workers 2 --out demo/eval_model.json
+	$(BIN)/activegrasp plan --model demo/model.pt --object pringles_can --scene-seed 1 --execute --render demo/pictures/planned.png
+	$(BIN)/activegrasp render --object can_00 --scene-seed 0 --grasps 3 --out demo/pictures
 
 test: $(STAMP)
 	$(BIN)/python -m pytest -q
@@ -33,6 +37,7 @@ lint: $(STAMP)
 
 bench: $(STAMP)
 	$(BIN)/python benchmarks/bench_sim.py --out benchmarks/results/bench_sim.json
+	$(BIN)/python benchmarks/bench_train.py --out benchmarks/results/bench_train.json
 
 clean:
 	rm -rf $(VENV) demo .pytest_cache

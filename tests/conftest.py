@@ -2,7 +2,10 @@
 
 from __future__ import annotations
 
+import json
 import os
+import subprocess
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -66,3 +69,16 @@ def tiny_model(tiny_dataset, tmp_path_factory):
     out = tmp_path_factory.mktemp("model") / "tiny.pt"
     summary = train_model([str(tiny_dataset)], out, TrainConfig(epochs=4, ae_epochs=1, heldout_objects=("jar_00",)), quiet=True)
     return out, summary
+
+
+def run_cli(*args, check=True):
+    """Run ``python -m activegrasp ARGS`` in a subprocess, as a user would."""
+    p = subprocess.run([sys.executable, "-m", "activegrasp", *args], capture_output=True, text=True)
+    if check:
+        assert p.returncode == 0, p.stderr
+    return p
+
+
+def last_json(p):
+    """The JSON summary: the last line of stdout."""
+    return json.loads(p.stdout.strip().splitlines()[-1])

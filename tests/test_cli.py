@@ -1,23 +1,10 @@
 """Every command end to end on tiny budgets, and bad input: one line, exit 2, nothing lost."""
 
-import json
-import subprocess
-import sys
 
 import pytest
 
-from conftest import YCB_DIR
-
-
-def run(*args, check=True):
-    p = subprocess.run([sys.executable, "-m", "activegrasp", *args], capture_output=True, text=True)
-    if check:
-        assert p.returncode == 0, p.stderr
-    return p
-
-
-def last_json(p):
-    return json.loads(p.stdout.strip().splitlines()[-1])
+from conftest import YCB_DIR, last_json
+from conftest import run_cli as run
 
 
 def test_objects_json():

@@ -1,8 +1,6 @@
 """MAP inference, re-planning, the plan and evaluate commands, and real-cloud input."""
 
 import json
-import subprocess
-import sys
 
 import numpy as np
 import pytest
@@ -14,6 +12,8 @@ from activegrasp.models import GraspModel, load_model
 from activegrasp.planning.map_inference import MapConfig, MapPlanner
 from activegrasp.planning.model_planner import plan_feasible
 from activegrasp.types import Preshape
+from conftest import last_json
+from conftest import run_cli as run
 
 SIZE = np.array([0.08, 0.06, 0.18])
 
@@ -80,17 +80,6 @@ def test_replanning_stops_at_the_first_feasible_plan():
 def test_replanning_gives_up_after_five_attempts():
     out = plan_feasible(lambda s: _fake_preshape(s), lambda p: "preshape_collides_with_table", 0, 5)
     assert out.preshape is None and len(out.reasons) == 5
-
-
-def run(*args, check=True):
-    p = subprocess.run([sys.executable, "-m", "activegrasp", *args], capture_output=True, text=True)
-    if check:
-        assert p.returncode == 0, p.stderr
-    return p
-
-
-def last_json(p):
-    return json.loads(p.stdout.strip().splitlines()[-1])
 
 
 def test_plan_in_a_simulated_scene(tiny_model, tmp_path):

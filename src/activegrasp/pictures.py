@@ -28,6 +28,14 @@ def _label(image: np.ndarray, text: str) -> np.ndarray:
     return np.asarray(im)
 
 
+def _grid_axes(ax) -> None:
+    """Equal 0..32 axes for a voxel-grid plot."""
+    ax.set_xlim(0, 32)
+    ax.set_ylim(0, 32)
+    ax.set_zlim(0, 32)
+    ax.set_box_aspect((1, 1, 1))
+
+
 def cloud_figure(path: Path, cloud_world: np.ndarray, obs, title: str) -> None:
     """3-D scatter of the perceived object points with the object frame and its bounding box."""
     import matplotlib
@@ -62,10 +70,7 @@ def cloud_figure(path: Path, cloud_world: np.ndarray, obs, title: str) -> None:
     ax.set_zlim(c[2] - lim / 2, c[2] + 1.5 * lim)
     ax2 = fig.add_subplot(1, 2, 2, projection="3d")
     ax2.voxels(obs.voxel, facecolors="tab:orange", edgecolor="none", alpha=0.9)
-    ax2.set_xlim(0, 32)
-    ax2.set_ylim(0, 32)
-    ax2.set_zlim(0, 32)
-    ax2.set_box_aspect((1, 1, 1))
+    _grid_axes(ax2)
     ax2.set_title(f"partial-view voxel grid 32^3 ({int(obs.voxel.sum())} occupied)", fontsize=8)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
@@ -82,10 +87,7 @@ def voxel_figure(path: Path, partial: np.ndarray, full: np.ndarray) -> None:
     for i, (g, name) in enumerate(((partial, "partial view"), (full, "full object (true geometry)"))):
         ax = fig.add_subplot(1, 2, i + 1, projection="3d")
         ax.voxels(g, facecolors="tab:blue" if i else "tab:orange", edgecolor="none")
-        ax.set_xlim(0, 32)
-        ax.set_ylim(0, 32)
-        ax.set_zlim(0, 32)
-        ax.set_box_aspect((1, 1, 1))
+        _grid_axes(ax)
         ax.set_title(f"{name}: {int(g.sum())} voxels", fontsize=9)
     fig.tight_layout()
     fig.savefig(path, dpi=100)

@@ -87,7 +87,7 @@ def _objects_args(p: argparse.ArgumentParser) -> None:
 
 def _map_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--prior-weight", type=float, default=0.5, help="weight of log p(q | z) in the objective (default 0.5)")
-    p.add_argument("--starts", type=_positive_int, default=8, help="prior samples optimised together (default 8)")
+    p.add_argument("--starts", type=_positive_int, default=16, help="prior samples optimised together (default 16)")
     p.add_argument("--max-iter", type=_positive_int, default=40, help="L-BFGS-B iterations (default 40)")
     p.add_argument("--position-margin", type=_positive_float, default=0.15, help="palm box: object extents / 2 + this [m]")
     p.add_argument("--max-replans", type=_positive_int, default=5, help="plans tried when the preshape collides (default 5)")

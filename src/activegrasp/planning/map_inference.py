@@ -30,7 +30,7 @@ from activegrasp.models.grasp_model import GraspModel
 @dataclass(frozen=True)
 class MapConfig:
     prior_weight: float = 0.5
-    n_starts: int = 8
+    n_starts: int = 16
     max_iter: int = 40
     position_margin: float = 0.15
     max_replans: int = 5
@@ -96,7 +96,7 @@ class MapPlanner:
             start_val = self.objective(torch.from_numpy(starts), obj64)[0].numpy()
         res = minimize(f, starts.reshape(-1), jac=True, method="L-BFGS-B",
                        bounds=list(zip(np.tile(lo, n), np.tile(hi, n), strict=False)),
-                       options={"maxiter": max_iter or self.config.max_iter})
+                       options={"maxiter": max_iter or self.config.max_iter, "ftol": 1e-9 / n, "gtol": 1e-6})
         x = np.clip(res.x.reshape(n, CONFIG_DIM), lo, hi)
         with torch.no_grad():
             final_val = self.objective(torch.from_numpy(x), obj64)[0].numpy()

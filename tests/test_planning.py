@@ -84,18 +84,23 @@ def test_replanning_gives_up_after_five_attempts():
 
 def test_plan_in_a_simulated_scene(tiny_model, tmp_path):
     path, _ = tiny_model
-    r = last_json(run("plan", "--model", str(path), "--object", "can_01", "--scene-seed", "2", "--execute",
-                      "--render", str(tmp_path / "g.png"), "--starts", "4", "--max-iter", "15", "--json"))
-    if r["planning_failure"]:
-        pytest.skip("the tiny model found no feasible grasp here")
-    for k in ("palm_position_world", "palm_quaternion_world_wxyz", "joints", "config", "p_success", "log_prior",
-              "objective", "grasp_type", "time_s", "outcome"):
-        assert k in r
-    assert len(r["joints"]) == 16 and len(r["config"]) == 14 and 0 <= r["p_success"] <= 1
-    assert r["grasp_type"] in ("side", "overhead")
-    assert abs(np.linalg.norm(r["palm_quaternion_world_wxyz"]) - 1) < 1e-9
-    assert isinstance(r["outcome"]["label"], bool)
-    assert r["picture"].startswith("skipped") or (tmp_path / "g.png").stat().st_size > 1000
+    planned = 0
+    for obj in ("can_01", "box_02", "bottle_02"):
+        r = last_json(run("plan", "--model", str(path), "--object", obj, "--scene-seed", "2", "--execute",
+                          "--render", str(tmp_path / "g.png"), "--starts", "8", "--max-iter", "15", "--json"))
+        if r["planning_failure"]:  # a tiny model may find nothing feasible: then it says so, after 5 plans
+            assert len(r["rejected"]) == 5
+            continue
+        planned += 1
+        for k in ("palm_position_world", "palm_quaternion_world_wxyz", "joints", "config", "p_success", "log_prior",
+                  "objective", "grasp_type", "time_s", "outcome"):
+            assert k in r
+        assert len(r["joints"]) == 16 and len(r["config"]) == 14 and 0 <= r["p_success"] <= 1
+        assert r["grasp_type"] in ("side", "overhead")
+        assert abs(np.linalg.norm(r["palm_quaternion_world_wxyz"]) - 1) < 1e-9
+        assert isinstance(r["outcome"]["label"], bool)
+        assert r["picture"].startswith("skipped") or (tmp_path / "g.png").stat().st_size > 1000
+    assert planned >= 1
 
 
 @pytest.fixture(scope="module")
@@ -190,3 +195,29 @@ def test_loaded_model_plans_deterministically(tiny_model):
     a = MapPlanner(m, MapConfig(n_starts=3, max_iter=10)).plan(obj, SIZE, seed=5)
     b = MapPlanner(m, MapConfig(n_starts=3, max_iter=10)).plan(obj, SIZE, seed=5)
     assert np.array_equal(a.q, b.q)
+
+
+def test_replanning_tries_the_other_optimised_starts_first():
+    def propose(s):
+        best = _fake_preshape(100 * s)
+        best.meta["alternatives"] = [_fake_preshape(100 * s + 1), _fake_preshape(100 * s + 2)]
+        return best
+
+    out = plan_feasible(propose, lambda p: "" if p.meta["k"] == 2 else "collides", 0, 5)
+    assert out.preshape.meta["k"] == 2 and out.n_attempts == 1 and "alternatives" not in out.preshape.meta
+
+
+def test_model_planner_ranks_its_alternatives(tiny_model, registry):
+    from activegrasp.perception import perceive
+    from activegrasp.planning.model_planner import ModelPlanner
+    from activegrasp.sim.camera import DepthCamera
+    from activegrasp.sim.scene import SimWorld
+
+    m, _ = load_model(tiny_model[0])
+    w = SimWorld(registry.get("box_02"))
+    w.settle(0)
+    img = DepthCamera().capture(w, 0)
+    obs = perceive(img.points, img.world_T_camera[:3, 3])
+    p = ModelPlanner(m, MapConfig(n_starts=4, max_iter=10)).plan_one(obs, seed=0)
+    objs = [p.meta["objective"]] + [a.meta["objective"] for a in p.meta["alternatives"]]
+    assert len(objs) == 4 and objs == sorted(objs, reverse=True)

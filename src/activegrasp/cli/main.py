@@ -136,7 +136,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--heldout-fraction", type=float, default=0.2, help="share of objects held out (default 0.2)")
     p.add_argument("--heldout-objects", default="", help="comma-separated held-out objects (overrides the fraction)")
     p.add_argument("--class-weight", default="none", choices=["none", "balanced"])
-    p.add_argument("--prior-data", default="all", choices=["all", "success"], help="grasps the prior is fitted to")
+    p.add_argument("--prior-data", default="success", choices=["all", "success"], help="grasps the prior is fitted to (default success)")
     p.add_argument("--exclude-infeasible", action="store_true", help="leave colliding preshapes out of training")
     p.add_argument("--device", default="cpu", help="cpu, cuda, cuda:N or auto (default cpu)")
     _common(p)

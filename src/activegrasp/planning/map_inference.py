@@ -53,6 +53,7 @@ class MapResult:
     p_success: float
     start_objectives: np.ndarray  # (n_starts,) objective at each start
     final_objectives: np.ndarray  # (n_starts,) after optimisation (never below the start)
+    final_q: np.ndarray  # (n_starts, 14) every optimised start, best first (alternatives to ``q``)
     n_evaluations: int
     time_s: float
 
@@ -103,12 +104,14 @@ class MapPlanner:
         worse = final_val < start_val
         x[worse] = starts[worse]
         final_val = np.where(worse, start_val, final_val)
-        best = int(np.argmax(final_val))
+        order = np.argsort(-final_val, kind="stable")
+        best = int(order[0])
         with torch.no_grad():
             val, lps, lpr = self.objective(torch.from_numpy(x[best : best + 1]), obj64)
         return MapResult(
             q=x[best].copy(), objective=float(val[0]), log_p_success=float(lps[0]), log_prior=float(lpr[0]),
             p_success=math.exp(float(lps[0])), start_objectives=start_val, final_objectives=final_val,
+            final_q=x[order].copy(),
             n_evaluations=n_eval, time_s=time.perf_counter() - t0,
         )
 

@@ -35,13 +35,24 @@ class ModelPlanner:
         return self._cache[1]
 
     def plan_one(self, obs: ObjectObservation, seed: int) -> Preshape:
-        r = self.map.plan(self.object_features(obs), obs.size, seed=seed)
-        object_T_palm, joints = pose_from_config(r.q)
-        world_T_palm = obs.world_T_object @ object_T_palm
-        meta = {"p_success": r.p_success, "log_p_success": r.log_p_success, "log_prior": r.log_prior,
-                "objective": r.objective, "n_evaluations": r.n_evaluations, "optimise_time_s": r.time_s,
-                "best_start_objective": float(r.start_objectives.max())}
-        return Preshape(world_T_palm, joints, r.q, self.name, grasp_type(world_T_palm), meta)
+        """The best preshape of one MAP run (its other optimised starts ride along as
+        ``meta["alternatives"]``, best first, for :func:`plan_feasible`)."""
+        obj = self.object_features(obs)
+        r = self.map.plan(obj, obs.size, seed=seed)
+        with torch.no_grad():
+            q = torch.from_numpy(r.final_q)
+            obj64 = obj.detach().double()
+            val, lps, lpr = self.map.objective(q, obj64)
+        shapes = []
+        for k in range(len(r.final_q)):
+            object_T_palm, joints = pose_from_config(r.final_q[k])
+            world_T_palm = obs.world_T_object @ object_T_palm
+            meta = {"p_success": float(torch.exp(lps[k])), "log_p_success": float(lps[k]), "log_prior": float(lpr[k]),
+                    "objective": float(val[k]), "n_evaluations": r.n_evaluations, "optimise_time_s": r.time_s,
+                    "best_start_objective": float(r.start_objectives.max()), "rank": k}
+            shapes.append(Preshape(world_T_palm, joints, r.final_q[k], self.name, grasp_type(world_T_palm), meta))
+        shapes[0].meta["alternatives"] = shapes[1:]
+        return shapes[0]
 
 
 @dataclass
@@ -58,15 +69,20 @@ class PlanAttempts:
 def plan_feasible(propose: Callable[[int], Preshape], check: Callable[[Preshape], str], seed: int,
                   max_attempts: int = 5) -> PlanAttempts:
     """Propose with seeds ``seed, seed + 1, ...`` until ``check`` finds no collision, at most
-    ``max_attempts`` times (the paper re-plans from a new initialisation up to 5 times)."""
+    ``max_attempts`` times (the paper re-plans from a new initialisation up to 5 times). A proposal
+    may carry ranked ``meta["alternatives"]`` (the other optimised starts of one MAP run): they are
+    checked, best first, before planning again."""
     out = PlanAttempts(None)
     for k in range(max_attempts):
         t0 = time.perf_counter()
         p = propose(seed + k)
         out.time_s += time.perf_counter() - t0
-        reason = check(p)
-        if not reason:
-            out.preshape = p
-            return out
+        reason = ""
+        for candidate in (p, *p.meta.get("alternatives", ())):
+            reason = check(candidate)
+            if not reason:
+                candidate.meta.pop("alternatives", None)
+                out.preshape = candidate
+                return out
         out.reasons.append(reason)
     return out

@@ -53,7 +53,7 @@ class TrainConfig:
     heldout_fraction: float = 0.2
     heldout_objects: tuple[str, ...] = ()
     class_weight: str = "none"
-    prior_data: str = "all"
+    prior_data: str = "success"
     include_infeasible: bool = True
     seed: int = 0
     device: str = "cpu"

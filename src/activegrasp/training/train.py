@@ -113,6 +113,20 @@ def _batches(n: int, size: int, gen: torch.Generator) -> list[torch.Tensor]:
     return [perm[i : i + size] for i in range(0, n, size)]
 
 
+def _epoch(opt: torch.optim.Optimizer, lr: float, n: int, batch: int, gen: torch.Generator, loss_of) -> float:
+    """One epoch of minibatch steps at learning rate ``lr``; returns the mean loss per sample."""
+    for g in opt.param_groups:
+        g["lr"] = lr
+    total = 0.0
+    for idx in _batches(n, batch, gen):
+        loss = loss_of(idx)
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+        total += loss.item() * len(idx)
+    return total / n
+
+
 def train_autoencoder(data: GraspData, scenes: np.ndarray, config: TrainConfig, device, progress) -> tuple[ShapeCompletionAE, list[dict]]:
     ae = ShapeCompletionAE().to(device)
     opt = torch.optim.Adam(ae.parameters(), lr=config.ae_lr)
@@ -206,20 +220,15 @@ def train_model(data_paths: list[str], out: str | Path, config: TrainConfig, enc
     gen = torch.Generator().manual_seed(config.seed + 2)
     curve = []
     t_heads = time.perf_counter()
+    def clf_loss(idx):
+        logit = model.logit_success(q_tr[idx], o_tr[idx])
+        return nn.functional.binary_cross_entropy_with_logits(logit, y_tr[idx].float(), pos_weight=pos_weight)
+
     for epoch in progress(range(config.epochs), "classifier"):
-        for g in opt.param_groups:
-            g["lr"] = _lr_at(epoch, config.epochs, config.lr)
         model.classifier.train()
-        total = 0.0
-        for idx in _batches(len(tr), config.batch_size, gen):
-            logit = model.logit_success(q_tr[idx], o_tr[idx])
-            loss = nn.functional.binary_cross_entropy_with_logits(logit, y_tr[idx].float(), pos_weight=pos_weight)
-            opt.zero_grad()
-            loss.backward()
-            opt.step()
-            total += loss.item() * len(idx)
+        train_loss = _epoch(opt, _lr_at(epoch, config.epochs, config.lr), len(tr), config.batch_size, gen, clf_loss)
         model.classifier.eval()
-        row = {"epoch": epoch, "clf_train_loss": total / len(tr)}
+        row = {"epoch": epoch, "clf_train_loss": train_loss}
         if len(ho):
             row["clf_heldout_loss"], p_ho = _clf_eval(model, q_ho, o_ho, y_ho)
             row["heldout_roc_auc"] = classification_metrics(y_ho.cpu().numpy(), p_ho)["roc_auc"]
@@ -234,18 +243,10 @@ def train_model(data_paths: list[str], out: str | Path, config: TrainConfig, enc
     opt = torch.optim.Adam(model.prior.parameters(), lr=config.prior_lr)
     t_prior = time.perf_counter()
     for epoch in progress(range(config.epochs), "prior"):
-        for g in opt.param_groups:
-            g["lr"] = _lr_at(epoch, config.epochs, config.prior_lr)
         model.prior.train()
-        total = 0.0
-        for idx in _batches(len(ptr), config.prior_batch_size, gen):
-            loss = -model.log_prior(qp_tr[idx], op_tr[idx]).mean()
-            opt.zero_grad()
-            loss.backward()
-            opt.step()
-            total += loss.item() * len(idx)
+        curve[epoch]["prior_train_nll"] = _epoch(opt, _lr_at(epoch, config.epochs, config.prior_lr), len(ptr), config.prior_batch_size,
+                                                 gen, lambda idx: -model.log_prior(qp_tr[idx], op_tr[idx]).mean())
         model.prior.eval()
-        curve[epoch]["prior_train_nll"] = total / len(ptr)
         if len(pho):
             with torch.no_grad():
                 curve[epoch]["prior_heldout_nll"] = float(-model.log_prior(qp_ho, op_ho).mean())

@@ -23,7 +23,7 @@ demo: $(STAMP)
 	$(BIN)/activegrasp train --data demo/geo.h5 --out demo/model.pt --epochs 30 --ae-epochs 4
 	$(BIN)/activegrasp evaluate --planner heuristic --objects test --poses-per-object 2 --workers 2 --out demo/eval_heuristic.json
 	$(BIN)/activegrasp evaluate --model demo/model.pt --objects test --poses-per-object 2 --workers 2 --out demo/eval_model.json
-	$(BIN)/activegrasp plan --model demo/model.pt --object pringles_can --scene-seed 1 --execute --render demo/pictures/planned.png
+	$(BIN)/activegrasp plan --model demo/model.pt --object sugar_box --scene-seed 0 --execute --render demo/pictures/planned.png
 	$(BIN)/activegrasp render --object can_00 --scene-seed 0 --grasps 3 --out demo/pictures
 
 test: $(STAMP)

@@ -127,6 +127,17 @@ def test_plan_from_a_cloud_in_world_and_camera_frames(tiny_model, sim_cloud):
     np.testing.assert_allclose(a["object_size_m"], b["object_size_m"], atol=2e-3)
 
 
+def test_plan_from_a_cloud_far_from_the_origin(tiny_model, sim_cloud, tmp_path):
+    path, _ = tiny_model
+    pts = np.load(sim_cloud / "world.npy") + np.array([1.5, -0.7, -0.9])  # table at z = -0.3, object 1.6 m away
+    np.save(tmp_path / "far.npy", pts)
+    a = last_json(run("plan", "--model", str(path), "--cloud", str(sim_cloud / "world.npy"), "--starts", "4", "--max-iter", "10", "--json"))
+    b = last_json(run("plan", "--model", str(path), "--cloud", str(tmp_path / "far.npy"), "--starts", "4", "--max-iter", "10", "--json"))
+    assert a["planning_failure"] == b["planning_failure"]
+    if not a["planning_failure"]:
+        np.testing.assert_allclose(np.subtract(b["palm_position_world"], a["palm_position_world"]), [1.5, -0.7, -0.9], atol=5e-3)  # up to perception grid quantisation
+
+
 def test_cloud_file_formats_read_the_same_points(sim_cloud, tmp_path):
     import trimesh
 

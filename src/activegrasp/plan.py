@@ -35,7 +35,7 @@ def proxy_world(obs: ObjectObservation) -> tuple[SimWorld, object]:
     spec = ObjectSpec("observed_object", "dir", "proxy", parts, mass=0.3)
     table_z = obs.table_offset / obs.table_normal[2]
     c = obs.world_T_object[:3, 3]
-    world = SimWorld(spec, SceneConfig(table_height=float(table_z)))
+    world = SimWorld(spec, SceneConfig(table_height=float(table_z), table_center_xy=(float(c[0]), float(c[1]))))
     T = make_transform(obs.world_T_object[:3, :3], c - obs.world_T_object[:3, 2] * obs.size[2] / 2)
     return world, world.place(T)
 

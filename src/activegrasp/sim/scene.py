@@ -38,6 +38,8 @@ class SceneConfig:
 
     table_height: float = 0.6
     table_half_size: tuple[float, float] = (0.5, 0.5)
+    table_center_xy: tuple[float, float] = (0.0, 0.0)
+    """The table's centre; the workspace, the camera and the robot are placed relative to it."""
     workspace_half_size: tuple[float, float] = (0.12, 0.12)
     """Objects are placed uniformly in this box around the table centre, at a uniform yaw."""
     timestep: float = 0.002
@@ -111,6 +113,7 @@ def build_scene_xml(obj: ObjectSpec, config: SceneConfig) -> tuple[str, dict[str
     mocap_body, weld = hand_mocap_xml()
     tz = config.table_height
     hx, hy = config.table_half_size
+    cx, cy = config.table_center_xy
     xml = f"""
 <mujoco model="activegrasp_scene">
   <compiler angle="radian" autolimits="true" balanceinertia="true"/>
@@ -133,8 +136,8 @@ def build_scene_xml(obj: ObjectSpec, config: SceneConfig) -> tuple[str, dict[str
   <worldbody>
     <light pos="0 -0.5 {tz + 1.5}" dir="0 0.3 -1" directional="true" diffuse="0.8 0.8 0.8"/>
     <light pos="-1 0 {tz + 1.0}" dir="1 0 -0.6" directional="true" diffuse="0.3 0.3 0.3"/>
-    <geom name="floor" type="plane" size="3 3 0.1" pos="0 0 0" group="{TABLE_GROUP}" rgba="0.4 0.4 0.45 1"/>
-    <geom name="table" type="box" pos="0 0 {tz - 0.025}" size="{hx} {hy} 0.025" group="{TABLE_GROUP}"
+    <geom name="floor" type="plane" size="3 3 0.1" pos="{cx} {cy} {tz - 0.6}" group="{TABLE_GROUP}" rgba="0.4 0.4 0.45 1"/>
+    <geom name="table" type="box" pos="{cx} {cy} {tz - 0.025}" size="{hx} {hy} 0.025" group="{TABLE_GROUP}"
           material="table" condim="6" friction="0.6 0.005 0.0005"/>
     <body name="object" pos="0 0 {tz}">
       <freejoint name="object_free"/>

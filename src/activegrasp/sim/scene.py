@@ -39,7 +39,8 @@ class SceneConfig:
     table_height: float = 0.6
     table_half_size: tuple[float, float] = (0.5, 0.5)
     table_center_xy: tuple[float, float] = (0.0, 0.0)
-    """The table's centre; the workspace, the camera and the robot are placed relative to it."""
+    """Centre of the table top. Placement, camera and robot stay in world coordinates; only the proxy
+    world of a real cloud moves the table (under the seen object)."""
     workspace_half_size: tuple[float, float] = (0.12, 0.12)
     """Objects are placed uniformly in this box around the table centre, at a uniform yaw."""
     timestep: float = 0.002

@@ -54,6 +54,8 @@ class MapResult:
     start_objectives: np.ndarray  # (n_starts,) objective at each start
     final_objectives: np.ndarray  # (n_starts,) after optimisation (never below the start)
     final_q: np.ndarray  # (n_starts, 14) every optimised start, best first (alternatives to ``q``)
+    final_log_p_success: np.ndarray  # (n_starts,) of final_q, same order
+    final_log_prior: np.ndarray  # (n_starts,) of final_q, same order
     n_evaluations: int
     time_s: float
 
@@ -100,18 +102,15 @@ class MapPlanner:
                        options={"maxiter": max_iter or self.config.max_iter, "ftol": 1e-9 / n, "gtol": 1e-6})
         x = np.clip(res.x.reshape(n, CONFIG_DIM), lo, hi)
         with torch.no_grad():
-            final_val = self.objective(torch.from_numpy(x), obj64)[0].numpy()
-        worse = final_val < start_val
-        x[worse] = starts[worse]
-        final_val = np.where(worse, start_val, final_val)
-        order = np.argsort(-final_val, kind="stable")
+            worse = self.objective(torch.from_numpy(x), obj64)[0].numpy() < start_val
+            x[worse] = starts[worse]  # a start that did not improve keeps its initial value
+            val, lps, lpr = (t.numpy() for t in self.objective(torch.from_numpy(x), obj64))
+        order = np.argsort(-val, kind="stable")
         best = int(order[0])
-        with torch.no_grad():
-            val, lps, lpr = self.objective(torch.from_numpy(x[best : best + 1]), obj64)
         return MapResult(
-            q=x[best].copy(), objective=float(val[0]), log_p_success=float(lps[0]), log_prior=float(lpr[0]),
-            p_success=math.exp(float(lps[0])), start_objectives=start_val, final_objectives=final_val,
-            final_q=x[order].copy(),
+            q=x[best].copy(), objective=float(val[best]), log_p_success=float(lps[best]), log_prior=float(lpr[best]),
+            p_success=math.exp(float(lps[best])), start_objectives=start_val, final_objectives=val,
+            final_q=x[order].copy(), final_log_p_success=lps[order].copy(), final_log_prior=lpr[order].copy(),
             n_evaluations=n_eval, time_s=time.perf_counter() - t0,
         )
 

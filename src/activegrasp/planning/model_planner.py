@@ -39,18 +39,15 @@ class ModelPlanner:
         ``meta["alternatives"]``, best first, for :func:`plan_feasible`)."""
         obj = self.object_features(obs)
         r = self.map.plan(obj, obs.size, seed=seed)
-        with torch.no_grad():
-            q = torch.from_numpy(r.final_q)
-            obj64 = obj.detach().double()
-            val, lps, lpr = self.map.objective(q, obj64)
+        w = self.map.config.prior_weight
         shapes = []
-        for k in range(len(r.final_q)):
-            object_T_palm, joints = pose_from_config(r.final_q[k])
+        for k, (q, lps, lpr) in enumerate(zip(r.final_q, r.final_log_p_success, r.final_log_prior, strict=True)):
+            object_T_palm, joints = pose_from_config(q)
             world_T_palm = obs.world_T_object @ object_T_palm
-            meta = {"p_success": float(torch.exp(lps[k])), "log_p_success": float(lps[k]), "log_prior": float(lpr[k]),
-                    "objective": float(val[k]), "n_evaluations": r.n_evaluations, "optimise_time_s": r.time_s,
+            meta = {"p_success": float(np.exp(lps)), "log_p_success": float(lps), "log_prior": float(lpr),
+                    "objective": float(lps + w * lpr), "n_evaluations": r.n_evaluations, "optimise_time_s": r.time_s,
                     "best_start_objective": float(r.start_objectives.max()), "rank": k}
-            shapes.append(Preshape(world_T_palm, joints, r.final_q[k], self.name, grasp_type(world_T_palm), meta))
+            shapes.append(Preshape(world_T_palm, joints, q, self.name, grasp_type(world_T_palm), meta))
         shapes[0].meta["alternatives"] = shapes[1:]
         return shapes[0]
 

@@ -30,6 +30,7 @@ import mujoco
 import numpy as np
 
 from activegrasp.errors import InputError
+from activegrasp.geometry.grasp import grasp_type
 from activegrasp.geometry.transforms import invert_transform, matrix_to_quat_wxyz
 from activegrasp.hand_spec import JOINT_NAMES
 from activegrasp.sim.scene import SettledScene, SimWorld
@@ -185,8 +186,6 @@ class GraspTrial:
     ) -> TrialOutcome:
         """Run one trial from ``scene`` with the palm frame at ``world_T_palm`` (4, 4) and the hand at
         ``joints16`` (16,) [rad] (clipped to the joint limits)."""
-        from activegrasp.geometry.grasp import grasp_type
-
         t_start = time.perf_counter()
         w, cfg = self.world, self.config
         m, d = w.model, w.data

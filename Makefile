@@ -4,7 +4,6 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 TORCH_VERSION ?= 2.13.0
-export MUJOCO_GL ?= osmesa
 
 .PHONY: demo test test-all lint bench clean
 

@@ -20,30 +20,26 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
-from activegrasp.collect import CollectConfig, SceneJob, SceneRunner, collect
+from activegrasp.collect import CollectConfig, CollectWorker, collect
+from activegrasp.pipeline.scene import SceneJob
 
 BUILTIN = ("box_01", "can_02", "bottle_03", "jar_01", "sphere_00", "mug_00", "bowl_01", "convex_02", "sugar_box", "mustard_bottle")
 YCB = ("001_chips_can", "004_sugar_box", "006_mustard_bottle", "025_mug", "019_pitcher_base", "053_mini_soccer_ball")
 
 
-def trial_figures(runner: SceneRunner, names, scenes: int, grasps: int) -> dict:
+def trial_figures(worker: CollectWorker, names, scenes: int, grasps: int) -> dict:
     wall = phys = sim = 0.0
     n = n_feasible = 0
     steps = 0
     perc = []
     for name in names:
-        world, trial = runner.world(name)
+        world, _ = worker.scenes.world(name)
         for s in range(scenes):
-            job = SceneJob(0, name, s, 1000 + s)
             t0 = time.perf_counter()
-            scene = world.settle(job.seed)
-            img = runner.camera.capture(world, 0)
-            from activegrasp.perception import perceive
-
-            obs = perceive(img.points, img.world_T_camera[:3, 3])
+            observed = worker.scenes.observe(SceneJob(0, name, s, 1000 + s))
             perc.append(time.perf_counter() - t0)
-            for p in runner.planner.plan(obs, grasps, seed=s):
-                out = trial.run(scene, p.world_T_palm, p.joints)
+            for p in worker.planner.plan(observed.obs, grasps, seed=s):
+                out = worker.scenes.execute(observed, p)
                 wall += out.wall_time
                 phys += out.physics_time
                 sim += out.sim_time
@@ -62,23 +58,23 @@ def trial_figures(runner: SceneRunner, names, scenes: int, grasps: int) -> dict:
     }
 
 
-def raw_steps_per_s(runner: SceneRunner, name: str, n: int = 3000) -> float:
-    world, _ = runner.world(name)
+def raw_steps_per_s(worker: CollectWorker, name: str, n: int = 3000) -> float:
+    world, _ = worker.scenes.world(name)
     world.settle(0)
     t0 = time.perf_counter()
     mujoco.mj_step(world.model, world.data, n)
     return n / (time.perf_counter() - t0)
 
 
-def capture_and_perceive(runner: SceneRunner, name: str, reps: int = 5) -> dict:
+def capture_and_perceive(worker: CollectWorker, name: str, reps: int = 5) -> dict:
     from activegrasp.perception import perceive
 
-    world, _ = runner.world(name)
+    world, _ = worker.scenes.world(name)
     world.settle(0)
     tc, tp = [], []
     for r in range(reps):
         t0 = time.perf_counter()
-        img = runner.camera.capture(world, r)
+        img = worker.scenes.camera.capture(world, r)
         t1 = time.perf_counter()
         perceive(img.points, img.world_T_camera[:3, 3])
         tp.append(time.perf_counter() - t1)
@@ -109,12 +105,12 @@ def main() -> None:
 
     result = {"machine": {"cpu_count": os.cpu_count(), "platform": platform.platform(), "processor": platform.processor(),
                           "mujoco": mujoco.__version__}}
-    runner = SceneRunner(CollectConfig(objects=BUILTIN, scenes_per_object=1, grasps_per_scene=1))
+    runner = CollectWorker(CollectConfig(objects=BUILTIN, scenes_per_object=1, grasps_per_scene=1))
     result["builtin"] = trial_figures(runner, BUILTIN, args.scenes, args.grasps)
     result["builtin"]["raw_mujoco_steps_per_s"] = round(raw_steps_per_s(runner, "can_02"), 0)
     result["perception"] = capture_and_perceive(runner, "can_02")
     if Path(args.ycb).is_dir():
-        yr = SceneRunner(CollectConfig(objects=("mug",), scenes_per_object=1, grasps_per_scene=1, objects_dir=args.ycb))
+        yr = CollectWorker(CollectConfig(objects=("mug",), scenes_per_object=1, grasps_per_scene=1, objects_dir=args.ycb))
         result["ycb"] = trial_figures(yr, YCB, args.scenes, args.grasps)
         result["ycb"]["raw_mujoco_steps_per_s"] = round(raw_steps_per_s(yr, "025_mug"), 0)
     result["workers"] = worker_speedup(BUILTIN, 6, args.grasps)

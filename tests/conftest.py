@@ -3,15 +3,12 @@
 from __future__ import annotations
 
 import json
-import os
 import subprocess
 import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
-
-os.environ.setdefault("MUJOCO_GL", "osmesa")
 
 REPO = Path(__file__).resolve().parents[1]
 YCB_DIR = REPO.parent / "shared" / "objects" / "ycb"

@@ -30,7 +30,7 @@ def test_collect_then_info(tmp_path):
     info = last_json(run("info", str(out), "--json"))
     for k in ("format_version", "n_scenes", "n_grasps", "n_success", "n_infeasible", "objects"):
         assert k in info
-    assert info["format_version"] == 1 and set(info["objects"]) == {"can_02", "mug"}
+    assert info["format_version"] == 2 and set(info["objects"]) == {"can_02", "mug"}
     human = run("info", str(out)).stdout
     assert "2 scenes, 4 grasps" in human
 
@@ -60,7 +60,7 @@ def _bad(args, expect):
         (["collect", "--scenes-per-object", "0", "--out", "x.h5"], "positive integer"),
         (["collect", "--grasps-per-scene", "-3", "--out", "x.h5"], "positive integer"),
         (["collect", "--workers", "0", "--out", "x.h5"], "positive integer"),
-        (["collect", "--planner", "magic", "--objects", "mug", "--out", "x.h5"], "unknown planner"),
+        (["collect", "--planner", "magic", "--objects", "mug", "--out", "x.h5"], "--planner must be one of heuristic"),
         (["collect", "--objects", "mug", "--out", "x.txt"], ".h5"),
         (["info", "missing.h5"], "does not exist"),
         (["render", "--object", "nope", "--out", "pics"], "unknown object"),

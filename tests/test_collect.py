@@ -40,10 +40,13 @@ def one_worker(tmp_path_factory):
 def test_dataset_schema_and_summary(one_worker):
     out, summary = one_worker
     assert summary["n_scenes"] == 6 and summary["n_grasps"] == 12
-    assert summary["n_success"] + 0 <= summary["n_grasps"]
+    # the counts are those of the stored rows
+    with h5py.File(out, "r") as f:
+        assert summary["n_success"] == int(f["grasps"]["label"][:].sum())
+        assert summary["n_infeasible"] == int((f["grasps"]["feasible"][:] == 0).sum())
     assert set(summary["objects"]) == set(SMALL["objects"])
     with h5py.File(out, "r") as f:
-        assert f.attrs["format"] == "activegrasp.grasps" and f.attrs["format_version"] == 1
+        assert f.attrs["format"] == "activegrasp.grasps" and f.attrs["format_version"] == 2
         cfg = json.loads(f.attrs["config"])
         assert cfg["seed"] == 7 and cfg["objects_resolved"] == list(SMALL["objects"])
         s, g = f["scenes"], f["grasps"]
@@ -116,10 +119,12 @@ def test_killed_collection_resumes_to_the_same_dataset(one_worker, tmp_path):
         if committed >= 2:
             break
         time.sleep(0.05)
-    if proc.poll() is None:
-        os.kill(proc.pid, signal.SIGKILL)
-        proc.wait()
-    assert 1 <= committed < 6 or proc.returncode == 0
+    assert proc.poll() is None, "the collection finished before it could be killed: the resume was not tested"
+    os.kill(proc.pid, signal.SIGKILL)
+    proc.wait()
+    with h5py.File(out, "r", libver="latest", swmr=True) as f:
+        committed = int(f["commit"][0])
+    assert 1 <= committed < 6
     rc = subprocess.run(args, capture_output=True, text=True)
     assert rc.returncode == 0, rc.stderr
     _same_data(ref, out)

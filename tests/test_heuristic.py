@@ -55,7 +55,7 @@ def test_preshapes_are_valid_and_reproducible(observed):
         R = p.world_T_palm[:3, :3]
         np.testing.assert_allclose(R.T @ R, np.eye(3), atol=1e-9)
         assert np.all(p.joints >= JOINT_LOWER - 1e-12) and np.all(p.joints <= JOINT_UPPER + 1e-12)
-        assert p.joints[12] == pytest.approx(1.396)  # thumb j0 1.55 clipped to the model limit
+        assert 1.1 <= p.joints[12] <= 1.396  # thumb j0 drawn in the upper quarter of its range
         assert np.all(p.joints[[2, 3, 6, 7, 10, 11, 14, 15]] == 0)
         # the stored 14-D config maps back to the same world palm pose
         obj_T_palm, j16 = pose_from_config(p.config)
@@ -65,4 +65,39 @@ def test_preshapes_are_valid_and_reproducible(observed):
         to_obj = obs.world_T_object[:3, 3] - p.world_T_palm[:3, 3]
         assert R[:, 0] @ to_obj > 0
     assert {p.grasp_type for p in a} == {"side", "overhead"}
-    assert invert_transform(obs.world_T_object).shape == (4, 4)
+    # stand-off: the palm origin lies out along the face normal, 0.10 m (top) / 0.07 m (side) on average
+    faces = planner.faces(obs)
+    many = planner.plan(obs, 300, seed=7)
+    d = np.array([(p.world_T_palm[:3, 3] - faces[k % 3][1]) @ faces[k % 3][2] for k, p in enumerate(many)])
+    top = np.arange(300) % 3 == 0
+    assert np.mean(d[top]) == pytest.approx(0.10, abs=0.01) and np.std(d[top]) == pytest.approx(0.03, abs=0.01)
+    # a side face the camera sees (its cloud normal agrees with the face's): 0.07 m out from it
+    seen = np.arange(300) % 3 == [k for k in (1, 2) if faces[k][0] == "side-x"][0]
+    assert np.mean(d[seen]) == pytest.approx(0.07, abs=0.015)
+    assert invert_transform(obs.world_T_object)[:3, :3] @ obs.world_T_object[:3, 2] == pytest.approx([0, 0, 1])
+
+
+def test_thumb_j0_varies_and_never_sticks_at_a_limit(observed):
+    """Regression: the heuristic pinned thumb j0 at 1.55, clipped to 1.396, so every stored value was
+    the same and the model's prior collapsed in that dimension."""
+    obs, cam = observed
+    th = np.array([p.joints[12] for p in HeuristicPlanner(camera_position=cam).plan(obs, 200, seed=0)])
+    assert th.std() > 0.05 and len(np.unique(th)) == 200
+    assert np.mean(th >= 1.396 - 1e-9) == 0.0 and th.min() >= 1.1
+
+
+def test_configurations_have_a_full_rank_covariance(observed):
+    """Regression: top grasps had their palm normal exactly vertical, on the Euler singularity (pitch
+    pi/2, yaw 0 for every one), and two dimensions collapsed. With the grasp-frame angles and the
+    approach tilt, every dimension varies and the 14-D Gaussian fit has a finite entropy."""
+    obs, cam = observed
+    shapes = HeuristicPlanner(camera_position=cam).plan(obs, 300, seed=1)
+    q = np.array([p.config for p in shapes])
+    top = np.array([p.grasp_type == "overhead" for p in shapes])
+    assert top.any() and (~top).any()
+    for sel in (top, ~top, np.ones(len(q), bool)):
+        assert np.all(np.abs(q[sel, 4]) < 1.0)  # pitch far from the singular +-pi/2
+    assert np.all(q[top][:, 3:5].std(0) > 0.02)  # roll and pitch of top grasps vary (the approach tilt)
+    assert q[top][:, 5].std() > 0.002  # yaw by the thumb-direction noise only: one face, one diagonal
+    ev = np.linalg.eigvalsh(np.cov(q.T))
+    assert ev.min() > 1e-5, ev.min()

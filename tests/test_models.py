@@ -8,7 +8,7 @@ import pytest
 import torch
 
 from activegrasp.errors import DatasetError, ModelError
-from activegrasp.evaluation.metrics import expected_calibration_error, roc_auc, wilson_interval
+from activegrasp.metrics import expected_calibration_error, roc_auc, wilson_interval
 from activegrasp.models import GraspModel, ShapeCompletionAE, load_model, save_model
 from activegrasp.training import TrainConfig, load_grasp_data, train_model
 
@@ -99,7 +99,8 @@ def test_encoder_reuse_skips_pretraining(tiny_dataset, tiny_model, tmp_path):
     b, _ = load_model(tmp_path / "r.pt")
     for k, v in a.encoder.state_dict().items():
         assert torch.equal(v, b.encoder.state_dict()[k])
-    assert s["wall_time_s"] < 60
+    header = open(s["curves_csv"]).readline().strip().split(",")
+    assert "ae_loss" not in header and "clf_train_loss" in header  # no autoencoder epoch ran
 
 
 def test_checkpoints_of_other_formats_are_refused(tmp_path, tiny_model):
@@ -134,8 +135,8 @@ def test_empty_and_foreign_datasets_are_refused(tmp_path, tiny_dataset):
     v2 = tmp_path / "v2.h5"
     v2.write_bytes(tiny_dataset.read_bytes())
     with h5py.File(v2, "a") as f:
-        f.attrs["format_version"] = 2
-    with pytest.raises(DatasetError, match="version 2"):
+        f.attrs["format_version"] = 3
+    with pytest.raises(DatasetError, match="version 3"):
         load_grasp_data([tiny_dataset, v2])
 
 
@@ -151,3 +152,43 @@ def test_metrics_against_definitions():
     assert (lo, hi) == pytest.approx((0.2366, 0.7634), abs=1e-3)
     p = rng.random(20000)
     assert expected_calibration_error(rng.random(20000) < p, p) < 0.02
+
+
+def test_a_constant_dimension_cannot_blow_up_the_prior():
+    """Regression: the standardisation floored each std at 1e-3, so with thumb j0 constant in the
+    data log p(q | z) fell by ~1e4 for a 0.05 rad move and every MAP start ended at that value."""
+    from activegrasp.geometry.grasp import CONFIG_WIDTH
+    from activegrasp.models.grasp_model import STD_FLOOR_SHARE
+
+    torch.manual_seed(0)
+    q = torch.randn(500, 14) * 0.2
+    q[:, 12] = 1.396  # every thumb j0 the same, as the old heuristic stored it
+    m = GraspModel().eval()
+    m.set_normalisation(q, torch.rand(20, 3) * 0.2 + 0.05)
+    assert float(m.q_std[12]) == pytest.approx(STD_FLOOR_SHARE * CONFIG_WIDTH[12])
+    assert float(m.q_std[12]) > 0.05
+    obj = m.object_features(torch.zeros(1, 32, 32, 32), torch.tensor([[0.1, 0.05, 0.2]]))
+    x = q[:1].clone().double().requires_grad_()
+    m64 = m.double()
+    (g,) = torch.autograd.grad(m64.log_prior(x, obj.double()).sum(), x)
+    assert abs(float(g[0, 12])) < 100 * float(g[0, :12].abs().max() + 1)  # same order as the others
+
+
+def test_warm_start_update_keeps_encoder_and_standardisation(tiny_dataset, tiny_model):
+    from activegrasp.training import HeadUpdateConfig, head_data, update_heads
+
+    m, _ = load_model(tiny_model[0])
+    data = load_grasp_data([str(tiny_dataset)])
+    obj_all = m.object_features(torch.from_numpy(data.voxels).float(), torch.from_numpy(data.sizes))
+    d = head_data(data, np.arange(len(data.labels)), obj_all)
+    frozen = {k: v.clone() for k, v in m.state_dict().items() if k.startswith("encoder") or k in ("q_mean", "q_std", "size_mean", "size_std")}
+    heads = {k: v.clone() for k, v in m.state_dict().items() if k.startswith(("classifier", "prior"))}
+    curve = update_heads(m, d, HeadUpdateConfig(epochs=2, lr=1e-3, prior_lr=1e-3, batch_size=16, seed=0))
+    assert len(curve) == 2 and all("clf_train_loss" in r and "prior_train_nll" in r for r in curve)
+    state = m.state_dict()
+    assert all(torch.equal(v, state[k]) for k, v in frozen.items())
+    assert any(not torch.equal(v, state[k]) for k, v in heads.items())
+    # same seed, same start: same result
+    m2, _ = load_model(tiny_model[0])
+    update_heads(m2, d, HeadUpdateConfig(epochs=2, lr=1e-3, prior_lr=1e-3, batch_size=16, seed=0))
+    assert all(torch.equal(v, m2.state_dict()[k]) for k, v in state.items())

@@ -9,8 +9,8 @@ from scipy.optimize import check_grad
 
 from activegrasp.geometry.grasp import CONFIG_DIM
 from activegrasp.models import GraspModel, load_model
-from activegrasp.planning.map_inference import MapConfig, MapPlanner
-from activegrasp.planning.model_planner import plan_feasible
+from activegrasp.planning.map_inference import MapConfig, MapObjective, MapPlanner, optimise
+from activegrasp.planning.model_planner import ModelPlanner, observation_key, plan_feasible
 from activegrasp.types import Preshape
 from conftest import last_json
 from conftest import run_cli as run
@@ -34,37 +34,100 @@ def test_plan_stays_in_bounds_and_never_loses_to_its_starts(random_model, seed):
     r = planner.plan(obj, SIZE, seed=seed)
     lo, hi = planner.bounds(SIZE)
     assert np.all(r.q >= lo) and np.all(r.q <= hi)
-    assert r.objective >= r.start_objectives.max() - 1e-9
-    assert np.all(r.final_objectives >= r.start_objectives - 1e-9)
-    assert r.objective == pytest.approx(r.log_p_success + 0.5 * r.log_prior)
+    assert r.value[0] >= r.start_value.max() - 1e-9
+    assert np.all(r.value >= r.start_value - 1e-9)
+    assert np.all(np.diff(r.value) <= 0)  # ranked best first
+    np.testing.assert_allclose(r.value, r.terms["log_p_success"] + 0.5 * r.terms["log_prior"])
 
 
 def test_starts_outside_the_bounds_are_clipped(random_model):
     m, obj = random_model
     planner = MapPlanner(m, MapConfig(n_starts=2, max_iter=10))
     lo, hi = planner.bounds(SIZE)
-    r = planner.optimise(obj, SIZE, np.stack([hi + 5.0, lo - 5.0]))
+    r = optimise(planner.objective, obj, (lo, hi), np.stack([hi + 5.0, lo - 5.0]), max_iter=10)
     assert np.all(r.q >= lo) and np.all(r.q <= hi)
+
+
+def test_the_optimiser_takes_any_objective(random_model):
+    """A hand-written concave objective: the optimum is its known maximiser, clipped to the bounds."""
+    from activegrasp.planning.map_inference import ObjectiveValue
+
+    m, obj = random_model
+    lo, hi = MapPlanner(m).bounds(SIZE)
+    target = torch.from_numpy(np.clip(m.q_mean.double().numpy() + 10.0, lo, hi))
+
+    def objective(q, _obj):
+        d = -((q - target) ** 2).sum(-1)
+        return ObjectiveValue(d, {"distance": -d})
+
+    r = optimise(objective, obj, (lo, hi), np.stack([lo, hi, (lo + hi) / 2]), max_iter=100)
+    np.testing.assert_allclose(r.q, np.broadcast_to(target.numpy(), r.q.shape), atol=1e-4)
+    assert set(r.terms) == {"distance"} and np.all(r.terms["distance"] < 1e-6)
 
 
 def test_objective_gradient_matches_finite_differences(random_model):
     m, obj = random_model
-    planner = MapPlanner(m)
+    objective = MapObjective(m, 0.5)
     o = obj.double()
 
     def f(x):
         with torch.no_grad():
-            return float(planner.objective(torch.from_numpy(x)[None], o)[0])
+            return float(objective(torch.from_numpy(x)[None], o).value[0])
 
     def g(x):
         q = torch.from_numpy(x)[None].requires_grad_()
-        (grad,) = torch.autograd.grad(planner.objective(q, o)[0].sum(), q)
+        (grad,) = torch.autograd.grad(objective(q, o).value.sum(), q)
         return grad[0].numpy()
 
     rng = np.random.default_rng(0)
     for _ in range(3):
         x = m.q_mean.double().numpy() + rng.normal(size=CONFIG_DIM) * 0.1
         assert check_grad(f, g, x, epsilon=1e-6) < 1e-4 * max(1.0, np.linalg.norm(g(x)))
+
+
+def test_the_planner_always_plans_with_the_current_weights(random_model):
+    """Regression: the planner kept a float64 copy made once, so it planned with old weights after an
+    update."""
+    m0, obj = random_model
+    m = GraspModel().eval()
+    m.load_state_dict(m0.state_dict())
+    planner = MapPlanner(m, MapConfig(n_starts=4, max_iter=20))
+    before = planner.plan(obj, SIZE, seed=3)
+    with torch.no_grad():  # an in-place update, as an optimiser step makes it
+        for p in m.classifier.parameters():
+            p.add_(0.5 * torch.randn_like(p))
+    after = planner.plan(obj, SIZE, seed=3)
+    fresh = MapPlanner(m, MapConfig(n_starts=4, max_iter=20)).plan(obj, SIZE, seed=3)
+    assert not np.allclose(before.q, after.q)
+    np.testing.assert_array_equal(after.q, fresh.q)
+    m.load_state_dict(m0.state_dict())  # load_state_dict is an update too
+    np.testing.assert_array_equal(planner.plan(obj, SIZE, seed=3).q, before.q)
+
+
+def test_object_features_are_keyed_by_content_not_identity(random_model):
+    """Regression: features were cached by ``id(obs)``, which CPython reuses for a new object after the
+    old one is freed, so a new scene could get the previous scene's features."""
+    from activegrasp.perception.observation import ObjectObservation
+
+    m, _ = random_model
+    planner = ModelPlanner(m, MapConfig(n_starts=2, max_iter=2))
+    rng = np.random.default_rng(0)
+    reused = 0
+    last_id = None
+    for _ in range(40):
+        obs = ObjectObservation(np.eye(4), rng.uniform(0.05, 0.2, 3), rng.random((32, 32, 32)) > 0.95,
+                                np.zeros((1, 3)), np.array([0, 0, 1.0]), 0.6, 0.005)
+        reused += id(obs) == last_id
+        last_id = id(obs)
+        got = planner.object_features(obs)
+        want = m.object_features(torch.from_numpy(obs.voxel.astype(np.float32))[None],
+                                 torch.from_numpy(obs.size.astype(np.float32))[None])
+        torch.testing.assert_close(got, want, rtol=0, atol=1e-5)
+        del obs  # freed: the next observation may get its id
+    assert reused > 0  # the loop did exercise id reuse
+    a = ObjectObservation(np.eye(4), np.ones(3), np.zeros((32, 32, 32), bool), np.zeros((1, 3)), np.zeros(3), 0.0, 1.0)
+    b = ObjectObservation(np.eye(4), np.ones(3) * 2, np.zeros((32, 32, 32), bool), np.zeros((1, 3)), np.zeros(3), 0.0, 1.0)
+    assert observation_key(a) != observation_key(b)
 
 
 def _fake_preshape(k):
@@ -133,9 +196,13 @@ def test_plan_from_a_cloud_far_from_the_origin(tiny_model, sim_cloud, tmp_path):
     np.save(tmp_path / "far.npy", pts)
     a = last_json(run("plan", "--model", str(path), "--cloud", str(sim_cloud / "world.npy"), "--starts", "4", "--max-iter", "10", "--json"))
     b = last_json(run("plan", "--model", str(path), "--cloud", str(tmp_path / "far.npy"), "--starts", "4", "--max-iter", "10", "--json"))
-    assert a["planning_failure"] == b["planning_failure"]
-    if not a["planning_failure"]:
-        np.testing.assert_allclose(np.subtract(b["palm_position_world"], a["palm_position_world"]), [1.5, -0.7, -0.9], atol=5e-3)  # up to perception grid quantisation
+    assert not a["planning_failure"] and not b["planning_failure"], (a, b)
+    shift = [1.5, -0.7, -0.9]
+    frame_a, frame_b = np.array(a["object_frame_world"]), np.array(b["object_frame_world"])
+    np.testing.assert_allclose(frame_b[:3, 3] - frame_a[:3, 3], shift, atol=2e-3)
+    np.testing.assert_allclose(frame_b[:3, :3], frame_a[:3, :3], atol=1e-2)
+    # the plan moves with the object, up to the effect of perception's grid quantisation on the plan
+    np.testing.assert_allclose(np.subtract(b["palm_position_world"], a["palm_position_world"]), shift, atol=1e-2)
 
 
 def test_cloud_file_formats_read_the_same_points(sim_cloud, tmp_path):
@@ -211,11 +278,11 @@ def test_loaded_model_plans_deterministically(tiny_model):
 def test_replanning_tries_the_other_optimised_starts_first():
     def propose(s):
         best = _fake_preshape(100 * s)
-        best.meta["alternatives"] = [_fake_preshape(100 * s + 1), _fake_preshape(100 * s + 2)]
+        best.alternatives = [_fake_preshape(100 * s + 1), _fake_preshape(100 * s + 2)]
         return best
 
     out = plan_feasible(propose, lambda p: "" if p.meta["k"] == 2 else "collides", 0, 5)
-    assert out.preshape.meta["k"] == 2 and out.n_attempts == 1 and "alternatives" not in out.preshape.meta
+    assert out.preshape.meta["k"] == 2 and out.n_attempts == 1
 
 
 def test_model_planner_ranks_its_alternatives(tiny_model, registry):
@@ -230,5 +297,21 @@ def test_model_planner_ranks_its_alternatives(tiny_model, registry):
     img = DepthCamera().capture(w, 0)
     obs = perceive(img.points, img.world_T_camera[:3, 3])
     p = ModelPlanner(m, MapConfig(n_starts=4, max_iter=10)).plan_one(obs, seed=0)
-    objs = [p.meta["objective"]] + [a.meta["objective"] for a in p.meta["alternatives"]]
+    objs = [p.meta["objective"]] + [a.meta["objective"] for a in p.alternatives]
     assert len(objs) == 4 and objs == sorted(objs, reverse=True)
+
+
+def test_evaluation_records_repeat_exactly_for_any_worker_count(tiny_model, tmp_path):
+    """Regression: the same evaluation gave 46, 49 and 50 of 80 with 1 and 2 workers (features cached
+    by a reused id, thread-count dependent float reductions). Now every record repeats exactly."""
+    from activegrasp.evaluation.evaluate import EvalConfig, evaluate
+
+    cfg = EvalConfig(objects=("can_01", "mug"), poses_per_object=3, planner="model", model_path=str(tiny_model[0]),
+                     map=MapConfig(n_starts=4, max_iter=15))
+    scenes = []
+    for w in (1, 2, 1):
+        evaluate(cfg, out=tmp_path / f"w{w}.json", workers=w, quiet=True)
+        recs = json.loads((tmp_path / f"w{w}.json").read_text())["scenes"]
+        scenes.append([{k: v for k, v in r.items() if k != "plan_time_s"} for r in recs])
+    assert scenes[0] == scenes[1] == scenes[2]
+    assert any(not r["planning_failure"] for r in scenes[0])

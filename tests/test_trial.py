@@ -72,8 +72,10 @@ def test_approach_path_collision_is_infeasible(can_world):
     # palm just above the can top, facing +x: the approach from -x sweeps the fingers through the can
     R = np.column_stack([[1, 0, 0], [0, 0, 1], [0, -1, 0]])
     T = make_transform(R, np.array([0.06, 0.06, 0.6 + 0.10]))
-    reason = GraspTrial(world, TrialConfig(approach_distance=0.2)).check_collision(T, np.clip(np.zeros(16), 0.263 * (np.arange(16) == 12), None))
-    assert reason.startswith("approach") or reason.startswith("preshape")
+    j = np.clip(np.zeros(16), 0.263 * (np.arange(16) == 12), None)
+    assert GraspTrial(world, TrialConfig(approach_distance=0.0)).check_collision(T, j) == ""  # the preshape is free
+    reason = GraspTrial(world, TrialConfig(approach_distance=0.2)).check_collision(T, j)
+    assert reason == "approach_collides_with_object"
 
 
 def test_same_input_same_outcome_bit_for_bit(can_world):
@@ -110,3 +112,38 @@ def test_success_threshold_cannot_exceed_the_lift():
 
     with pytest.raises(InputError):
         TrialConfig(lift_height=0.08, success_lift=0.10)
+
+
+def test_hand_object_contacts_use_the_objects_friction(registry):
+    """Regression: hand geoms had friction 1.0 and MuJoCo takes the larger coefficient, so every
+    hand-object contact had mu = 1.0 whatever the object's own 0.5-1.0. Checked on the contact data."""
+    import dataclasses
+
+    import mujoco
+
+    low = dataclasses.replace(registry.get("can_00"), friction=0.55)
+    world = SimWorld(low)
+    scene = world.settle(0, xy_yaw=np.zeros(3))
+    T, j = power_grasp(low.extents)
+    seen = {"hand_object": [], "object_table": []}
+
+    def on_moment(moment, w):
+        if moment != "closed":
+            return
+        d = w.data
+        for c in d.contact[: d.ncon]:
+            hand = w.hand_geom_mask[c.geom1] or w.hand_geom_mask[c.geom2]
+            obj = w.object_geom_mask[c.geom1] or w.object_geom_mask[c.geom2]
+            table = w.table_geom in (c.geom1, c.geom2)
+            if hand and obj:
+                seen["hand_object"].append(c.friction.copy())
+            elif obj and table:
+                seen["object_table"].append(c.friction.copy())
+
+    GraspTrial(world).run(scene, T, j, on_moment=on_moment)
+    assert seen["hand_object"], "the grasp made no hand-object contact"
+    for f in seen["hand_object"]:
+        assert f[0] == pytest.approx(low.friction) and f[2] == pytest.approx(0.02)
+    for f in seen["object_table"]:
+        assert f[0] == pytest.approx(max(low.friction, 0.6))
+    assert mujoco.mjtCone.mjCONE_ELLIPTIC == world.model.opt.cone

@@ -5,7 +5,9 @@ Re-builds "Multi-Fingered Active Grasp Learning" (Lu, Van der Merwe, Hermans, IR
 
 import os as _os
 
-# MuJoCo picks its OpenGL backend when it is first imported; pictures are optional and headless.
-_os.environ.setdefault("MUJOCO_GL", "egl" if _os.path.exists("/dev/nvidia0") else "osmesa")
+from activegrasp._gl import choose_gl_backend as _choose_gl_backend
 
-__version__ = "0.1.0"
+# MuJoCo picks its OpenGL backend when it is first imported: choose one that loads (or none).
+GL_BACKEND = _choose_gl_backend(_os.environ)
+
+__version__ = "0.2.0"

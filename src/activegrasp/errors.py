@@ -35,3 +35,13 @@ class SimulationError(ActiveGraspError):
 
 class ModelError(InputError):
     """A model checkpoint of another format or version, or one that cannot be read."""
+
+
+class ParameterError(InputError):
+    """A parameter of a library call has a value it cannot take. ``param`` names it as the library
+    does (``scenes_per_object``); the CLI maps it to its flag (``--scenes-per-object``)."""
+
+    def __init__(self, param: str, problem: str) -> None:
+        self.param = param
+        self.problem = problem
+        super().__init__(f"{param} {problem}")

@@ -1,6 +1,6 @@
 """Pictures of a scene and of grasp trials (``activegrasp render``).
 
-MuJoCo renders need a headless GL backend (``MUJOCO_GL=osmesa`` or ``egl``); without one those are
+MuJoCo renders need a headless GL backend (EGL or OSMesa, chosen by :mod:`activegrasp._gl`); without one those are
 skipped and said so, while the point-cloud and voxel figures (matplotlib) are still written.
 """
 
@@ -10,7 +10,8 @@ from pathlib import Path
 
 import numpy as np
 
-from activegrasp.collect import CollectConfig, SceneJob, SceneRunner
+from activegrasp.collect import CollectConfig, CollectWorker
+from activegrasp.pipeline.scene import SceneJob
 from activegrasp.sim.trial import HAND_LINKS
 
 
@@ -104,14 +105,15 @@ def render_scene(object_name: str, scene_seed: int, out_dir: str | Path, n_grasp
     out.mkdir(parents=True, exist_ok=True)
     config = CollectConfig(objects=(object_name,), scenes_per_object=1, grasps_per_scene=n_grasps,
                            seed=scene_seed, objects_dir=objects_dir)
-    runner = SceneRunner(config, cache_dir)
-    runner.registry.get(object_name)
+    runner = CollectWorker(config, cache_dir)
+    runner.scenes.registry.get(object_name)
     gl_problem = gl_available()
     written: list[str] = []
     frames: dict[int, list[np.ndarray]] = {}
     state: dict = {}
 
-    def on_observed(world, scene, img, obs, full):
+    def on_observed(observed, full):
+        world, scene, img, obs = observed.world, observed.settled, observed.image, observed.obs
         state["obs"] = obs
         cloud_figure(out / "scene_cloud.png", img.points, obs, f"{object_name}, scene seed {scene_seed}")
         voxel_figure(out / "scene_voxels.png", obs.voxel, full)

@@ -12,12 +12,12 @@ from pathlib import Path
 import numpy as np
 import trimesh
 
-from activegrasp.collect import CollectConfig, SceneRunner
 from activegrasp.errors import InputError
 from activegrasp.geometry.transforms import invert_transform, make_transform, matrix_to_quat_wxyz
 from activegrasp.hand_spec import JOINT_NAMES
 from activegrasp.perception.cloud_io import cloud_to_world, load_cloud, parse_camera_pose
 from activegrasp.perception.observation import ObjectObservation, perceive
+from activegrasp.pipeline.scene import SceneJob, SceneRunner, SceneSetup
 from activegrasp.planning.map_inference import MapConfig
 from activegrasp.sim.objects import ObjectSpec, Part
 from activegrasp.sim.scene import SceneConfig, SimWorld
@@ -76,13 +76,9 @@ def plan_grasp(model_path: str, object_name: str | None = None, scene_seed: int 
     planner = ModelPlanner(model, map_config)
     scene = None
     if object_name is not None:
-        runner = SceneRunner(CollectConfig(objects=(object_name,), scenes_per_object=1, grasps_per_scene=1,
-                                           seed=scene_seed, objects_dir=objects_dir), cache_dir)
-        world, trial = runner.world(object_name)
-        s_place, s_cam, s_perc, _, _ = np.random.SeedSequence(scene_seed).generate_state(5)
-        scene = world.settle(int(s_place))
-        img = runner.camera.capture(world, int(s_cam))
-        obs = perceive(img.points, img.world_T_camera[:3, 3], runner.config.perception, seed=int(s_perc))
+        runner = SceneRunner(SceneSetup(objects_dir), cache_dir)
+        observed = runner.observe(SceneJob(0, object_name, 0, scene_seed))
+        world, trial, scene, obs = observed.world, observed.trial, observed.settled, observed.obs
     else:
         pts = load_cloud(cloud)
         T = parse_camera_pose(camera_pose) if camera_pose else None

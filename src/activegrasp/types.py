@@ -21,3 +21,7 @@ class Preshape:
     planner: str
     grasp_type: str
     meta: dict = field(default_factory=dict)
+    """Planner-specific numbers (``face``; ``p_success``, ``log_prior``, ``objective`` ...)."""
+    alternatives: list[Preshape] = field(default_factory=list)
+    """Other candidates of the same planning run, best first (a MAP run's other optimised starts),
+    tried in this order when this one is infeasible."""

@@ -1,6 +1,7 @@
 """Versioned HDF5 grasp datasets (h5py), written append-only in SWMR mode.
 
-Layout (format ``activegrasp.grasps`` version 1)::
+Layout (format ``activegrasp.grasps`` version 2; version 1 differs only in the angles of ``config``,
+which were Euler angles of the palm frame itself: readers recompute them from ``world_T_palm``)::
 
     /            attrs: format, format_version, created_by, config (JSON of the collection request)
     /scenes/*    one row per scene: object, seed, poses, size vector, voxel grids, timings, and
@@ -29,7 +30,8 @@ import numpy as np
 from activegrasp.errors import DatasetError
 
 FORMAT_NAME = "activegrasp.grasps"
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2
+READABLE_VERSIONS = (1, 2)
 GRID = (32, 32, 32)
 
 
@@ -111,13 +113,16 @@ def _create(path: Path, config: dict) -> None:
     os.replace(tmp, path)
 
 
-def check_format(f: h5py.File, path: Path) -> None:
+def check_format(f: h5py.File, path: Path, versions: tuple[int, ...] = READABLE_VERSIONS) -> int:
+    """The file's format version, if it is one of ``versions``; else a :class:`DatasetError`."""
     fmt = f.attrs.get("format")
     if fmt != FORMAT_NAME:
         raise DatasetError(f"{path} is not an activegrasp grasp dataset (format {fmt!r}, expected {FORMAT_NAME!r})")
     ver = int(f.attrs.get("format_version", -1))
-    if ver != FORMAT_VERSION:
-        raise DatasetError(f"{path} has format version {ver}; this activegrasp reads version {FORMAT_VERSION}")
+    if ver not in versions:
+        raise DatasetError(f"{path} has format version {ver}; this activegrasp reads version "
+                           f"{' and '.join(map(str, versions))}")
+    return ver
 
 
 def _is_hdf5(path: Path) -> bool:
@@ -183,6 +188,10 @@ class GraspStore:
                 raise DatasetError(f"{p} exists and is not an HDF5 file; refusing to overwrite it")
             with open_for_reading(p) as f:
                 stored = json.loads(f.attrs.get("config", "{}"))
+                version = int(f.attrs["format_version"])
+            if version != FORMAT_VERSION:
+                raise DatasetError(f"{p} has format version {version}: it can be read but not extended (this "
+                                   f"activegrasp writes version {FORMAT_VERSION}); use another --out")
             if stored != config:
                 diff = sorted(k for k in set(stored) | set(config) if stored.get(k) != config.get(k))
                 raise DatasetError(
@@ -204,7 +213,11 @@ class GraspStore:
                 raise DatasetError(f"{p} is being written by another process") from None
             else:
                 raise DatasetError(f"cannot open {p} for writing: {exc}") from None
-        check_format(f, p)
+        try:
+            check_format(f, p, versions=(FORMAT_VERSION,))
+        except DatasetError:
+            f.close()
+            raise
         store = cls(f, p)
         store._truncate_to_commit()
         f.swmr_mode = True
@@ -262,7 +275,8 @@ def _enc(value, col: Column):
 
 
 def read_table(f: h5py.File, group: str) -> dict[str, np.ndarray]:
-    """All committed rows of ``scenes`` or ``grasps`` as arrays (strings decoded)."""
+    """All committed rows of ``scenes`` or ``grasps`` as arrays (strings decoded), in the current
+    format's conventions whatever the file's version."""
     n = int(f["commit"][0 if group == "scenes" else 1])
     out = {}
     for name, ds in f[group].items():
@@ -270,7 +284,20 @@ def read_table(f: h5py.File, group: str) -> dict[str, np.ndarray]:
         if a.dtype.kind == "S":
             a = a.astype(str)
         out[name] = a
+    if group == "grasps" and int(f.attrs["format_version"]) == 1 and n:
+        out["config"] = _configs_from_poses(f, out)
     return out
+
+
+def _configs_from_poses(f: h5py.File, grasps: dict[str, np.ndarray]) -> np.ndarray:
+    """(N, 14) configurations of version-1 grasp rows, recomputed in today's angle convention from
+    the stored palm pose, the perceived object frame of their scene and the joints."""
+    from activegrasp.geometry.grasp import config_from_pose
+    from activegrasp.geometry.transforms import invert_transform
+
+    world_T_object = f["scenes"]["world_T_object"][: int(f["commit"][0])]
+    return np.stack([config_from_pose(invert_transform(world_T_object[s]) @ T, j)
+                     for s, T, j in zip(grasps["scene_row"], grasps["world_T_palm"], grasps["joints"], strict=True)])
 
 
 def dataset_info(path: str | os.PathLike) -> dict:
@@ -279,7 +306,7 @@ def dataset_info(path: str | os.PathLike) -> dict:
         scenes = read_table(f, "scenes")
         grasps = read_table(f, "grasps")
         config = json.loads(f.attrs.get("config", "{}"))
-        version = int(f.attrs["format_version"])
+        version = check_format(f, Path(path))
     obj_of_grasp = scenes["object"][grasps["scene_row"]] if len(grasps["scene_row"]) else np.array([], dtype=str)
     objects = {}
     for name in dict.fromkeys(scenes["object"].tolist()):

@@ -3,7 +3,8 @@
 Scene ``j`` of object ``o`` is placed exactly as ``activegrasp collect`` would place it with the same
 seed, so every planner and model is compared on identical scenes. In each scene one grasp is planned
 (re-planned up to ``max_replans`` times when the preshape or its approach collides; then a planning
-failure, counted as a failed grasp) and executed by the grasp trial.
+failure, counted as a failed grasp) and executed by the grasp trial. The records do not depend on the
+number of workers: every scene carries its own seeds and planning runs on one torch thread.
 """
 
 from __future__ import annotations
@@ -18,13 +19,18 @@ from pathlib import Path
 
 import numpy as np
 
-from activegrasp.collect import CollectConfig, SceneJob, SceneRunner, scene_jobs
-from activegrasp.errors import InputError
-from activegrasp.evaluation.metrics import wilson_interval
-from activegrasp.geometry.transforms import matrix_to_quat_wxyz
-from activegrasp.parallel import ordered_map
-from activegrasp.perception.observation import perceive
+from activegrasp.errors import ParameterError
+from activegrasp.metrics import wilson_interval
+from activegrasp.pipeline.executor import make_executor
+from activegrasp.pipeline.rows import grasp_row, jsonable_row
+from activegrasp.pipeline.scene import SceneJob, SceneRunner, SceneSetup, scene_jobs
+from activegrasp.planning.heuristic import HeuristicConfig, HeuristicPlanner
 from activegrasp.planning.map_inference import MapConfig
+
+PLANNERS = ("heuristic", "model")
+RECORD_FIELDS = ("config", "world_T_palm", "palm_pos", "palm_quat", "joints", "feasible", "lift_height",
+                 "n_contacts", "contact_links", "slip", "unstable", "grasp_type", "planner")
+"""The grasp-row fields kept in an evaluation record (beside its own)."""
 
 
 @dataclass(frozen=True)
@@ -39,44 +45,45 @@ class EvalConfig:
 
     def __post_init__(self) -> None:
         if self.poses_per_object < 1:
-            raise InputError(f"--poses-per-object must be a positive integer, got {self.poses_per_object}")
-        if self.planner not in ("heuristic", "model"):
-            raise InputError(f"unknown planner {self.planner!r}; use --model FILE or --planner heuristic")
+            raise ParameterError("poses_per_object", f"must be a positive integer, got {self.poses_per_object}")
+        if self.planner not in PLANNERS:
+            raise ParameterError("planner", f"must be one of {', '.join(PLANNERS)}, got {self.planner!r}")
         if self.planner == "model" and not self.model_path:
-            raise InputError("give --model FILE (or --planner heuristic)")
+            raise ParameterError("model_path", "is needed to evaluate a model")
+        if not self.objects:
+            raise ParameterError("objects", "selects no object")
+
+    @property
+    def setup(self) -> SceneSetup:
+        return SceneSetup(self.objects_dir)
+
+    def jobs(self) -> list[SceneJob]:
+        return scene_jobs(self.objects, self.poses_per_object, self.seed)
 
 
-class EvalRunner:
-    """Per-process state: the scene runner of ``collect`` plus the planner under test."""
+class EvalWorker:
+    """Per-process state: the scene runner plus the planner under test."""
 
     def __init__(self, config: EvalConfig, cache_dir: str | None = None) -> None:
         self.config = config
-        self.collect_config = CollectConfig(objects=config.objects, scenes_per_object=config.poses_per_object,
-                                            grasps_per_scene=1, seed=config.seed, objects_dir=config.objects_dir)
-        self.scenes = SceneRunner(self.collect_config, cache_dir)
-        self.model_planner = None
+        self.scenes = SceneRunner(config.setup, cache_dir)
         if config.planner == "model":
             from activegrasp.models import load_model
             from activegrasp.planning.model_planner import ModelPlanner
 
             model, _ = load_model(config.model_path)
-            self.model_planner = ModelPlanner(model, config.map)
+            self.planner = ModelPlanner(model, config.map)
+        else:
+            self.planner = HeuristicPlanner(HeuristicConfig(), camera_position=config.setup.camera_position,
+                                            robot_base_xy=config.setup.scene.robot_base_xy)
 
     def run(self, job: SceneJob) -> dict:
         from activegrasp.planning.model_planner import plan_feasible
 
-        cc = self.collect_config
-        world, trial = self.scenes.world(job.object_name)
-        s_place, s_cam, s_perc, s_plan, _ = np.random.SeedSequence(job.seed).generate_state(5)
-        scene = world.settle(int(s_place))
-        img = self.scenes.camera.capture(world, int(s_cam))
-        obs = perceive(img.points, img.world_T_camera[:3, 3], cc.perception, seed=int(s_perc))
-        planner = self.model_planner if self.model_planner is not None else self.scenes.planner
-
-        def check(p):
-            return trial.check_collision(p.world_T_palm, p.joints)
-
-        attempts = plan_feasible(lambda s: planner.plan_one(obs, s), check, int(s_plan) % (2**31), self.config.map.max_replans)
+        observed = self.scenes.observe(job)
+        attempts = plan_feasible(lambda s: self.planner.plan_one(observed.obs, s),
+                                 lambda p: self.scenes.check(observed, p),
+                                 observed.streams.planner % (2**31), self.config.map.max_replans)
         rec = {"object": job.object_name, "pose": job.scene_in_object, "scene_seed": job.seed,
                "planner": self.config.planner, "n_attempts": attempts.n_attempts, "rejected": attempts.reasons,
                "plan_time_s": attempts.time_s, "planning_failure": attempts.preshape is None}
@@ -84,13 +91,9 @@ class EvalRunner:
             rec.update({"success": False, "grasp_type": "", "p_success": None})
             return rec
         p = attempts.preshape
-        out = trial.run(scene, p.world_T_palm, p.joints)
-        rec.update({
-            "success": bool(out.label), "grasp_type": p.grasp_type, "p_success": p.meta.get("p_success"),
-            "lift_height": out.lift_height, "unstable": out.unstable, "slip": out.slip,
-            "config": p.config.tolist(), "palm_pos": p.world_T_palm[:3, 3].tolist(),
-            "palm_quat": matrix_to_quat_wxyz(p.world_T_palm[:3, :3]).tolist(), "joints": p.joints.tolist(),
-        })
+        row = jsonable_row(grasp_row(observed, 0, p, self.scenes.execute(observed, p), attempts.time_s))
+        rec.update({k: row[k] for k in RECORD_FIELDS})
+        rec.update({"success": bool(row["label"]), "p_success": p.meta.get("p_success"), "planner": self.config.planner})
         return rec
 
 
@@ -115,11 +118,14 @@ def summarise(records: list[dict]) -> dict:
 
     times = np.array([r["plan_time_s"] for r in records])
     per_object = {o: block([r for r in records if r["object"] == o]) for o in dict.fromkeys(r["object"] for r in records)}
+    thumb = np.array([r["config"][12] for r in records if r.get("config") is not None])
     return {
         "overall": block(records),
         "objects": per_object,
         "plan_time_s": {"p50": float(np.percentile(times, 50)), "p90": float(np.percentile(times, 90)),
                         "max": float(times.max()), "mean": float(times.mean())},
+        "thumb_j0": ({"min": float(thumb.min()), "max": float(thumb.max()), "std": float(thumb.std()),
+                      "n_distinct": int(len(np.unique(np.round(thumb, 4))))} if len(thumb) else None),
     }
 
 
@@ -127,17 +133,15 @@ def evaluate(config: EvalConfig, out: str | Path | None = None, workers: int = 1
              cache_dir: str | None = None) -> dict:
     from tqdm import tqdm
 
-    if workers < 1:
-        raise InputError(f"--workers must be a positive integer, got {workers}")
     t0 = time.perf_counter()
-    runner = EvalRunner(config, cache_dir)
-    jobs = scene_jobs(runner.collect_config)
-    factory = functools.partial(EvalRunner, config, cache_dir)
+    worker = EvalWorker(config, cache_dir)  # fails early on bad objects or a bad model
+    jobs = config.jobs()
     records = []
     bar = tqdm(total=len(jobs), unit="scene", file=sys.stderr, disable=quiet or not sys.stderr.isatty(), desc="evaluate")
-    for rec in ordered_map(factory, jobs, workers, runner):
-        records.append(rec)
-        bar.update(1)
+    with make_executor(functools.partial(EvalWorker, config, cache_dir), workers, runner=worker) as ex:
+        for rec in ex.map(jobs):
+            records.append(rec)
+            bar.update(1)
     bar.close()
     summary = summarise(records)
     result = {"config": dataclasses.asdict(config), **summary, "wall_time_s": time.perf_counter() - t0, "workers": workers}

@@ -26,6 +26,7 @@ import torch
 from torch import nn
 
 from activegrasp.errors import ModelError
+from activegrasp.geometry.grasp import CONFIG_WIDTH
 from activegrasp.models.networks import (
     CONFIG_DIM,
     SIZE_DIM,
@@ -35,7 +36,9 @@ from activegrasp.models.networks import (
 )
 
 MODEL_FORMAT = "activegrasp.model"
-MODEL_FORMAT_VERSION = 1
+MODEL_FORMAT_VERSION = 2
+"""2: angles of the grasp frame (see :mod:`activegrasp.geometry.grasp`), floored standardisation."""
+STD_FLOOR_SHARE = 0.05
 
 
 class GraspModel(nn.Module):
@@ -50,9 +53,16 @@ class GraspModel(nn.Module):
         self.register_buffer("size_std", torch.ones(SIZE_DIM))
 
     def set_normalisation(self, q: torch.Tensor, sizes: torch.Tensor) -> None:
-        """Fix the standardisation from training data: (N, 14) configurations, (M, 3) sizes."""
+        """Fix the standardisation from training data: (N, 14) configurations, (M, 3) sizes.
+
+        Called once, when a model is first trained; every later update keeps it. Each standard
+        deviation of q is floored at ``STD_FLOOR_SHARE`` of that dimension's fixed width
+        (:data:`activegrasp.geometry.grasp.CONFIG_WIDTH`): a dimension that the data hold nearly
+        constant would otherwise make the prior's density, and its gradient, explode there.
+        """
+        floor = torch.as_tensor(STD_FLOOR_SHARE * CONFIG_WIDTH, dtype=q.dtype, device=q.device)
         self.q_mean.copy_(q.mean(0))
-        self.q_std.copy_(q.std(0).clamp_min(1e-3))
+        self.q_std.copy_(torch.maximum(q.std(0), floor))
         self.size_mean.copy_(sizes.mean(0))
         self.size_std.copy_(sizes.std(0).clamp_min(1e-3) if len(sizes) > 1 else torch.ones(SIZE_DIM))
 
@@ -125,7 +135,9 @@ def read_checkpoint(path: str | os.PathLike) -> dict:
     if not isinstance(blob, dict) or blob.get("format") != MODEL_FORMAT:
         raise ModelError(f"{p} is not an activegrasp model (format {blob.get('format') if isinstance(blob, dict) else None!r})")
     if blob.get("format_version") != MODEL_FORMAT_VERSION:
-        raise ModelError(f"{p} has model format version {blob.get('format_version')}; this activegrasp reads version {MODEL_FORMAT_VERSION}")
+        ver = blob.get("format_version")
+        hint = "; retrain it (version 1 used another angle convention)" if ver == 1 else ""
+        raise ModelError(f"{p} has model format version {ver!r}; this activegrasp reads version {MODEL_FORMAT_VERSION}{hint}")
     return blob
 
 

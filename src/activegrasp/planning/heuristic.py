@@ -9,14 +9,19 @@ It works from the perceived object only (point cloud + bounding box in the objec
    d ~ N(0.10, 0.03^2); for a side face the cloud point nearest the face centre, that point's
    estimated surface normal (pointing out) and d ~ N(0.07, 0.03^2). The palm frame is the centre of the
    palm's front face (:data:`activegrasp.hand_spec.PALM_SITE_POS`).
-3. Palm x = -n. Thumb (palm y) hint: top face, the diagonal of the face's two box axes, pointing away
+3. Palm x = -n tilted by N(0, approach_tilt_std^2) per axis (0.05 rad, about 3 degrees: a real
+   arm's placement error; without it every top grasp has the palm normal exactly vertical). Thumb (palm y) hint: top face, the diagonal of the face's two box axes, pointing away
    from the camera; side face, the box axis of the face with the larger |z|, pointing up; plus
    N(0, 0.005^2) noise, made orthogonal to x; z = x cross y.
 4. "Mount height": when the palm's lowest corner would be less than ``min_clearance`` above the table,
    the palm is raised so that it is ``U(min_clearance, max_clearance)`` above it (the original redraws
    the mount height in [table + 0.02, table + 0.05]).
-5. Joints uniform: j0 of index/middle/ring in [-0.30, 0.28], j1 in [-0.296, 0.207], thumb j0 = 1.55,
-   thumb j1 in [0.162, 0.896], joints 2 and 3 zero; all clipped to the hand model's limits.
+5. Joints uniform: j0 of index/middle/ring in [-0.30, 0.28], j1 in [-0.296, 0.207], thumb j0 in
+   [1.1, 1.396], thumb j1 in [0.162, 0.896], joints 2 and 3 zero; all clipped to the hand model's
+   limits. The original pins thumb j0 at 1.55, beyond the model's 1.396 limit, so every one of its
+   grasps has the thumb at full opposition and a learned prior degenerates in that dimension; here
+   it is drawn from the upper quarter of its range (0.263-1.396), opposed enough to pinch against
+   the fingers, never at one value.
 """
 
 from __future__ import annotations
@@ -43,12 +48,13 @@ class HeuristicConfig:
     standoff_std: float = 0.03
     pos_std: float = 0.005
     thumb_hint_std: float = 0.005
+    approach_tilt_std: float = 0.05
     min_side_height: float = 0.03
     min_clearance: float = 0.02
     max_clearance: float = 0.05
     finger_j0: tuple[float, float] = (-0.30, 0.28)
     finger_j1: tuple[float, float] = (-0.296, 0.207)
-    thumb_j0: float = 1.55
+    thumb_j0: tuple[float, float] = (1.1, 1.396)
     thumb_j1: tuple[float, float] = (0.162, 0.896)
     normal_neighbours: int = 20
 
@@ -127,7 +133,8 @@ class HeuristicPlanner:
             if hint[2] < 0:
                 hint = -hint
         pos = point + d * n + rng.normal(0, cfg.pos_std, 3)
-        x = -n / np.linalg.norm(n)
+        x = -n / np.linalg.norm(n) + rng.normal(0, cfg.approach_tilt_std, 3)
+        x /= np.linalg.norm(x)
         y = hint + rng.normal(0, cfg.thumb_hint_std, 3)
         y -= (y @ x) * x
         y /= np.linalg.norm(y)
@@ -141,7 +148,7 @@ class HeuristicPlanner:
         for f in range(3):
             joints[4 * f] = rng.uniform(*cfg.finger_j0)
             joints[4 * f + 1] = rng.uniform(*cfg.finger_j1)
-        joints[12] = cfg.thumb_j0
+        joints[12] = rng.uniform(*cfg.thumb_j0)
         joints[13] = rng.uniform(*cfg.thumb_j1)
         joints = np.clip(joints, JOINT_LOWER, JOINT_UPPER)
         q = config_from_pose(invert_transform(obs.world_T_object) @ world_T_palm, joints)

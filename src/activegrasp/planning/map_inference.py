@@ -1,28 +1,35 @@
-"""Grasp planning as MAP inference (METHOD section 4, paper Eq. 1).
+"""Grasp planning as MAP inference (METHOD section 4, paper Eq. 1), with a pluggable objective.
 
-    maximise  log p(success | q, z) + w * log p(q | z)   subject to  q_min <= q <= q_max
+    maximise  objective(q)   subject to  q_min <= q <= q_max
 
-with SciPy's bounded L-BFGS-B and exact gradients from PyTorch (float64), started from samples of the
-MDN prior. Several starts are optimised together: the objective is a sum of independent per-start
-terms, so one L-BFGS-B run over the stacked (n_starts x 14) vector is one batched network call per
-iteration. The best start wins; a start that did not improve keeps its initial value, so the result
-is never worse than the best starting point.
+with SciPy's bounded L-BFGS-B and exact gradients from PyTorch (float64). The objective is handed in:
+:class:`MapObjective` is the paper's ``log p(success | q, z) + w * log p(q | z)``; the active
+learner's arms bring their own. An objective maps (B, 14) configurations to an
+:class:`ObjectiveValue`: the (B,) value and its named (B,) terms. Several starts are optimised
+together: the objective is a sum of independent per-start terms, so one L-BFGS-B run over the
+stacked (n_starts x 14) vector is one batched network call per iteration. Starts are ranked by their
+final value; a start that did not improve keeps its initial value, so no start ends worse than it
+began.
 
 Bounds: palm position in a box of half-size ``extents / 2 + position_margin`` around the object-frame
-origin, Euler angles in [-pi, pi], the hand model's limits for the 8 preshape joints.
+origin, angles in [-pi, pi], the hand model's limits for the 8 preshape joints.
 """
 
 from __future__ import annotations
 
+import copy
 import math
 import time
-from dataclasses import dataclass
+from collections.abc import Iterator
+from contextlib import contextmanager
+from dataclasses import dataclass, field
+from typing import Protocol
 
 import numpy as np
 import torch
 from scipy.optimize import minimize
 
-from activegrasp.errors import InputError
+from activegrasp.errors import ParameterError
 from activegrasp.geometry.grasp import CONFIG_DIM, config_bounds
 from activegrasp.models.grasp_model import GraspModel
 
@@ -36,95 +43,159 @@ class MapConfig:
     max_replans: int = 5
 
     def __post_init__(self) -> None:
-        if self.prior_weight < 0:
-            raise InputError(f"prior weight must be >= 0, got {self.prior_weight}")
-        if self.n_starts < 1 or self.max_iter < 1 or self.max_replans < 1:
-            raise InputError("starts, iterations and re-plans must be positive integers")
-        if self.position_margin <= 0:
-            raise InputError(f"position margin must be positive, got {self.position_margin}")
+        if not (math.isfinite(self.prior_weight) and self.prior_weight >= 0):
+            raise ParameterError("prior_weight", f"must be a finite number >= 0, got {self.prior_weight}")
+        for k in ("n_starts", "max_iter", "max_replans"):
+            if getattr(self, k) < 1:
+                raise ParameterError(k, f"must be a positive integer, got {getattr(self, k)}")
+        if not (math.isfinite(self.position_margin) and self.position_margin > 0):
+            raise ParameterError("position_margin", f"must be a positive number, got {self.position_margin}")
+
+
+@dataclass
+class ObjectiveValue:
+    """(B,) value to maximise and its named (B,) terms."""
+
+    value: torch.Tensor
+    terms: dict[str, torch.Tensor] = field(default_factory=dict)
+
+
+class Objective(Protocol):
+    def __call__(self, q: torch.Tensor, obj: torch.Tensor) -> ObjectiveValue:
+        """Value of (B, 14) float64 configurations ``q`` for the (1, F) float64 object input."""
+        ...
+
+
+@contextmanager
+def one_thread() -> Iterator[None]:
+    """Run torch on one intra-op thread here. Planning makes many tiny batched calls: on a busy
+    machine extra threads only oversubscribe the cores (measured 20x slower with the default
+    threads), and one thread also makes the float reductions the same in every process."""
+    n = torch.get_num_threads()
+    torch.set_num_threads(1)
+    try:
+        yield
+    finally:
+        torch.set_num_threads(n)
+
+
+class Float64Heads:
+    """A float64 copy of a model's heads and standardisation, refreshed whenever the model's
+    weights change (an in-place update, ``load_state_dict`` or new parameter tensors), so planning
+    always uses the current model."""
+
+    def __init__(self, model: GraspModel) -> None:
+        self.model = model
+        self._key: tuple | None = None
+        self._copy: GraspModel | None = None
+
+    def _fingerprint(self) -> tuple:
+        m = self.model
+        tensors = [*m.classifier.parameters(), *m.prior.parameters(), m.q_mean, m.q_std, m.size_mean, m.size_std]
+        return tuple((id(t), t._version) for t in tensors)
+
+    def get(self) -> GraspModel:
+        key = self._fingerprint()
+        if key != self._key:
+            encoder, self.model.encoder = self.model.encoder, None  # the heads are all planning needs
+            try:
+                m = copy.deepcopy(self.model)
+            finally:
+                self.model.encoder = encoder
+            m = m.to("cpu").double().eval()
+            for p in m.parameters():
+                p.requires_grad_(False)
+            self._copy, self._key = m, key
+        return self._copy
+
+
+class MapObjective:
+    """The paper's MAP objective ``log p(success | q, z) + prior_weight * log p(q | z)``; terms
+    ``log_p_success`` and ``log_prior``."""
+
+    def __init__(self, model: GraspModel, prior_weight: float = 0.5) -> None:
+        self.heads = Float64Heads(model)
+        self.prior_weight = prior_weight
+
+    def __call__(self, q: torch.Tensor, obj: torch.Tensor) -> ObjectiveValue:
+        m = self.heads.get()
+        lps = m.log_p_success(q, obj)
+        lpr = m.log_prior(q, obj)
+        return ObjectiveValue(lps + self.prior_weight * lpr, {"log_p_success": lps, "log_prior": lpr})
 
 
 @dataclass
 class MapResult:
-    q: np.ndarray  # (14,) best configuration
-    objective: float
-    log_p_success: float
-    log_prior: float
-    p_success: float
-    start_objectives: np.ndarray  # (n_starts,) objective at each start
-    final_objectives: np.ndarray  # (n_starts,) after optimisation (never below the start)
-    final_q: np.ndarray  # (n_starts, 14) every optimised start, best first (alternatives to ``q``)
-    final_log_p_success: np.ndarray  # (n_starts,) of final_q, same order
-    final_log_prior: np.ndarray  # (n_starts,) of final_q, same order
+    """Every optimised start, ranked best first."""
+
+    q: np.ndarray  # (n_starts, 14) optimised configurations, best first
+    value: np.ndarray  # (n_starts,) objective, same order
+    terms: dict[str, np.ndarray]  # name -> (n_starts,), same order
+    start_value: np.ndarray  # (n_starts,) objective at each start, same order
     n_evaluations: int
     time_s: float
 
+    @property
+    def best(self) -> np.ndarray:
+        return self.q[0]
+
+
+def optimise(objective: Objective, obj: torch.Tensor, bounds: tuple[np.ndarray, np.ndarray], starts: np.ndarray,
+             max_iter: int = 40) -> MapResult:
+    """Maximise ``objective`` with L-BFGS-B from (S, 14) ``starts`` (clipped into ``bounds``)."""
+    t0 = time.perf_counter()
+    lo, hi = bounds
+    starts = np.clip(np.asarray(starts, dtype=np.float64), lo, hi)
+    n = len(starts)
+    obj64 = obj.detach().to("cpu", torch.float64)
+    n_eval = 0
+
+    def f(x: np.ndarray) -> tuple[float, np.ndarray]:
+        nonlocal n_eval
+        n_eval += 1
+        q = torch.from_numpy(x.reshape(n, CONFIG_DIM)).requires_grad_(True)
+        total = -objective(q, obj64).value.sum()
+        (g,) = torch.autograd.grad(total, q)
+        return float(total.detach()), g.numpy().reshape(-1).astype(np.float64)
+
+    def evaluate(x: np.ndarray) -> ObjectiveValue:
+        with torch.no_grad():
+            return objective(torch.from_numpy(x), obj64)
+
+    with one_thread():
+        start_val = evaluate(starts).value.numpy()
+        res = minimize(f, starts.reshape(-1), jac=True, method="L-BFGS-B",
+                       bounds=list(zip(np.tile(lo, n), np.tile(hi, n), strict=True)),
+                       options={"maxiter": max_iter, "ftol": 1e-9 / n, "gtol": 1e-6})
+        x = np.clip(res.x.reshape(n, CONFIG_DIM), lo, hi)
+        worse = evaluate(x).value.numpy() < start_val
+        x[worse] = starts[worse]  # a start that did not improve keeps its initial value
+        final = evaluate(x)
+    val = final.value.numpy()
+    order = np.argsort(-val, kind="stable")
+    return MapResult(q=x[order].copy(), value=val[order].copy(),
+                     terms={k: v.numpy()[order].copy() for k, v in final.terms.items()},
+                     start_value=start_val[order].copy(), n_evaluations=n_eval, time_s=time.perf_counter() - t0)
+
 
 class MapPlanner:
-    """MAP inference for one model; reuse it across scenes (it keeps a float64 copy of the heads)."""
+    """MAP inference in one model: prior samples as starts, :class:`MapObjective` by default."""
 
     def __init__(self, model: GraspModel, config: MapConfig | None = None) -> None:
         self.config = config or MapConfig()
         self.model = model
-        self._m64 = _float64_copy(model)
+        self.objective = MapObjective(model, self.config.prior_weight)
 
     def bounds(self, size: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         return config_bounds(size, self.config.position_margin)
 
-    def objective(self, q: torch.Tensor, obj: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
-        """(objective, log p(success), log prior), each (B,), for (B, 14) float64 q."""
-        lps = self._m64.log_p_success(q, obj)
-        lpr = self._m64.log_prior(q, obj)
-        return lps + self.config.prior_weight * lpr, lps, lpr
+    def prior_starts(self, obj: torch.Tensor, n: int, seed: int) -> np.ndarray:
+        """(n, 14) samples of the prior, seeded."""
+        gen = torch.Generator().manual_seed(int(seed))
+        with one_thread():
+            return self.model.sample_prior(obj, n, gen)[0].cpu().numpy().astype(np.float64)
 
-    def optimise(self, obj: torch.Tensor, size: np.ndarray, starts: np.ndarray, max_iter: int | None = None) -> MapResult:
-        """Run L-BFGS-B from (S, 14) ``starts`` (clipped into the bounds)."""
-        t0 = time.perf_counter()
-        lo, hi = self.bounds(size)
-        starts = np.clip(np.asarray(starts, dtype=np.float64), lo, hi)
-        n = len(starts)
-        obj64 = obj.detach().to(torch.float64)
-        n_eval = 0
-
-        def f(x: np.ndarray) -> tuple[float, np.ndarray]:
-            nonlocal n_eval
-            n_eval += 1
-            q = torch.from_numpy(x.reshape(n, CONFIG_DIM)).requires_grad_(True)
-            val, _, _ = self.objective(q, obj64)
-            total = -val.sum()
-            (g,) = torch.autograd.grad(total, q)
-            return float(total.detach()), g.numpy().reshape(-1).astype(np.float64)
-
-        with torch.no_grad():
-            start_val = self.objective(torch.from_numpy(starts), obj64)[0].numpy()
-        res = minimize(f, starts.reshape(-1), jac=True, method="L-BFGS-B",
-                       bounds=list(zip(np.tile(lo, n), np.tile(hi, n), strict=False)),
-                       options={"maxiter": max_iter or self.config.max_iter, "ftol": 1e-9 / n, "gtol": 1e-6})
-        x = np.clip(res.x.reshape(n, CONFIG_DIM), lo, hi)
-        with torch.no_grad():
-            worse = self.objective(torch.from_numpy(x), obj64)[0].numpy() < start_val
-            x[worse] = starts[worse]  # a start that did not improve keeps its initial value
-            val, lps, lpr = (t.numpy() for t in self.objective(torch.from_numpy(x), obj64))
-        order = np.argsort(-val, kind="stable")
-        best = int(order[0])
-        return MapResult(
-            q=x[best].copy(), objective=float(val[best]), log_p_success=float(lps[best]), log_prior=float(lpr[best]),
-            p_success=math.exp(float(lps[best])), start_objectives=start_val, final_objectives=val,
-            final_q=x[order].copy(), final_log_p_success=lps[order].copy(), final_log_prior=lpr[order].copy(),
-            n_evaluations=n_eval, time_s=time.perf_counter() - t0,
-        )
-
-    def plan(self, obj: torch.Tensor, size: np.ndarray, seed: int | None = None) -> MapResult:
-        """Sample ``n_starts`` starts from the prior (seeded) and optimise."""
-        gen = torch.Generator().manual_seed(int(seed) if seed is not None else 0)
-        starts = self.model.sample_prior(obj, self.config.n_starts, gen)[0].cpu().numpy()
-        return self.optimise(obj, size, starts)
-
-
-def _float64_copy(model: GraspModel) -> GraspModel:
-    import copy
-
-    m = copy.deepcopy(model).to("cpu").double().eval()
-    for p in m.parameters():
-        p.requires_grad_(False)
-    return m
+    def plan(self, obj: torch.Tensor, size: np.ndarray, seed: int = 0, objective: Objective | None = None) -> MapResult:
+        """Optimise ``objective`` (default: the MAP objective) from ``n_starts`` prior samples."""
+        starts = self.prior_starts(obj, self.config.n_starts, seed)
+        return optimise(objective or self.objective, obj, self.bounds(size), starts, self.config.max_iter)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import hashlib
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -12,44 +13,70 @@ import torch
 from activegrasp.geometry.grasp import grasp_type, pose_from_config
 from activegrasp.models.grasp_model import GraspModel
 from activegrasp.perception.observation import ObjectObservation
-from activegrasp.planning.map_inference import MapConfig, MapPlanner
+from activegrasp.planning.map_inference import MapConfig, MapPlanner, MapResult, one_thread
 from activegrasp.types import Preshape
 
 
+def observation_key(obs: ObjectObservation) -> bytes:
+    """A digest of what the model sees of an observation (voxel grid and size vector): equal
+    observations share it, different ones never do (unlike ``id()``, which Python reuses)."""
+    h = hashlib.blake2b(digest_size=16)
+    h.update(np.ascontiguousarray(obs.voxel).tobytes())
+    h.update(np.ascontiguousarray(obs.size, dtype=np.float64).tobytes())
+    return h.digest()
+
+
+class ObjectFeatures:
+    """The frozen encoder's object input of the last observation seen, keyed by its content."""
+
+    def __init__(self, model: GraspModel) -> None:
+        self.model = model
+        self._key: bytes | None = None
+        self._value: torch.Tensor | None = None
+
+    def __call__(self, obs: ObjectObservation) -> torch.Tensor:
+        key = observation_key(obs)
+        if key != self._key:
+            vox = torch.from_numpy(obs.voxel.astype(np.float32))[None]
+            size = torch.from_numpy(obs.size.astype(np.float32))[None]
+            with one_thread():
+                self._value = self.model.object_features(vox, size)
+            self._key = key
+        return self._value
+
+
+def preshapes_from_result(obs: ObjectObservation, r: MapResult, planner: str) -> Preshape:
+    """The best configuration of a planning run as a preshape in the world, the other starts as its
+    ranked ``alternatives``. ``meta`` holds the objective, its terms and ``p_success`` when known."""
+    shapes = []
+    for k, q in enumerate(r.q):
+        object_T_palm, joints = pose_from_config(q)
+        world_T_palm = obs.world_T_object @ object_T_palm
+        meta = {"objective": float(r.value[k]), **{name: float(v[k]) for name, v in r.terms.items()},
+                "n_evaluations": r.n_evaluations, "optimise_time_s": r.time_s,
+                "best_start_objective": float(r.start_value.max()), "rank": k}
+        if "log_p_success" in meta:
+            meta["p_success"] = float(np.exp(meta["log_p_success"]))
+        shapes.append(Preshape(world_T_palm, joints, q.copy(), planner, grasp_type(world_T_palm), meta))
+    shapes[0].alternatives = shapes[1:]
+    return shapes[0]
+
+
 class ModelPlanner:
-    """Plans a preshape for a perceived object by MAP inference in ``model``."""
+    """Plans a preshape for a perceived object by MAP inference in ``model`` (always its current
+    weights)."""
 
     name = "model"
 
     def __init__(self, model: GraspModel, config: MapConfig | None = None) -> None:
         self.model = model
         self.map = MapPlanner(model, config)
-        self._cache: tuple[int, torch.Tensor] | None = None
-
-    def object_features(self, obs: ObjectObservation) -> torch.Tensor:
-        key = id(obs)
-        if self._cache is None or self._cache[0] != key:
-            vox = torch.from_numpy(obs.voxel.astype(np.float32))[None]
-            size = torch.from_numpy(obs.size.astype(np.float32))[None]
-            self._cache = (key, self.model.object_features(vox, size))
-        return self._cache[1]
+        self.object_features = ObjectFeatures(model)
 
     def plan_one(self, obs: ObjectObservation, seed: int) -> Preshape:
-        """The best preshape of one MAP run (its other optimised starts ride along as
-        ``meta["alternatives"]``, best first, for :func:`plan_feasible`)."""
-        obj = self.object_features(obs)
-        r = self.map.plan(obj, obs.size, seed=seed)
-        w = self.map.config.prior_weight
-        shapes = []
-        for k, (q, lps, lpr) in enumerate(zip(r.final_q, r.final_log_p_success, r.final_log_prior, strict=True)):
-            object_T_palm, joints = pose_from_config(q)
-            world_T_palm = obs.world_T_object @ object_T_palm
-            meta = {"p_success": float(np.exp(lps)), "log_p_success": float(lps), "log_prior": float(lpr),
-                    "objective": float(lps + w * lpr), "n_evaluations": r.n_evaluations, "optimise_time_s": r.time_s,
-                    "best_start_objective": float(r.start_objectives.max()), "rank": k}
-            shapes.append(Preshape(world_T_palm, joints, q, self.name, grasp_type(world_T_palm), meta))
-        shapes[0].meta["alternatives"] = shapes[1:]
-        return shapes[0]
+        """The best preshape of one MAP run, its other optimised starts as ``alternatives``."""
+        r = self.map.plan(self.object_features(obs), obs.size, seed=seed)
+        return preshapes_from_result(obs, r, self.name)
 
 
 @dataclass
@@ -66,19 +93,18 @@ class PlanAttempts:
 def plan_feasible(propose: Callable[[int], Preshape], check: Callable[[Preshape], str], seed: int,
                   max_attempts: int = 5) -> PlanAttempts:
     """Propose with seeds ``seed, seed + 1, ...`` until ``check`` finds no collision, at most
-    ``max_attempts`` times (the paper re-plans from a new initialisation up to 5 times). A proposal
-    may carry ranked ``meta["alternatives"]`` (the other optimised starts of one MAP run): they are
-    checked, best first, before planning again."""
+    ``max_attempts`` times (the paper re-plans from a new initialisation up to 5 times). The ranked
+    ``alternatives`` of a proposal (the other optimised starts of one MAP run) are checked, best
+    first, before planning again."""
     out = PlanAttempts(None)
     for k in range(max_attempts):
         t0 = time.perf_counter()
         p = propose(seed + k)
         out.time_s += time.perf_counter() - t0
         reason = ""
-        for candidate in (p, *p.meta.get("alternatives", ())):
+        for candidate in (p, *p.alternatives):
             reason = check(candidate)
             if not reason:
-                candidate.meta.pop("alternatives", None)
                 out.preshape = candidate
                 return out
         out.reasons.append(reason)

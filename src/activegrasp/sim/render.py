@@ -1,4 +1,4 @@
-"""Headless pictures with MuJoCo's renderer (``MUJOCO_GL=osmesa`` or ``egl``).
+"""Headless pictures with MuJoCo's renderer (the backend :mod:`activegrasp._gl` chose).
 
 Pictures are optional: :func:`gl_available` says whether a GL backend works here, and callers skip
 pictures (with a message) when it does not.
@@ -18,6 +18,14 @@ from activegrasp.sim.scene import OBJECT_SEEN_GROUP, TABLE_GROUP, SimWorld
 @functools.cache
 def gl_available() -> str:
     """'' when an offscreen GL context can be made, else the reason it cannot."""
+    import os
+
+    from activegrasp._gl import NOTE
+
+    if NOTE:
+        return NOTE[0]
+    if os.environ.get("MUJOCO_GL", "").lower() in ("disable", "disabled", "off", "false", "0"):
+        return "no GL backend loads here (MUJOCO_GL=disable)"
     try:
         ctx = mujoco.GLContext(64, 64)
         ctx.make_current()

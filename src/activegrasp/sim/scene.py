@@ -85,7 +85,14 @@ def object_inertial(obj: ObjectSpec) -> tuple[np.ndarray, np.ndarray]:
 
 
 def build_scene_xml(obj: ObjectSpec, config: SceneConfig) -> tuple[str, dict[str, bytes]]:
-    """MJCF of table + ``obj`` + hand, and the mesh assets it references."""
+    """MJCF of table + ``obj`` + hand, and the mesh assets it references.
+
+    Contact friction: MuJoCo takes the coefficients of the geom with the higher ``priority`` (the
+    element-wise maximum between equals). Object and table have priority 1, the hand 0, so a
+    hand-object contact has the object's own sliding friction (``ObjectSpec.friction``, 0.5-1.0;
+    torsional 0.02, rolling 1e-4), a hand-table contact the table's, and object-table contacts the
+    larger of the two, as before.
+    """
     assets: dict[str, bytes] = {}
     mesh_xml = []
     geoms = []
@@ -125,7 +132,7 @@ def build_scene_xml(obj: ObjectSpec, config: SceneConfig) -> tuple[str, dict[str
   <default>
     {hand_default_xml()}
     <default class="object">
-      <geom contype="1" conaffinity="1" condim="4" friction="{obj.friction} 0.005 0.0001" solref="0.004 1"
+      <geom contype="1" conaffinity="1" condim="4" priority="1" friction="{obj.friction} 0.02 0.0001" solref="0.004 1"
             rgba="0.85 0.55 0.25 1" density="0"/>
     </default>
   </default>
@@ -139,7 +146,7 @@ def build_scene_xml(obj: ObjectSpec, config: SceneConfig) -> tuple[str, dict[str
     <light pos="-1 0 {tz + 1.0}" dir="1 0 -0.6" directional="true" diffuse="0.3 0.3 0.3"/>
     <geom name="floor" type="plane" size="3 3 0.1" pos="{cx} {cy} {tz - 0.6}" group="{TABLE_GROUP}" rgba="0.4 0.4 0.45 1"/>
     <geom name="table" type="box" pos="{cx} {cy} {tz - 0.025}" size="{hx} {hy} 0.025" group="{TABLE_GROUP}"
-          material="table" condim="6" friction="0.6 0.005 0.0005"/>
+          material="table" condim="6" priority="1" friction="0.6 0.005 0.0005"/>
     <body name="object" pos="0 0 {tz}">
       <freejoint name="object_free"/>
       <inertial pos="{_v(com)}" mass="{obj.mass}" fullinertia="{_v(inertia)}"/>

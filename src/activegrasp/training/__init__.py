@@ -1,6 +1,19 @@
 """Fitting the grasp model on stored grasp datasets."""
 
+from activegrasp.training.autoencoder import train_autoencoder
 from activegrasp.training.data import GraspData, load_grasp_data
-from activegrasp.training.train import TrainConfig, train_model
+from activegrasp.training.heads import HeadData, HeadUpdateConfig, head_metrics, update_heads
+from activegrasp.training.train import TrainConfig, head_data, train_model
 
-__all__ = ["GraspData", "TrainConfig", "load_grasp_data", "train_model"]
+__all__ = [
+    "GraspData",
+    "HeadData",
+    "HeadUpdateConfig",
+    "TrainConfig",
+    "head_data",
+    "head_metrics",
+    "load_grasp_data",
+    "train_autoencoder",
+    "train_model",
+    "update_heads",
+]

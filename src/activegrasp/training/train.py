@@ -20,6 +20,7 @@ from __future__ import annotations
 import csv
 import dataclasses
 import json
+import math
 import sys
 import time
 from dataclasses import dataclass
@@ -27,13 +28,12 @@ from pathlib import Path
 
 import numpy as np
 import torch
-from torch import nn
 
-from activegrasp.errors import DatasetError, InputError
-from activegrasp.evaluation.metrics import classification_metrics
+from activegrasp.errors import DatasetError, InputError, ParameterError
 from activegrasp.models.grasp_model import GraspModel, load_model, save_model
-from activegrasp.models.networks import ShapeCompletionAE
+from activegrasp.training.autoencoder import train_autoencoder
 from activegrasp.training.data import GraspData, load_grasp_data
+from activegrasp.training.heads import HeadData, HeadUpdateConfig, head_metrics, update_heads
 
 CLASS_WEIGHTS = ("none", "balanced")
 PRIOR_DATA = ("all", "success")
@@ -61,27 +61,27 @@ class TrainConfig:
     def __post_init__(self) -> None:
         for k in ("epochs", "batch_size", "prior_batch_size", "ae_batch_size"):
             if getattr(self, k) < 1:
-                raise InputError(f"{k.replace('_', '-')} must be a positive integer, got {getattr(self, k)}")
+                raise ParameterError(k, f"must be a positive integer, got {getattr(self, k)}")
         if self.ae_epochs < 0:
-            raise InputError(f"ae-epochs must be >= 0, got {self.ae_epochs}")
+            raise ParameterError("ae_epochs", f"must be an integer >= 0, got {self.ae_epochs}")
         for k in ("lr", "prior_lr", "ae_lr"):
-            if not getattr(self, k) > 0:
-                raise InputError(f"{k.replace('_', '-')} must be positive, got {getattr(self, k)}")
+            if not (math.isfinite(getattr(self, k)) and getattr(self, k) > 0):
+                raise ParameterError(k, f"must be a positive finite number, got {getattr(self, k)}")
         if not 0.0 <= self.heldout_fraction < 1.0:
-            raise InputError(f"heldout-fraction must be in [0, 1), got {self.heldout_fraction}")
+            raise ParameterError("heldout_fraction", f"must be in [0, 1), got {self.heldout_fraction}")
         if self.class_weight not in CLASS_WEIGHTS:
-            raise InputError(f"class-weight must be one of {CLASS_WEIGHTS}, got {self.class_weight!r}")
+            raise ParameterError("class_weight", f"must be one of {', '.join(CLASS_WEIGHTS)}, got {self.class_weight!r}")
         if self.prior_data not in PRIOR_DATA:
-            raise InputError(f"prior-data must be one of {PRIOR_DATA}, got {self.prior_data!r}")
+            raise ParameterError("prior_data", f"must be one of {', '.join(PRIOR_DATA)}, got {self.prior_data!r}")
 
 
 def resolve_device(name: str) -> torch.device:
     if name == "auto":
         return torch.device("cuda" if torch.cuda.is_available() else "cpu")
     if name.startswith("cuda") and not torch.cuda.is_available():
-        raise InputError(f"--device {name}: CUDA is not available here; use cpu or auto")
+        raise ParameterError("device", f"{name!r}: CUDA is not available here; use cpu or auto")
     if name != "cpu" and not name.startswith("cuda"):
-        raise InputError(f"--device must be cpu, cuda, cuda:N or auto, got {name!r}")
+        raise ParameterError("device", f"must be cpu, cuda, cuda:N or auto, got {name!r}")
     return torch.device(name)
 
 
@@ -104,60 +104,15 @@ def split_objects(objects: list[str], config: TrainConfig) -> tuple[list[str], l
     return train, held
 
 
-def _lr_at(epoch: int, epochs: int, lr: float) -> float:
-    return lr * (0.1 ** int(3 * epoch / max(epochs, 1)))
-
-
-def _batches(n: int, size: int, gen: torch.Generator) -> list[torch.Tensor]:
-    perm = torch.randperm(n, generator=gen)
-    return [perm[i : i + size] for i in range(0, n, size)]
-
-
-def _epoch(opt: torch.optim.Optimizer, lr: float, n: int, batch: int, gen: torch.Generator, loss_of) -> float:
-    """One epoch of minibatch steps at learning rate ``lr``; returns the mean loss per sample."""
-    for g in opt.param_groups:
-        g["lr"] = lr
-    total = 0.0
-    for idx in _batches(n, batch, gen):
-        loss = loss_of(idx)
-        opt.zero_grad()
-        loss.backward()
-        opt.step()
-        total += loss.item() * len(idx)
-    return total / n
-
-
-def train_autoencoder(data: GraspData, scenes: np.ndarray, config: TrainConfig, device, progress) -> tuple[ShapeCompletionAE, list[dict]]:
-    ae = ShapeCompletionAE().to(device)
-    opt = torch.optim.Adam(ae.parameters(), lr=config.ae_lr)
-    gen = torch.Generator().manual_seed(config.seed + 1)
-    partial = torch.from_numpy(data.voxels[scenes]).float()
-    full = torch.from_numpy(data.full_voxels[scenes]).float()
-    curve = []
-    for epoch in progress(range(config.ae_epochs), "autoencoder"):
-        for g in opt.param_groups:
-            g["lr"] = _lr_at(epoch, config.ae_epochs, config.ae_lr)
-        ae.train()
-        total = 0.0
-        for idx in _batches(len(scenes), config.ae_batch_size, gen):
-            if len(idx) < 2:
-                continue  # batch norm needs two samples
-            x, y = partial[idx].to(device), full[idx].to(device)
-            loss = nn.functional.binary_cross_entropy_with_logits(ae(x), y)
-            loss = loss + config.ae_l2 * (ae.decoder.out.weight**2).sum()
-            opt.zero_grad()
-            loss.backward()
-            opt.step()
-            total += loss.item() * len(idx)
-        curve.append({"epoch": epoch, "ae_loss": total / max(1, len(scenes))})
-    return ae, curve
-
-
-def _clf_eval(model: GraspModel, q: torch.Tensor, obj: torch.Tensor, y: torch.Tensor) -> tuple[float, np.ndarray]:
-    with torch.no_grad():
-        logit = model.logit_success(q, obj)
-        loss = float(nn.functional.binary_cross_entropy_with_logits(logit, y.float()))
-    return loss, torch.sigmoid(logit).cpu().numpy()
+def head_data(data: GraspData, idx: np.ndarray, obj_all: torch.Tensor, prior_data: str = "success",
+              device: str | torch.device = "cpu") -> HeadData:
+    """The grasps ``idx`` of ``data`` with their scenes' cached object inputs ``obj_all`` (S, F); the
+    prior is fitted to all of them or to the successes only (``prior_data``)."""
+    i = torch.from_numpy(np.asarray(idx, dtype=np.int64)).to(device)
+    y = torch.from_numpy(data.labels).to(device)[i]
+    prior = torch.ones_like(y, dtype=torch.bool) if prior_data == "all" else y == 1
+    return HeadData(q=torch.from_numpy(data.configs).to(device)[i],
+                    obj=obj_all[torch.from_numpy(data.grasp_scene).to(device)[i]], y=y, prior=prior)
 
 
 def train_model(data_paths: list[str], out: str | Path, config: TrainConfig, encoder: str | None = None,
@@ -168,7 +123,7 @@ def train_model(data_paths: list[str], out: str | Path, config: TrainConfig, enc
     t_start = time.perf_counter()
     out = Path(out)
     if out.suffix != ".pt":
-        raise InputError(f"--out {out} must end in .pt")
+        raise ParameterError("out", f"{out} must end in .pt")
     device = resolve_device(config.device)
     torch.manual_seed(config.seed)
 
@@ -193,76 +148,30 @@ def train_model(data_paths: list[str], out: str | Path, config: TrainConfig, enc
         enc_model, _ = load_model(encoder, device)
         model.encoder.load_state_dict(enc_model.encoder.state_dict())
     else:
-        ae, ae_curve = train_autoencoder(data, train_scenes, config, device, progress)
+        ae, ae_curve = train_autoencoder(data.voxels[train_scenes], data.full_voxels[train_scenes], config.ae_epochs,
+                                         config.ae_batch_size, config.ae_lr, config.ae_l2, config.seed + 1, device, progress)
         model.encoder.load_state_dict(ae.encoder.state_dict())
     for p in model.encoder.parameters():
         p.requires_grad_(False)
+    # ---- standardisation, fixed here once and kept by every later update
     model.set_normalisation(torch.from_numpy(data.configs[tr]).to(device), torch.from_numpy(data.sizes[train_scenes]).to(device))
     t0 = time.perf_counter()
     obj_all = model.object_features(torch.from_numpy(data.voxels).float(), torch.from_numpy(data.sizes).to(device))
     encode_time = (time.perf_counter() - t0) / len(data.voxels)
 
-    q_all = torch.from_numpy(data.configs).to(device)
-    y_all = torch.from_numpy(data.labels).to(device)
-    scene_all = torch.from_numpy(data.grasp_scene).to(device)
-
-    def subset(idx):
-        i = torch.from_numpy(idx).to(device)
-        return q_all[i], obj_all[scene_all[i]], y_all[i]
-
-    q_tr, o_tr, y_tr = subset(tr)
-    q_ho, o_ho, y_ho = subset(ho)
-
-    # ---- success classifier
-    n_pos = float(y_tr.sum())
-    pos_weight = torch.tensor((len(y_tr) - n_pos) / n_pos if config.class_weight == "balanced" else 1.0, device=device)
-    opt = torch.optim.Adam(model.classifier.parameters(), lr=config.lr)
-    gen = torch.Generator().manual_seed(config.seed + 2)
-    curve = []
+    # ---- classifier and prior: the warm-start update, from fresh heads, with the full schedule
+    train_set = head_data(data, tr, obj_all, config.prior_data, device)
+    heldout_set = head_data(data, ho, obj_all, config.prior_data, device)
+    n_pos = float(train_set.y.sum())
+    update = HeadUpdateConfig(epochs=config.epochs, lr=config.lr, prior_lr=config.prior_lr, batch_size=config.batch_size,
+                              prior_batch_size=config.prior_batch_size, schedule="step", seed=config.seed + 2,
+                              pos_weight=(len(tr) - n_pos) / n_pos if config.class_weight == "balanced" else 1.0)
     t_heads = time.perf_counter()
-    def clf_loss(idx):
-        logit = model.logit_success(q_tr[idx], o_tr[idx])
-        return nn.functional.binary_cross_entropy_with_logits(logit, y_tr[idx].float(), pos_weight=pos_weight)
-
-    for epoch in progress(range(config.epochs), "classifier"):
-        model.classifier.train()
-        train_loss = _epoch(opt, _lr_at(epoch, config.epochs, config.lr), len(tr), config.batch_size, gen, clf_loss)
-        model.classifier.eval()
-        row = {"epoch": epoch, "clf_train_loss": train_loss}
-        if len(ho):
-            row["clf_heldout_loss"], p_ho = _clf_eval(model, q_ho, o_ho, y_ho)
-            row["heldout_roc_auc"] = classification_metrics(y_ho.cpu().numpy(), p_ho)["roc_auc"]
-        curve.append(row)
-    clf_time = time.perf_counter() - t_heads
-
-    # ---- MDN prior
-    ptr = tr if config.prior_data == "all" else tr[data.labels[tr] == 1]
-    pho = ho if config.prior_data == "all" else ho[data.labels[ho] == 1]
-    qp_tr, op_tr, _ = subset(ptr)
-    qp_ho, op_ho, _ = subset(pho)
-    opt = torch.optim.Adam(model.prior.parameters(), lr=config.prior_lr)
-    t_prior = time.perf_counter()
-    for epoch in progress(range(config.epochs), "prior"):
-        model.prior.train()
-        curve[epoch]["prior_train_nll"] = _epoch(opt, _lr_at(epoch, config.epochs, config.prior_lr), len(ptr), config.prior_batch_size,
-                                                 gen, lambda idx: -model.log_prior(qp_tr[idx], op_tr[idx]).mean())
-        model.prior.eval()
-        if len(pho):
-            with torch.no_grad():
-                curve[epoch]["prior_heldout_nll"] = float(-model.log_prior(qp_ho, op_ho).mean())
-    prior_time = time.perf_counter() - t_prior
-    model.eval()
+    curve = update_heads(model, train_set, update, heldout_set, progress)
+    heads_time = time.perf_counter() - t_heads
 
     # ---- metrics, checkpoint, curves
-    metrics: dict = {}
-    for split, q, o, y, qp, op in (("train", q_tr, o_tr, y_tr, qp_tr, op_tr), ("heldout", q_ho, o_ho, y_ho, qp_ho, op_ho)):
-        if len(y) == 0:
-            continue
-        _, p = _clf_eval(model, q, o, y)
-        for k, v in classification_metrics(y.cpu().numpy(), p).items():
-            metrics[f"{split}.{k}"] = v
-        with torch.no_grad():
-            metrics[f"{split}.mdn_nll"] = float(-model.log_prior(qp, op).mean()) if len(qp) else float("nan")
+    metrics = {**head_metrics(model, train_set, "train"), **head_metrics(model, heldout_set, "heldout")}
     cfg = dataclasses.asdict(config)
     cfg["heldout_objects_resolved"] = held_objs
     cfg["train_objects"] = train_objs
@@ -280,8 +189,7 @@ def train_model(data_paths: list[str], out: str | Path, config: TrainConfig, enc
         "heldout_objects": held_objs,
         "class_weight": config.class_weight,
         "encoder_time_per_scene_s": encode_time,
-        "classifier_time_s": clf_time,
-        "prior_time_s": prior_time,
+        "heads_time_s": heads_time,
         "wall_time_s": time.perf_counter() - t_start,
         "device": str(device),
         "datasets": data.sources,

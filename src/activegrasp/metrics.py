@@ -1,4 +1,4 @@
-"""Classification and rate metrics (numpy + SciPy): ROC-AUC, Brier, ECE, Wilson intervals."""
+"""Classification and rate metrics (numpy + SciPy, a leaf module): ROC-AUC, Brier, ECE, Wilson intervals."""
 
 from __future__ import annotations
 

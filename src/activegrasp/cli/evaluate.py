@@ -1,0 +1,53 @@
+"""``activegrasp evaluate``: success rates of a model or the heuristic, the same scenes for all."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from activegrasp.cli import _args
+
+HELP = "success rates of a model or the heuristic on an object set, same scenes for all"
+
+
+def add_arguments(p) -> None:
+    g = p.add_mutually_exclusive_group(required=True)
+    g.add_argument("--model", default=None, help="model file (.pt)")
+    g.add_argument("--planner", default=None, choices=["heuristic"], help="evaluate the heuristic planner instead")
+    p.add_argument("--objects", default="test", help="test, train, dir, all or a comma-separated list (default test)")
+    p.add_argument("--poses-per-object", type=_args.positive_int, default=5)
+    p.add_argument("--out", default=None, help="write the full results (every scene) to this JSON file")
+    _args.objects_dir(p)
+    _args.map_options(p)
+    _args.common(p, workers=True)
+
+
+def run(args) -> dict:
+    from activegrasp.evaluation.evaluate import EvalConfig, evaluate
+
+    config = EvalConfig(objects=_args.selected_objects(args), poses_per_object=args.poses_per_object,
+                        planner="model" if args.model else "heuristic",
+                        model_path=str(Path(args.model).resolve()) if args.model else None, seed=args.seed,
+                        objects_dir=str(Path(args.objects_dir).resolve()) if args.objects_dir else None,
+                        map=_args.map_config(args))
+    return evaluate(config, args.out, workers=args.workers, quiet=args.quiet, cache_dir=args.cache_dir)
+
+
+def human(r: dict) -> str:
+    def fmt(b):
+        if not b["n"]:
+            return "   -   "
+        return f"{b['success_rate']:6.1%} [{b['ci95'][0]:.0%}, {b['ci95'][1]:.0%}] ({b['successes']}/{b['n']})"
+
+    lines = [f"{'object':24s} {'success':>24s}   {'side':>24s}   {'overhead':>24s}  plan fails"]
+    for name, b in [*r["objects"].items(), ("ALL", r["overall"])]:
+        lines.append(f"{name:24s} {fmt(b):>24s}   {fmt(b['side']):>24s}   {fmt(b['overhead']):>24s}  {b['planning_failures']}")
+    t = r["plan_time_s"]
+    lines.append(f"planning time per grasp: median {t['p50']:.3f} s, 90th percentile {t['p90']:.3f} s")
+    if r["overall"]["mean_predicted_success"] is not None:
+        lines.append(f"mean predicted success {r['overall']['mean_predicted_success']:.3f} vs observed "
+                     f"{r['overall']['observed_success_executed']:.3f} (executed grasps)")
+    if r.get("thumb_j0"):
+        t = r["thumb_j0"]
+        lines.append(f"thumb j0 of the executed grasps: {t['min']:.3f}-{t['max']:.3f} rad, std {t['std']:.3f}, "
+                     f"{t['n_distinct']} distinct values")
+    return "\n".join(lines)

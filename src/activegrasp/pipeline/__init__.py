@@ -1,0 +1,18 @@
+"""The scene pipeline (settle -> observe -> plan -> execute -> rows) and the executors that run it
+in parallel. Names are re-exported lazily, so ``activegrasp.pipeline.executor`` alone pulls in no
+MuJoCo (a cluster driver can import it without the simulator)."""
+
+import importlib
+
+_EXPORTS = {
+    "Executor": "executor", "LocalExecutor": "executor", "make_executor": "executor",
+    "grasp_row": "rows", "jsonable_row": "rows", "scene_row": "rows",
+    "ObservedScene": "scene", "SceneJob": "scene", "SceneRunner": "scene", "SceneSetup": "scene", "scene_jobs": "scene",
+}
+__all__ = sorted(_EXPORTS)
+
+
+def __getattr__(name: str):
+    if name in _EXPORTS:
+        return getattr(importlib.import_module(f"activegrasp.pipeline.{_EXPORTS[name]}"), name)
+    raise AttributeError(f"module 'activegrasp.pipeline' has no attribute {name!r}")

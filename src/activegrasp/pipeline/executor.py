@@ -1,0 +1,101 @@
+"""Parallel work behind one small protocol: an executor maps jobs to results, in job order.
+
+An executor is a context manager that lives across calls: its workers are started once, each builds
+one runner with ``factory()`` (a picklable callable) and keeps it (worlds compiled once per object),
+and every ``map(jobs)`` yields ``runner.run(job)`` for each job in the order of ``jobs``. Results
+never depend on the number of workers: every job carries its own seed. The local process pool is the
+first implementation; a cluster backend (Ray) implements the same protocol.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Callable, Iterable, Iterator
+from concurrent.futures import ProcessPoolExecutor
+from multiprocessing import get_context
+from typing import Any, Protocol
+
+from activegrasp.errors import ParameterError
+
+_RUNNER: Any = None
+THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
+BACKENDS = ("local",)
+
+
+class Runner(Protocol):
+    def run(self, job: Any) -> Any: ...
+
+
+class Executor(Protocol):
+    """Runs jobs on runners made by one factory; a context manager that lives across ``map`` calls."""
+
+    workers: int
+
+    def __enter__(self) -> Executor: ...
+
+    def __exit__(self, *exc: object) -> None: ...
+
+    def map(self, jobs: Iterable[Any]) -> Iterator[Any]:
+        """``runner.run(job)`` for each job, yielded in job order."""
+        ...
+
+
+def _init(factory: Callable[[], Runner]) -> None:
+    global _RUNNER
+    _RUNNER = factory()
+
+
+def _run(job: Any) -> Any:
+    return _RUNNER.run(job)
+
+
+class LocalExecutor:
+    """``workers`` spawned processes on this machine; with one worker the jobs run in this process
+    (on ``runner`` when one is given, so its warm state is reused)."""
+
+    def __init__(self, factory: Callable[[], Runner], workers: int = 1, runner: Runner | None = None) -> None:
+        if not isinstance(workers, int) or workers < 1:
+            raise ParameterError("workers", f"must be a positive integer, got {workers!r}")
+        self.factory = factory
+        self.workers = workers
+        self._runner = runner
+        self._pool: ProcessPoolExecutor | None = None
+        self._saved_env: dict[str, str | None] = {}
+
+    def __enter__(self) -> LocalExecutor:
+        if self.workers > 1:
+            # one BLAS/OpenMP thread per worker (torch reads OMP_NUM_THREADS too): the workers already
+            # fill the cores, and spinning threads of several processes on them cost more than they give
+            self._saved_env = {k: os.environ.get(k) for k in THREAD_VARS}
+            os.environ.update({k: "1" for k in THREAD_VARS if self._saved_env[k] is None})
+            self._pool = ProcessPoolExecutor(max_workers=self.workers, mp_context=get_context("spawn"),
+                                             initializer=_init, initargs=(self.factory,))
+        elif self._runner is None:
+            self._runner = self.factory()
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        if self._pool is not None:
+            self._pool.shutdown(wait=exc[0] is None, cancel_futures=True)
+            self._pool = None
+            for k, v in self._saved_env.items():
+                if v is None:
+                    os.environ.pop(k, None)
+
+    def map(self, jobs: Iterable[Any]) -> Iterator[Any]:
+        jobs = list(jobs)
+        if self._pool is None:
+            if self._runner is None:
+                raise RuntimeError("use the executor inside a with block")
+            for job in jobs:
+                yield self._runner.run(job)
+            return
+        yield from self._pool.map(_run, jobs, chunksize=1)
+
+
+def make_executor(factory: Callable[[], Runner], workers: int = 1, backend: str = "local",
+                  runner: Runner | None = None) -> Executor:
+    """The executor of ``backend`` (today: ``local``)."""
+    if backend not in BACKENDS:
+        raise ParameterError("backend", f"must be one of {', '.join(BACKENDS)}, got {backend!r}")
+    return LocalExecutor(factory, workers, runner)

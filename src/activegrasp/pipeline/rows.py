@@ -1,0 +1,48 @@
+"""The one builder of stored rows: a scene row and its grasp rows, as the store's columns name them
+(:mod:`activegrasp.data.store`). ``collect``, ``evaluate`` and the active learner all build their
+records here, so a field means the same wherever it is stored."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from activegrasp.geometry.transforms import matrix_to_quat_wxyz
+from activegrasp.pipeline.scene import ObservedScene
+from activegrasp.sim.trial import TrialOutcome
+from activegrasp.types import Preshape
+
+
+def scene_row(observed: ObservedScene, full_voxel: np.ndarray) -> dict:
+    """The scene's row (``grasp_start`` and ``grasp_count`` are set by the store)."""
+    job, settled, obs, img = observed.job, observed.settled, observed.obs, observed.image
+    return {
+        "scene_index": job.index, "object": job.object_name, "object_set": observed.world.obj.set, "seed": job.seed,
+        "placed_xy_yaw": settled.placed_xy_yaw, "world_T_object_true": settled.world_T_object,
+        "world_T_object": obs.world_T_object, "world_T_camera": img.world_T_camera, "size": obs.size,
+        "voxel_edge": obs.voxel_edge, "voxel": obs.voxel.astype(np.uint8), "full_voxel": full_voxel.astype(np.uint8),
+        "n_object_points": len(obs.points_object), "settled": int(settled.settled),
+        "settle_time": observed.settle_time, "perception_time": observed.perception_time,
+    }
+
+
+def grasp_row(observed: ObservedScene, grasp_index: int, preshape: Preshape, outcome: TrialOutcome,
+              plan_time: float) -> dict:
+    """One grasp trial's row (``scene_row`` is set by the store's writer)."""
+    p, out = preshape, outcome
+    return {
+        "scene_row": -1, "scene_index": observed.job.index, "grasp_index": grasp_index,
+        "config": p.config, "world_T_palm": p.world_T_palm, "palm_pos": p.world_T_palm[:3, 3],
+        "palm_quat": matrix_to_quat_wxyz(p.world_T_palm[:3, :3]), "joints": p.joints,
+        "label": int(out.label), "feasible": int(out.feasible), "infeasible_reason": out.infeasible_reason,
+        "lift_height": out.lift_height, "n_contacts": out.n_contacts, "contact_links": out.contact_links,
+        "slip": out.slip, "max_penetration": out.max_penetration, "sim_time": out.sim_time,
+        "unstable": int(out.unstable), "grasp_type": out.grasp_type, "planner": p.planner,
+        "face": p.meta.get("face", ""), "plan_time": plan_time, "trial_time": out.wall_time,
+        "physics_time": out.physics_time,
+    }
+
+
+def jsonable_row(row: dict) -> dict:
+    """The row with arrays as lists and numpy scalars as Python numbers (for JSON records)."""
+    return {k: (v.tolist() if isinstance(v, np.ndarray) else v.item() if isinstance(v, np.generic) else v)
+            for k, v in row.items()}

@@ -1,0 +1,137 @@
+"""One scene pipeline for every command that runs scenes: settle -> observe -> plan -> execute.
+
+``SceneRunner.observe(job)`` places and settles the object of a :class:`SceneJob`, captures the
+depth view and perceives the object; the caller's planner plans on the observation; then
+``SceneRunner.execute(observed, preshape)`` runs the grasp trial, the robot's own oracle. Scene
+``j`` of object ``o`` with master seed ``s`` has the seed ``child_seed(s, crc32(o), j)`` and its
+named streams (:class:`activegrasp.rng.SceneStreams`), so ``collect``, ``evaluate``, ``plan`` and
+the active learner see the same scene for the same seed, whatever the worker count or order.
+"""
+
+from __future__ import annotations
+
+import time
+import zlib
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from activegrasp.perception.observation import (
+    ObjectObservation,
+    PerceptionConfig,
+    full_object_grid,
+    perceive,
+)
+from activegrasp.rng import SceneStreams, child_seed
+from activegrasp.sim.camera import CameraConfig, DepthCamera, DepthImage
+from activegrasp.sim.objects import ObjectRegistry
+from activegrasp.sim.scene import SceneConfig, SettledScene, SimWorld
+from activegrasp.sim.trial import GraspTrial, TrialConfig, TrialOutcome
+from activegrasp.types import Preshape
+
+
+@dataclass(frozen=True)
+class SceneSetup:
+    """The world every scene is made in: objects, table, camera, perception and the trial."""
+
+    objects_dir: str | None = None
+    scene: SceneConfig = field(default_factory=SceneConfig)
+    camera: CameraConfig = field(default_factory=CameraConfig)
+    perception: PerceptionConfig = field(default_factory=PerceptionConfig)
+    trial: TrialConfig = field(default_factory=TrialConfig)
+
+    @property
+    def camera_position(self) -> np.ndarray:
+        """(3,) where the camera stands in the world [m]."""
+        return self.camera.world_T_camera(self.scene.table_height)[:3, 3]
+
+
+@dataclass(frozen=True)
+class SceneJob:
+    """Scene ``scene_in_object`` of ``object_name``; ``index`` is its place in the job list."""
+
+    index: int
+    object_name: str
+    scene_in_object: int
+    seed: int
+
+    @property
+    def streams(self) -> SceneStreams:
+        return SceneStreams.from_seed(self.seed)
+
+
+def scene_jobs(objects: tuple[str, ...] | list[str], scenes_per_object: int, seed: int) -> list[SceneJob]:
+    """Jobs for ``scenes_per_object`` scenes of each object, object by object."""
+    jobs: list[SceneJob] = []
+    for name in objects:
+        key = zlib.crc32(name.encode())
+        for j in range(scenes_per_object):
+            jobs.append(SceneJob(len(jobs), name, j, child_seed(seed, key, j)))
+    return jobs
+
+
+@dataclass
+class ObservedScene:
+    """A settled scene and what the robot saw of it."""
+
+    job: SceneJob
+    world: SimWorld
+    trial: GraspTrial
+    settled: SettledScene
+    image: DepthImage
+    obs: ObjectObservation
+    settle_time: float  # wall [s]
+    perception_time: float  # wall [s], capture + perception
+
+    @property
+    def streams(self) -> SceneStreams:
+        return self.job.streams
+
+
+ObservedHook = Callable[[ObservedScene], None]
+
+
+class SceneRunner:
+    """Everything one process needs to run scenes; worlds are compiled once per object."""
+
+    def __init__(self, setup: SceneSetup, cache_dir: str | None = None) -> None:
+        self.setup = setup
+        self.registry = ObjectRegistry.default(setup.objects_dir, cache_dir=cache_dir)
+        self.camera = DepthCamera(setup.camera)
+        self._worlds: dict[str, tuple[SimWorld, GraspTrial]] = {}
+
+    def world(self, name: str) -> tuple[SimWorld, GraspTrial]:
+        """The compiled world of object ``name`` and its trial (built on first use)."""
+        if name not in self._worlds:
+            w = SimWorld(self.registry.get(name), self.setup.scene)
+            self._worlds[name] = (w, GraspTrial(w, self.setup.trial))
+        return self._worlds[name]
+
+    def observe(self, job: SceneJob) -> ObservedScene:
+        """Place and settle the object, capture the depth view, perceive the object."""
+        world, trial = self.world(job.object_name)
+        streams = job.streams
+        t0 = time.perf_counter()
+        settled = world.settle(streams.placement)
+        t_settle = time.perf_counter() - t0
+        t0 = time.perf_counter()
+        image = self.camera.capture(world, streams.camera)
+        obs = perceive(image.points, image.world_T_camera[:3, 3], self.setup.perception, seed=streams.perception)
+        return ObservedScene(job, world, trial, settled, image, obs, t_settle, time.perf_counter() - t0)
+
+    def full_grid(self, observed: ObservedScene) -> np.ndarray:
+        """(32, 32, 32) bool grid of the object's true surface in the perceived frame (the
+        autoencoder's target)."""
+        obj, obs = observed.world.obj, observed.obs
+        surf = obj.sample_surface(obs.voxel_edge / 3, seed=observed.streams.surface)
+        T = observed.settled.world_T_object
+        return full_object_grid(surf @ T[:3, :3].T + T[:3, 3], obs)
+
+    def check(self, observed: ObservedScene, preshape: Preshape) -> str:
+        """'' when the preshape and its approach are collision-free, else the reason."""
+        return observed.trial.check_collision(preshape.world_T_palm, preshape.joints)
+
+    def execute(self, observed: ObservedScene, preshape: Preshape, on_moment=None) -> TrialOutcome:
+        """Run the grasp trial of ``preshape`` from the settled scene."""
+        return observed.trial.run(observed.settled, preshape.world_T_palm, preshape.joints, on_moment=on_moment)

@@ -1,0 +1,123 @@
+"""Warm-start updates of the success classifier and the MDN prior on cached object inputs.
+
+The one way the heads are fitted: full supervised training (90 epochs, step schedule) and the
+active learner's online updates (5 epochs at 1e-5, batch 16) both call :func:`update_heads`. The
+encoder and the standardisation are frozen: they are fixed when a model is first trained and never
+touched here, so the object inputs of a scene can be computed once and cached.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+from torch import nn
+
+from activegrasp.errors import ParameterError
+from activegrasp.metrics import classification_metrics
+from activegrasp.models.grasp_model import GraspModel
+from activegrasp.training.schedule import SCHEDULES, lr_at, run_epoch
+
+
+@dataclass(frozen=True)
+class HeadUpdateConfig:
+    """Defaults are the active learner's online update (paper / ref section 5)."""
+
+    epochs: int = 5
+    lr: float = 1e-5
+    prior_lr: float = 1e-5
+    batch_size: int = 16
+    prior_batch_size: int = 16
+    schedule: str = "constant"
+    pos_weight: float = 1.0  # weight of the success term of the classifier's loss
+    seed: int = 0
+
+    def __post_init__(self) -> None:
+        for k in ("epochs", "batch_size", "prior_batch_size"):
+            if not isinstance(getattr(self, k), int) or getattr(self, k) < 1:
+                raise ParameterError(k, f"must be a positive integer, got {getattr(self, k)!r}")
+        for k in ("lr", "prior_lr", "pos_weight"):
+            v = getattr(self, k)
+            if not (math.isfinite(v) and v > 0):
+                raise ParameterError(k, f"must be a positive finite number, got {v}")
+        if self.schedule not in SCHEDULES:
+            raise ParameterError("schedule", f"must be one of {', '.join(SCHEDULES)}, got {self.schedule!r}")
+
+
+@dataclass
+class HeadData:
+    """Grasps with their cached object inputs: (N, 14) q, (N, F) object input, (N,) labels, and
+    (N,) which of them the prior is fitted to."""
+
+    q: torch.Tensor
+    obj: torch.Tensor
+    y: torch.Tensor
+    prior: torch.Tensor
+
+    def __len__(self) -> int:
+        return len(self.y)
+
+
+def _clf_eval(model: GraspModel, d: HeadData) -> tuple[float, np.ndarray]:
+    with torch.no_grad():
+        logit = model.logit_success(d.q, d.obj)
+        loss = float(nn.functional.binary_cross_entropy_with_logits(logit, d.y.float()))
+    return loss, torch.sigmoid(logit).cpu().numpy()
+
+
+def update_heads(model: GraspModel, train: HeadData, config: HeadUpdateConfig, heldout: HeadData | None = None,
+                 progress: Callable = lambda it, desc: it) -> list[dict]:
+    """Fit the classifier, then the prior, for ``config.epochs`` each, starting from the model's
+    current weights. Returns one row per epoch (training losses; held-out loss, ROC-AUC and NLL when
+    ``heldout`` has grasps)."""
+    if len(train) == 0:
+        raise ParameterError("train", "holds no grasp")
+    gen = torch.Generator().manual_seed(config.seed)
+    device = train.q.device
+    pos_weight = torch.tensor(config.pos_weight, device=device)
+    curve = [{"epoch": e} for e in range(config.epochs)]
+
+    def clf_loss(idx: torch.Tensor) -> torch.Tensor:
+        logit = model.logit_success(train.q[idx], train.obj[idx])
+        return nn.functional.binary_cross_entropy_with_logits(logit, train.y[idx].float(), pos_weight=pos_weight)
+
+    opt = torch.optim.Adam(model.classifier.parameters(), lr=config.lr)
+    for epoch in progress(range(config.epochs), "classifier"):
+        model.classifier.train()
+        curve[epoch]["clf_train_loss"] = run_epoch(opt, lr_at(epoch, config.epochs, config.lr, config.schedule),
+                                                   len(train), config.batch_size, gen, clf_loss)
+        model.classifier.eval()
+        if heldout is not None and len(heldout):
+            curve[epoch]["clf_heldout_loss"], p = _clf_eval(model, heldout)
+            curve[epoch]["heldout_roc_auc"] = classification_metrics(heldout.y.cpu().numpy(), p)["roc_auc"]
+
+    pi = torch.nonzero(train.prior).flatten()
+    hq = heldout.q[heldout.prior] if heldout is not None else None
+    ho = heldout.obj[heldout.prior] if heldout is not None else None
+    opt = torch.optim.Adam(model.prior.parameters(), lr=config.prior_lr)
+    for epoch in progress(range(config.epochs), "prior"):
+        model.prior.train()
+        if len(pi):
+            curve[epoch]["prior_train_nll"] = run_epoch(
+                opt, lr_at(epoch, config.epochs, config.prior_lr, config.schedule), len(pi), config.prior_batch_size,
+                gen, lambda idx: -model.log_prior(train.q[pi[idx]], train.obj[pi[idx]]).mean())
+        model.prior.eval()
+        if hq is not None and len(hq):
+            with torch.no_grad():
+                curve[epoch]["prior_heldout_nll"] = float(-model.log_prior(hq, ho).mean())
+    model.eval()
+    return curve
+
+
+def head_metrics(model: GraspModel, d: HeadData, prefix: str) -> dict[str, float]:
+    """Classification metrics and the prior's NLL of ``d``, keys ``prefix.name``."""
+    if len(d) == 0:
+        return {}
+    _, p = _clf_eval(model, d)
+    out = {f"{prefix}.{k}": v for k, v in classification_metrics(d.y.cpu().numpy(), p).items()}
+    with torch.no_grad():
+        out[f"{prefix}.mdn_nll"] = float(-model.log_prior(d.q[d.prior], d.obj[d.prior]).mean()) if d.prior.any() else float("nan")
+    return out

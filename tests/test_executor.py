@@ -1,0 +1,66 @@
+"""The executor protocol: results in job order, the same for any worker count, workers that live
+across calls; and the named per-scene random streams."""
+
+import os
+
+import numpy as np
+import pytest
+
+from activegrasp.errors import ParameterError
+from activegrasp.pipeline.executor import LocalExecutor, make_executor
+from activegrasp.rng import SceneStreams
+
+
+class FakeRunner:
+    """A runner whose result depends only on the job (and says which process ran it)."""
+
+    def __init__(self, offset: int = 0) -> None:
+        self.offset = offset
+        self.calls = 0
+
+    def run(self, job: int) -> tuple[int, int, int]:
+        self.calls += 1
+        return job * job + self.offset, os.getpid(), self.calls
+
+
+def _make_runner():
+    return FakeRunner(7)
+
+
+@pytest.mark.parametrize("workers", [1, 2])
+def test_results_come_in_job_order(workers):
+    jobs = list(range(25))[::-1]
+    with make_executor(_make_runner, workers) as ex:
+        out = [r[0] for r in ex.map(jobs)]
+    assert out == [j * j + 7 for j in jobs]
+
+
+def test_workers_live_across_calls():
+    with LocalExecutor(_make_runner, 2) as ex:
+        first = list(ex.map(range(6)))
+        second = list(ex.map(range(6)))
+    pids = {r[1] for r in first} | {r[1] for r in second}
+    assert os.getpid() not in pids and len(pids) <= 2
+    assert sum(r[2] for r in second) > sum(r[2] for r in first)  # the runners kept their state
+
+
+def test_one_worker_runs_here_on_the_given_runner():
+    runner = FakeRunner(1)
+    with LocalExecutor(_make_runner, 1, runner=runner) as ex:
+        out = list(ex.map([1, 2]))
+    assert [r[0] for r in out] == [2, 5] and {r[1] for r in out} == {os.getpid()} and runner.calls == 2
+
+
+def test_bad_worker_counts_and_backends_are_refused():
+    with pytest.raises(ParameterError, match="workers"):
+        LocalExecutor(_make_runner, 0)
+    with pytest.raises(ParameterError, match="backend"):
+        make_executor(_make_runner, 1, backend="slurm")
+
+
+def test_scene_streams_are_named_and_stable():
+    s = SceneStreams.from_seed(123)
+    assert s == SceneStreams.from_seed(123) and s != SceneStreams.from_seed(124)
+    # the stored datasets depend on this order: placement, camera, perception, planner, surface
+    assert [s.placement, s.camera, s.perception, s.planner, s.surface] == \
+        [int(x) for x in np.random.SeedSequence(123).generate_state(5)]

@@ -128,3 +128,32 @@ def test_killed_collection_resumes_to_the_same_dataset(one_worker, tmp_path):
     rc = subprocess.run(args, capture_output=True, text=True)
     assert rc.returncode == 0, rc.stderr
     _same_data(ref, out)
+
+
+def test_version_1_datasets_are_read_in_todays_conventions(one_worker, tmp_path):
+    """A version-1 file (palm-frame Euler angles in ``config``, no active-learning columns) reads as
+    today's: the configurations are recomputed from the stored palm poses; it is never extended."""
+    from activegrasp.data.store import GraspStore, open_for_reading, read_table
+    from activegrasp.geometry.transforms import invert_transform, matrix_to_euler_xyz
+
+    ref, _ = one_worker
+    old = tmp_path / "v1.h5"
+    old.write_bytes(ref.read_bytes())
+    with h5py.File(old, "a") as f:
+        f.attrs["format_version"] = 1
+        wto = f["scenes"]["world_T_object"][:]
+        g = f["grasps"]
+        for k in ("arm", "round", "query", "reward", "objective", "log_p_success", "log_prior", "p_success", "model_hash"):
+            del g[k]
+        obj_T = [invert_transform(wto[s]) @ T for s, T in zip(g["scene_row"][:], g["world_T_palm"][:], strict=True)]
+        cfg = g["config"][:]
+        cfg[:, 3:6] = [matrix_to_euler_xyz(T[:3, :3]) for T in obj_T]  # the old convention
+        g["config"][:] = cfg
+    with open_for_reading(ref) as f:
+        want = read_table(f, "grasps")
+    with open_for_reading(old) as f:
+        got = read_table(f, "grasps")
+    np.testing.assert_allclose(got["config"], want["config"], atol=1e-9)
+    assert list(got["arm"]) == [""] * len(got["arm"]) and np.all(got["round"] == -1)
+    with pytest.raises(DatasetError, match="version 1"):
+        GraspStore.open(old, json.loads(h5py.File(ref, "r").attrs["config"]))

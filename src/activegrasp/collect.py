@@ -94,7 +94,7 @@ class CollectWorker:
         for k, p in enumerate(preshapes):
             hook = (lambda moment, w, k=k: on_moment(k, moment, w)) if on_moment else None
             out = self.scenes.execute(observed, p, on_moment=hook)
-            grasps.append(grasp_row(observed, k, p, out, t_plan))
+            grasps.append(grasp_row(job.index, k, p, out, t_plan))
         return scene_row(observed, full), grasps
 
 

@@ -1,7 +1,8 @@
 """Versioned HDF5 grasp datasets (h5py), written append-only in SWMR mode.
 
-Layout (format ``activegrasp.grasps`` version 2; version 1 differs only in the angles of ``config``,
-which were Euler angles of the palm frame itself: readers recompute them from ``world_T_palm``)::
+Layout (format ``activegrasp.grasps`` version 2). Version 1 differs in two ways, both handled by the
+readers: the angles of ``config`` were Euler angles of the palm frame itself (they are recomputed
+from ``world_T_palm``), and it has no active-learning columns (they read as "no arm", -1 and NaN)::
 
     /            attrs: format, format_version, created_by, config (JSON of the collection request)
     /scenes/*    one row per scene: object, seed, poses, size vector, voxel grids, timings, and
@@ -88,7 +89,20 @@ GRASP_COLUMNS = (
     Column("plan_time", "f8"),
     Column("trial_time", "f8"),
     Column("physics_time", "f8"),
+    # active learning (Algorithm 1); a heuristic grasp has arm "", round and query -1, NaN numbers
+    Column("arm", "S16"),
+    Column("round", "i8"),
+    Column("query", "i8"),
+    Column("reward", "f8"),
+    Column("objective", "f8"),
+    Column("log_p_success", "f8"),
+    Column("log_prior", "f8"),
+    Column("p_success", "f8"),
+    Column("model_hash", "S16"),
 )
+ACTIVE_DEFAULTS = {"arm": "", "round": -1, "query": -1, "reward": float("nan"), "objective": float("nan"),
+                   "log_p_success": float("nan"), "log_prior": float("nan"), "p_success": float("nan"), "model_hash": ""}
+"""What the active-learning columns hold for a grasp that no active query made."""
 TIMING_COLUMNS = {"settle_time", "perception_time", "plan_time", "trial_time", "physics_time"}
 """Wall-clock columns: they differ between runs; everything else is reproducible from the seed."""
 
@@ -284,8 +298,11 @@ def read_table(f: h5py.File, group: str) -> dict[str, np.ndarray]:
         if a.dtype.kind == "S":
             a = a.astype(str)
         out[name] = a
-    if group == "grasps" and int(f.attrs["format_version"]) == 1 and n:
-        out["config"] = _configs_from_poses(f, out)
+    if group == "grasps" and int(f.attrs["format_version"]) == 1:
+        if n:
+            out["config"] = _configs_from_poses(f, out)
+        for k, v in ACTIVE_DEFAULTS.items():
+            out[k] = np.full(n, v)
     return out
 
 

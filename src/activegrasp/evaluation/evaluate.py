@@ -91,7 +91,7 @@ class EvalWorker:
             rec.update({"success": False, "grasp_type": "", "p_success": None})
             return rec
         p = attempts.preshape
-        row = jsonable_row(grasp_row(observed, 0, p, self.scenes.execute(observed, p), attempts.time_s))
+        row = jsonable_row(grasp_row(job.index, 0, p, self.scenes.execute(observed, p), attempts.time_s))
         rec.update({k: row[k] for k in RECORD_FIELDS})
         rec.update({"success": bool(row["label"]), "p_success": p.meta.get("p_success"), "planner": self.config.planner})
         return rec

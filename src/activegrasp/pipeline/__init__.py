@@ -7,7 +7,7 @@ import importlib
 _EXPORTS = {
     "Executor": "executor", "LocalExecutor": "executor", "make_executor": "executor",
     "grasp_row": "rows", "jsonable_row": "rows", "scene_row": "rows",
-    "ObservedScene": "scene", "SceneJob": "scene", "SceneRunner": "scene", "SceneSetup": "scene", "scene_jobs": "scene",
+    "ObservedScene": "scene", "SceneRunner": "scene", "SceneSetup": "scene", "SceneJob": "jobs", "scene_jobs": "jobs",
 }
 __all__ = sorted(_EXPORTS)
 

@@ -4,12 +4,17 @@ records here, so a field means the same wherever it is stored."""
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
 
+from activegrasp.data.store import ACTIVE_DEFAULTS
 from activegrasp.geometry.transforms import matrix_to_quat_wxyz
-from activegrasp.pipeline.scene import ObservedScene
-from activegrasp.sim.trial import TrialOutcome
 from activegrasp.types import Preshape
+
+if TYPE_CHECKING:  # this module needs no simulator: anything with these fields will do
+    from activegrasp.pipeline.scene import ObservedScene
+    from activegrasp.sim.trial import TrialOutcome
 
 
 def scene_row(observed: ObservedScene, full_voxel: np.ndarray) -> dict:
@@ -25,12 +30,13 @@ def scene_row(observed: ObservedScene, full_voxel: np.ndarray) -> dict:
     }
 
 
-def grasp_row(observed: ObservedScene, grasp_index: int, preshape: Preshape, outcome: TrialOutcome,
-              plan_time: float) -> dict:
-    """One grasp trial's row (``scene_row`` is set by the store's writer)."""
+def grasp_row(scene_index: int, grasp_index: int, preshape: Preshape, outcome: TrialOutcome,
+              plan_time: float, active: dict | None = None) -> dict:
+    """One grasp trial's row (``scene_row`` is set by the store's writer). ``active`` holds the
+    active-learning fields of a query (arm, round, query, reward, objective terms, model hash)."""
     p, out = preshape, outcome
-    return {
-        "scene_row": -1, "scene_index": observed.job.index, "grasp_index": grasp_index,
+    return {**ACTIVE_DEFAULTS, **(active or {}),
+        "scene_row": -1, "scene_index": scene_index, "grasp_index": grasp_index,
         "config": p.config, "world_T_palm": p.world_T_palm, "palm_pos": p.world_T_palm[:3, 3],
         "palm_quat": matrix_to_quat_wxyz(p.world_T_palm[:3, :3]), "joints": p.joints,
         "label": int(out.label), "feasible": int(out.feasible), "infeasible_reason": out.infeasible_reason,

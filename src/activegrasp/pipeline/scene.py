@@ -11,7 +11,6 @@ the active learner see the same scene for the same seed, whatever the worker cou
 from __future__ import annotations
 
 import time
-import zlib
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
@@ -23,12 +22,15 @@ from activegrasp.perception.observation import (
     full_object_grid,
     perceive,
 )
-from activegrasp.rng import SceneStreams, child_seed
+from activegrasp.pipeline.jobs import SceneJob, scene_jobs
+from activegrasp.rng import SceneStreams
 from activegrasp.sim.camera import CameraConfig, DepthCamera, DepthImage
 from activegrasp.sim.objects import ObjectRegistry
 from activegrasp.sim.scene import SceneConfig, SettledScene, SimWorld
 from activegrasp.sim.trial import GraspTrial, TrialConfig, TrialOutcome
 from activegrasp.types import Preshape
+
+__all__ = ["ObservedScene", "SceneJob", "SceneRunner", "SceneSetup", "scene_jobs"]
 
 
 @dataclass(frozen=True)
@@ -45,30 +47,6 @@ class SceneSetup:
     def camera_position(self) -> np.ndarray:
         """(3,) where the camera stands in the world [m]."""
         return self.camera.world_T_camera(self.scene.table_height)[:3, 3]
-
-
-@dataclass(frozen=True)
-class SceneJob:
-    """Scene ``scene_in_object`` of ``object_name``; ``index`` is its place in the job list."""
-
-    index: int
-    object_name: str
-    scene_in_object: int
-    seed: int
-
-    @property
-    def streams(self) -> SceneStreams:
-        return SceneStreams.from_seed(self.seed)
-
-
-def scene_jobs(objects: tuple[str, ...] | list[str], scenes_per_object: int, seed: int) -> list[SceneJob]:
-    """Jobs for ``scenes_per_object`` scenes of each object, object by object."""
-    jobs: list[SceneJob] = []
-    for name in objects:
-        key = zlib.crc32(name.encode())
-        for j in range(scenes_per_object):
-            jobs.append(SceneJob(len(jobs), name, j, child_seed(seed, key, j)))
-    return jobs
 
 
 @dataclass

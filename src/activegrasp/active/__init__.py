@@ -1,0 +1,23 @@
+"""Active grasp learning: the three query arms, the bandit, the oracle and Algorithm 1."""
+
+from activegrasp.active.arms import ARMS, ArmConfig, Query, QueryArms, UncertaintyObjective, squash
+from activegrasp.active.bandit import STRATEGIES, Bandit
+from activegrasp.active.loop import ActiveConfig, run_active, summarise_run
+from activegrasp.active.oracle import ActiveWorker, Oracle, SimOracle
+
+__all__ = [
+    "ARMS",
+    "STRATEGIES",
+    "ActiveConfig",
+    "ActiveWorker",
+    "ArmConfig",
+    "Bandit",
+    "Oracle",
+    "Query",
+    "QueryArms",
+    "SimOracle",
+    "UncertaintyObjective",
+    "run_active",
+    "squash",
+    "summarise_run",
+]

@@ -1,0 +1,70 @@
+"""The label oracle of the active learner: the simulated robot, behind a small protocol.
+
+The loop asks an oracle for two things, each a batch in job order: ``observe(jobs)`` (settle each
+scene and look at it: the scene's stored row and the observation the planner sees) and
+``label(jobs, preshapes)`` (run each grasp trial: its outcome). :class:`SimOracle` does both in
+the workers of an executor, so labelling runs in parallel while the driver holds the model; a
+unit test hands the loop a fake oracle instead and runs it in milliseconds.
+"""
+
+from __future__ import annotations
+
+import functools
+from collections.abc import Sequence
+from typing import Any, Protocol
+
+import numpy as np
+
+from activegrasp.perception.observation import ObjectObservation
+from activegrasp.pipeline.executor import make_executor
+from activegrasp.pipeline.jobs import SceneJob
+
+
+class Oracle(Protocol):
+    def observe(self, jobs: Sequence[SceneJob]) -> list[tuple[dict, ObjectObservation]]: ...
+
+    def label(self, jobs: Sequence[SceneJob], preshapes: Sequence[tuple[np.ndarray, np.ndarray]]) -> list[Any]: ...
+
+
+class ActiveWorker:
+    """Runs the oracle's tasks in one process: ``("observe", job)`` and ``("label", job, T, joints)``.
+    A label task settles its scene again from the scene's seed (bit for bit the observed state)."""
+
+    def __init__(self, setup, cache_dir: str | None = None) -> None:
+        from activegrasp.pipeline.scene import SceneRunner
+
+        self.scenes = SceneRunner(setup, cache_dir)
+
+    def run(self, task: tuple) -> Any:
+        from activegrasp.pipeline.rows import scene_row
+
+        kind, job = task[0], task[1]
+        if kind == "observe":
+            observed = self.scenes.observe(job)
+            return scene_row(observed, self.scenes.full_grid(observed)), observed.obs
+        world, trial = self.scenes.world(job.object_name)
+        settled = world.settle(job.streams.placement)
+        return trial.run(settled, task[2], task[3])
+
+
+class SimOracle:
+    """The simulated robot in ``workers`` processes (a context manager: the workers live across
+    rounds, worlds compiled once per object)."""
+
+    def __init__(self, setup, workers: int = 1, cache_dir: str | None = None, backend: str = "local") -> None:
+        factory = functools.partial(ActiveWorker, setup, cache_dir)
+        runner = ActiveWorker(setup, cache_dir) if workers == 1 else None
+        self._ex = make_executor(factory, workers, backend, runner=runner)
+
+    def __enter__(self) -> SimOracle:
+        self._ex.__enter__()
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self._ex.__exit__(*exc)
+
+    def observe(self, jobs):
+        return list(self._ex.map([("observe", j) for j in jobs]))
+
+    def label(self, jobs, preshapes):
+        return list(self._ex.map([("label", j, T, q) for j, (T, q) in zip(jobs, preshapes, strict=True)]))

@@ -1,0 +1,61 @@
+"""``activegrasp active``: active grasp learning (Algorithm 1) from a trained model, resumable."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+from activegrasp.cli import _args
+
+HELP = "active grasp learning (UCB bandit over three query arms, online updates), resumable"
+
+
+def add_arguments(p) -> None:
+    pi = _args.positive_int
+    p.add_argument("--model", required=True, help="the initial model (.pt), trained on heuristic data")
+    p.add_argument("--data", action="append", required=True, help="heuristic dataset(s) for the every-K-th full update")
+    p.add_argument("--out", required=True, help="run folder (created; an existing one of the same run is resumed)")
+    p.add_argument("--objects", default="train", help="objects queried (default: the training set)")
+    p.add_argument("--rounds", type=pi, default=128, help="N rounds (default 128)")
+    p.add_argument("--queries-per-round", type=pi, default=16, help="M queries per round (default 16)")
+    p.add_argument("--full-update-every", type=pi, default=4, help="K: every K-th round updates on all data (default 4)")
+    p.add_argument("--epochs", type=pi, default=5, help="E epochs per update (default 5)")
+    p.add_argument("--lr", type=_args.positive_float, default=1e-5, help="learning rate of the updates (default 1e-5)")
+    p.add_argument("--batch-size", type=pi, default=16, help="batch of the updates (default 16)")
+    p.add_argument("--strategy", default="ucb", choices=["ucb", "round-robin", "random", "success", "uncertainty", "explore"])
+    p.add_argument("--ucb-c", type=_args.nonneg_float, default=math.sqrt(2), help="UCB exploration constant (default sqrt 2)")
+    p.add_argument("--squash-base", type=_args.positive_float, default=None, help="reward squash 1/(1+base^-x) (default: ArmConfig)")
+    p.add_argument("--success-offset", type=_args.finite_float, default=0.35)
+    p.add_argument("--uncertainty-offset", type=_args.finite_float, default=-0.05)
+    p.add_argument("--explore-offset", type=_args.finite_float, default=0.6)
+    p.add_argument("--object-every", type=pi, default=5, help="queries per object before a new one (default 5)")
+    _args.objects_dir(p)
+    _args.map_options(p)
+    _args.common(p, workers=True)
+
+
+def run(args) -> dict:
+    from activegrasp.active import ActiveConfig, ArmConfig, SimOracle, run_active
+    from activegrasp.pipeline.scene import SceneSetup
+
+    arms = ArmConfig(**({"squash_base": args.squash_base} if args.squash_base else {}), success_offset=args.success_offset,
+                     uncertainty_offset=args.uncertainty_offset, explore_offset=args.explore_offset)
+    objects_dir = str(Path(args.objects_dir).resolve()) if args.objects_dir else None
+    config = ActiveConfig(objects=_args.selected_objects(args), rounds=args.rounds, queries_per_round=args.queries_per_round,
+                          full_update_every=args.full_update_every, epochs=args.epochs, lr=args.lr, batch_size=args.batch_size,
+                          strategy=args.strategy, ucb_c=args.ucb_c, object_every=args.object_every, seed=args.seed,
+                          objects_dir=objects_dir, arms=arms, map=_args.map_config(args))
+    with SimOracle(SceneSetup(objects_dir), workers=args.workers, cache_dir=args.cache_dir) as oracle:
+        return run_active(config, args.model, args.data, args.out, oracle, quiet=args.quiet)
+
+
+def human(r: dict) -> str:
+    lines = [f"active run {r['out']}: {r['n_queries']} queries ({r['strategy']}), query success {r['query_success_rate']:.1%}, "
+             f"final model {r['final_model']}",
+             f"  {'arm':16s} {'pulls':>6s} {'mean reward':>12s} {'query time [s]':>15s} {'success':>8s}"]
+    for a, s in r["arms"].items():
+        if s["pulls"]:
+            lines.append(f"  {a:16s} {s['pulls']:6d} {s['mean_reward']:12.3f} {s['mean_query_time_s']:15.3f} {s['query_success_rate']:8.1%}")
+        else:
+            lines.append(f"  {a:16s} {0:6d}")
+    return "\n".join(lines)

@@ -24,6 +24,9 @@ demo: $(STAMP)
 	$(BIN)/activegrasp evaluate --model demo/model.pt --objects test --poses-per-object 2 --workers 2 --out demo/eval_model.json
 	$(BIN)/activegrasp plan --model demo/model.pt --object sugar_box --scene-seed 0 --execute --render demo/pictures/planned.png
 	$(BIN)/activegrasp render --object can_00 --scene-seed 0 --grasps 3 --out demo/pictures
+	$(BIN)/activegrasp active --model demo/model.pt --data demo/geo.h5 --out demo/active --rounds 4 \
+		--queries-per-round 8 --full-update-every 2 --workers 2
+	$(BIN)/activegrasp entropy --data demo/active/active.h5 --reference demo/geo.h5
 
 test: $(STAMP)
 	$(BIN)/python -m pytest -q
@@ -37,6 +40,7 @@ lint: $(STAMP)
 bench: $(STAMP)
 	$(BIN)/python benchmarks/bench_sim.py --out benchmarks/results/bench_sim.json
 	$(BIN)/python benchmarks/bench_train.py --out benchmarks/results/bench_train.json
+	@echo "bench_plan.py and bench_active.py need a trained model: see README (Benchmarks)"
 
 clean:
 	rm -rf $(VENV) demo .pytest_cache

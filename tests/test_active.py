@@ -16,7 +16,16 @@ import pytest
 import torch
 from scipy.optimize import check_grad
 
-from activegrasp.active import ARMS, ActiveConfig, ArmConfig, Bandit, QueryArms, UncertaintyObjective, run_active, squash
+from activegrasp.active import (
+    ARMS,
+    ActiveConfig,
+    ArmConfig,
+    Bandit,
+    QueryArms,
+    UncertaintyObjective,
+    run_active,
+    squash,
+)
 from activegrasp.active.run_folder import RunFolderError
 from activegrasp.geometry.grasp import CONFIG_DIM
 from activegrasp.models import GraspModel, load_model

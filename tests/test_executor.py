@@ -64,3 +64,43 @@ def test_scene_streams_are_named_and_stable():
     # the stored datasets depend on this order: placement, camera, perception, planner, surface
     assert [s.placement, s.camera, s.perception, s.planner, s.surface] == \
         [int(x) for x in np.random.SeedSequence(123).generate_state(5)]
+
+
+def test_workers_exit_when_their_driver_is_killed(tmp_path):
+    """SIGKILL leaves no one to shut the pool down: the workers notice and exit by themselves."""
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    here = os.path.dirname(__file__)
+    code = "\n".join([
+        "import sys, time",
+        f"sys.path.insert(0, {here!r})",
+        "from test_executor import _make_runner",
+        "from activegrasp.pipeline.executor import LocalExecutor",
+        "with LocalExecutor(_make_runner, 2) as ex:",
+        "    pids = {r[1] for r in ex.map(range(8))}",
+        "    print(' '.join(map(str, pids)), flush=True)",
+        "    time.sleep(60)",
+    ])
+    p = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, text=True)
+    pids = [int(x) for x in p.stdout.readline().split()]
+    assert pids
+    os.kill(p.pid, signal.SIGKILL)
+    p.wait()
+    deadline = time.time() + 10
+    alive = pids
+    while alive and time.time() < deadline:
+        time.sleep(0.2)
+        alive = [q for q in pids if _alive(q)]
+    assert not alive, f"orphaned workers {alive}"
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    with open(f"/proc/{pid}/stat") as f:  # a zombie is gone for our purposes
+        return f.read().split()[2] != "Z"

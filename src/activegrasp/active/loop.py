@@ -139,12 +139,12 @@ def run_active(config: ActiveConfig, model_path: str | Path, data_paths: list[st
     t_start = time.perf_counter()
     N, M, K = config.rounds, config.queries_per_round, config.full_update_every
     # ---- what this run is; a folder of another run (or of anything else) is refused
+    init_model, info = load_model(model_path)
     identity = {"config": json.loads(json.dumps(dataclasses.asdict(config))),
-                "initial_model_sha256": file_sha256(Path(model_path)),
+                "initial_model_weights": model_hash(init_model),  # the weights, not the file's timings
                 "heuristic_data_sha256": [file_sha256(Path(p)) for p in data_paths]}
     run = RunFolder(out)
     run.open(identity)
-    init_model, info = load_model(model_path)
     prior_data = info["config"].get("prior_data", "success")
     feats = _Features(init_model)  # the encoder is frozen: the same for every checkpoint
     heur = load_grasp_data(data_paths)

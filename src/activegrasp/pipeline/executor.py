@@ -10,6 +10,8 @@ first implementation; a cluster backend (Ray) implements the same protocol.
 from __future__ import annotations
 
 import os
+import threading
+import time
 from collections.abc import Callable, Iterable, Iterator
 from concurrent.futures import ProcessPoolExecutor
 from multiprocessing import get_context
@@ -40,8 +42,17 @@ class Executor(Protocol):
         ...
 
 
-def _init(factory: Callable[[], Runner]) -> None:
+def _exit_with_parent(parent: int) -> None:
+    """A worker whose driver died (SIGKILL leaves no one to shut the pool down) exits too."""
+    while True:
+        time.sleep(1.0)
+        if os.getppid() != parent:
+            os._exit(0)
+
+
+def _init(factory: Callable[[], Runner], parent: int) -> None:
     global _RUNNER
+    threading.Thread(target=_exit_with_parent, args=(parent,), daemon=True).start()
     _RUNNER = factory()
 
 
@@ -69,7 +80,7 @@ class LocalExecutor:
             self._saved_env = {k: os.environ.get(k) for k in THREAD_VARS}
             os.environ.update({k: "1" for k in THREAD_VARS if self._saved_env[k] is None})
             self._pool = ProcessPoolExecutor(max_workers=self.workers, mp_context=get_context("spawn"),
-                                             initializer=_init, initargs=(self.factory,))
+                                             initializer=_init, initargs=(self.factory, os.getpid()))
         elif self._runner is None:
             self._runner = self.factory()
         return self

@@ -134,6 +134,7 @@ class MapResult:
     start_value: np.ndarray  # (n_starts,) objective at each start, same order
     n_evaluations: int
     time_s: float
+    message: str = ""  # why L-BFGS-B stopped (SciPy's message)
 
     @property
     def best(self) -> np.ndarray:
@@ -175,7 +176,8 @@ def optimise(objective: Objective, obj: torch.Tensor, bounds: tuple[np.ndarray, 
     order = np.argsort(-val, kind="stable")
     return MapResult(q=x[order].copy(), value=val[order].copy(),
                      terms={k: v.numpy()[order].copy() for k, v in final.terms.items()},
-                     start_value=start_val[order].copy(), n_evaluations=n_eval, time_s=time.perf_counter() - t0)
+                     start_value=start_val[order].copy(), n_evaluations=n_eval, time_s=time.perf_counter() - t0,
+                     message=str(res.message))
 
 
 class MapPlanner:

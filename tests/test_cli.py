@@ -1,6 +1,7 @@
 """Every command end to end on tiny budgets, and bad input: one line, exit 2, nothing lost."""
 
 
+import numpy as np
 import pytest
 
 from conftest import YCB_DIR, last_json
@@ -65,6 +66,12 @@ def _bad(args, expect):
         (["info", "missing.h5"], "does not exist"),
         (["render", "--object", "nope", "--out", "pics"], "unknown object"),
         (["objects", "--set", "everything"], "invalid choice"),
+        (["collect", "--seed", "-1", "--out", "x.h5"], "[0, 2^63)"),
+        (["evaluate", "--planner", "heuristic", "--prior-weight", "nan"], "not a finite number"),
+        (["train", "--data", "x.h5", "--out", "m.pt", "--lr", "inf"], "not a finite number"),
+        (["active", "--model", "m.pt", "--data", "x.h5", "--out", "run", "--rounds", "0"], "positive integer"),
+        (["active", "--model", "m.pt", "--data", "x.h5", "--out", "run", "--strategy", "best"], "invalid choice"),
+        (["entropy", "--data", "missing.h5"], "does not exist"),
     ],
 )
 def test_bad_input_one_line_exit_2(args, expect, tmp_path, monkeypatch):
@@ -87,3 +94,19 @@ def test_existing_file_of_another_format_is_not_touched(tmp_path):
     f.write_bytes(b"precious bytes")
     _bad(["collect", "--objects", "mug", "--out", str(f)], "not an HDF5 file")
     assert f.read_bytes() == b"precious bytes"
+
+
+def test_entropy_of_a_dataset_and_against_a_reference(tiny_dataset):
+    r = last_json(run("entropy", "--data", str(tiny_dataset), "--reference", str(tiny_dataset), "--subsets", "2", "--json"))
+    assert set(r["data"]) == {"config", "palm_pose", "joints"} and all(np.isfinite(v) for v in r["data"].values())
+    assert len(r["data_marginal"]) == 14 and len(r["reference"]["config"]["subsets"]) == 2
+    # a subset of the whole set is the whole set: same entropy
+    assert r["reference"]["config"]["mean"] == pytest.approx(r["data"]["config"])
+
+
+def test_entropy_refuses_too_few_grasps(tmp_path):
+    from activegrasp.collect import CollectConfig, collect
+
+    out = tmp_path / "few.h5"
+    collect(CollectConfig(objects=("can_01",), scenes_per_object=1, grasps_per_scene=4, seed=0), out, quiet=True)
+    _bad(["entropy", "--data", str(out)], "too few")

@@ -27,7 +27,8 @@ def _same_data(a_path, b_path):
                 if c.name in TIMING_COLUMNS:
                     continue
                 x, y = a[group][c.name][:], b[group][c.name][:]
-                assert x.shape == y.shape and np.array_equal(x, y), f"{group}/{c.name} differs"
+                nan_ok = x.dtype.kind == "f"
+                assert x.shape == y.shape and np.array_equal(x, y, equal_nan=nan_ok), f"{group}/{c.name} differs"
 
 
 @pytest.fixture(scope="module")

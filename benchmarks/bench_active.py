@@ -25,10 +25,14 @@ from activegrasp.sim.objects import ObjectRegistry
 from activegrasp.training.heads import HeadData, HeadUpdateConfig, update_heads
 
 
-def _update_time(model, n: int, obj_dim: int, reps: int) -> float:
+def _update_time(model, n: int, obj_dim: int, reps: int, prior_on_all: bool = False) -> float:
+    """Median wall time of one 5-epoch update on ``n`` grasps, a quarter of them successes; the prior
+    is fitted to the successes (the default, as the active loop runs it) or to all grasps."""
     rng = np.random.default_rng(0)
+    y = torch.from_numpy((rng.random(n) < 0.25).astype(np.int64))
     d = HeadData(q=torch.from_numpy((rng.normal(size=(n, 14)) * 0.2).astype(np.float32)) + model.q_mean,
-                 obj=torch.randn(n, obj_dim), y=torch.from_numpy(rng.integers(0, 2, n)), prior=torch.ones(n, dtype=torch.bool))
+                 obj=torch.randn(n, obj_dim), y=y, prior=torch.ones(n, dtype=torch.bool) if prior_on_all else y == 1)
+    update_heads(model, d, HeadUpdateConfig(epochs=1, batch_size=16, prior_batch_size=16))  # warm up
     times = []
     for r in range(reps):
         t0 = time.perf_counter()
@@ -78,7 +82,8 @@ def main() -> None:
         "uncertainty_optimum_at_kink_share": round(kink / len(observations), 3),
         "uncertainty_prior_term_saturated_share": round(saturated / len(observations), 3),
         "round_update_16_grasps_s": round(_update_time(model, 16, obj_dim, 5), 4),
-        "full_update_10000_grasps_s": round(_update_time(model, 10_000, obj_dim, 2), 3),
+        "full_update_10000_grasps_s": round(_update_time(model, 10_000, obj_dim, 3), 3),
+        "full_update_10000_grasps_prior_on_all_s": round(_update_time(model, 10_000, obj_dim, 1, prior_on_all=True), 3),
         "targets": {"query_median_s": 0.1, "round_update_s": 0.5, "full_update_10000_s": 5.0},
     }
     Path(args.out).parent.mkdir(parents=True, exist_ok=True)

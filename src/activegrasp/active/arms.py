@@ -46,6 +46,12 @@ class ArmConfig:
     uncertainty_offset: float = -0.05
     explore_offset: float = 0.6
     explore_samples: int = 50
+    uncertainty_max_evaluations: int = 60
+    """g has a kink at p = 0.5 and f saturates where log p(q | z) is large: on a real model 89 % of
+    the uncertainty optima sit on the kink and nearly all have f saturated, and there L-BFGS-B's
+    line searches spend evaluations without progress (80 evaluations in 40 iterations against 48
+    for the smooth MAP objective). Capping them at 60 halves the query time and loses 0.002 of
+    objective on average (measured on 18 scenes)."""
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.squash_base) and self.squash_base > 1):
@@ -53,8 +59,9 @@ class ArmConfig:
         for k in ("success_offset", "uncertainty_offset", "explore_offset"):
             if not math.isfinite(getattr(self, k)):
                 raise ParameterError(k, f"must be a finite number, got {getattr(self, k)}")
-        if self.explore_samples < 1:
-            raise ParameterError("explore_samples", f"must be a positive integer, got {self.explore_samples}")
+        for k in ("explore_samples", "uncertainty_max_evaluations"):
+            if getattr(self, k) < 1:
+                raise ParameterError(k, f"must be a positive integer, got {getattr(self, k)}")
 
 
 def squash(x: float, base: float) -> float:
@@ -119,7 +126,7 @@ class QueryArms:
             value = float(r.value[0])
             reward = squash(value, cfg.squash_base) + cfg.success_offset
         elif arm == "max_uncertainty":
-            r = self.map.plan(obj, size, seed, self.uncertainty_objective)
+            r = self.map.plan(obj, size, seed, self.uncertainty_objective, cfg.uncertainty_max_evaluations)
             value = float(r.value[0])
             reward = value + cfg.uncertainty_offset
         elif arm == "explore":

@@ -142,8 +142,9 @@ class MapResult:
 
 
 def optimise(objective: Objective, obj: torch.Tensor, bounds: tuple[np.ndarray, np.ndarray], starts: np.ndarray,
-             max_iter: int = 40) -> MapResult:
-    """Maximise ``objective`` with L-BFGS-B from (S, 14) ``starts`` (clipped into ``bounds``)."""
+             max_iter: int = 40, max_evaluations: int | None = None) -> MapResult:
+    """Maximise ``objective`` with L-BFGS-B from (S, 14) ``starts`` (clipped into ``bounds``), at most
+    ``max_iter`` iterations and ``max_evaluations`` objective evaluations (line searches included)."""
     t0 = time.perf_counter()
     lo, hi = bounds
     starts = np.clip(np.asarray(starts, dtype=np.float64), lo, hi)
@@ -167,7 +168,7 @@ def optimise(objective: Objective, obj: torch.Tensor, bounds: tuple[np.ndarray, 
         start_val = evaluate(starts).value.numpy()
         res = minimize(f, starts.reshape(-1), jac=True, method="L-BFGS-B",
                        bounds=list(zip(np.tile(lo, n), np.tile(hi, n), strict=True)),
-                       options={"maxiter": max_iter, "ftol": 1e-9 / n, "gtol": 1e-6})
+                       options={"maxiter": max_iter, "maxfun": max_evaluations or 15000, "ftol": 1e-9 / n, "gtol": 1e-6})
         x = np.clip(res.x.reshape(n, CONFIG_DIM), lo, hi)
         worse = evaluate(x).value.numpy() < start_val
         x[worse] = starts[worse]  # a start that did not improve keeps its initial value
@@ -197,7 +198,8 @@ class MapPlanner:
         with one_thread():
             return self.model.sample_prior(obj, n, gen)[0].cpu().numpy().astype(np.float64)
 
-    def plan(self, obj: torch.Tensor, size: np.ndarray, seed: int = 0, objective: Objective | None = None) -> MapResult:
+    def plan(self, obj: torch.Tensor, size: np.ndarray, seed: int = 0, objective: Objective | None = None,
+             max_evaluations: int | None = None) -> MapResult:
         """Optimise ``objective`` (default: the MAP objective) from ``n_starts`` prior samples."""
         starts = self.prior_starts(obj, self.config.n_starts, seed)
-        return optimise(objective or self.objective, obj, self.bounds(size), starts, self.config.max_iter)
+        return optimise(objective or self.objective, obj, self.bounds(size), starts, self.config.max_iter, max_evaluations)

@@ -61,6 +61,16 @@ class HeadData:
         return len(self.y)
 
 
+def _adam(params, lr: float) -> torch.optim.Optimizer:
+    """Adam with the fused kernel where torch has one (CPU and CUDA): the heads are small, so the
+    per-parameter Python loop of the default Adam is half of an online update's time."""
+    params = list(params)
+    try:
+        return torch.optim.Adam(params, lr=lr, fused=True)
+    except (RuntimeError, TypeError):
+        return torch.optim.Adam(params, lr=lr, foreach=True)
+
+
 def _clf_eval(model: GraspModel, d: HeadData) -> tuple[float, np.ndarray]:
     with torch.no_grad():
         logit = model.logit_success(d.q, d.obj)
@@ -80,11 +90,13 @@ def update_heads(model: GraspModel, train: HeadData, config: HeadUpdateConfig, h
     pos_weight = torch.tensor(config.pos_weight, device=device)
     curve = [{"epoch": e} for e in range(config.epochs)]
 
+    y_float = train.y.float()
+
     def clf_loss(idx: torch.Tensor) -> torch.Tensor:
         logit = model.logit_success(train.q[idx], train.obj[idx])
-        return nn.functional.binary_cross_entropy_with_logits(logit, train.y[idx].float(), pos_weight=pos_weight)
+        return nn.functional.binary_cross_entropy_with_logits(logit, y_float[idx], pos_weight=pos_weight)
 
-    opt = torch.optim.Adam(model.classifier.parameters(), lr=config.lr)
+    opt = _adam(model.classifier.parameters(), config.lr)
     for epoch in progress(range(config.epochs), "classifier"):
         model.classifier.train()
         curve[epoch]["clf_train_loss"] = run_epoch(opt, lr_at(epoch, config.epochs, config.lr, config.schedule),
@@ -94,16 +106,16 @@ def update_heads(model: GraspModel, train: HeadData, config: HeadUpdateConfig, h
             curve[epoch]["clf_heldout_loss"], p = _clf_eval(model, heldout)
             curve[epoch]["heldout_roc_auc"] = classification_metrics(heldout.y.cpu().numpy(), p)["roc_auc"]
 
-    pi = torch.nonzero(train.prior).flatten()
+    pq, po = train.q[train.prior], train.obj[train.prior]
     hq = heldout.q[heldout.prior] if heldout is not None else None
     ho = heldout.obj[heldout.prior] if heldout is not None else None
-    opt = torch.optim.Adam(model.prior.parameters(), lr=config.prior_lr)
+    opt = _adam(model.prior.parameters(), config.prior_lr)
     for epoch in progress(range(config.epochs), "prior"):
         model.prior.train()
-        if len(pi):
+        if len(pq):
             curve[epoch]["prior_train_nll"] = run_epoch(
-                opt, lr_at(epoch, config.epochs, config.prior_lr, config.schedule), len(pi), config.prior_batch_size,
-                gen, lambda idx: -model.log_prior(train.q[pi[idx]], train.obj[pi[idx]]).mean())
+                opt, lr_at(epoch, config.epochs, config.prior_lr, config.schedule), len(pq), config.prior_batch_size,
+                gen, lambda idx: -model.log_prior(pq[idx], po[idx]).mean())
         model.prior.eval()
         if hq is not None and len(hq):
             with torch.no_grad():

@@ -29,7 +29,7 @@ def run_epoch(opt: torch.optim.Optimizer, lr: float, n: int, batch: int, gen: to
     Batches smaller than ``min_batch`` are skipped (batch norm needs two samples)."""
     for g in opt.param_groups:
         g["lr"] = lr
-    total, seen = 0.0, 0
+    total, seen = torch.zeros(()), 0
     for idx in batches(n, batch, gen):
         if len(idx) < min_batch:
             continue
@@ -37,6 +37,6 @@ def run_epoch(opt: torch.optim.Optimizer, lr: float, n: int, batch: int, gen: to
         opt.zero_grad()
         loss.backward()
         opt.step()
-        total += loss.item() * len(idx)
+        total += loss.detach().cpu() * len(idx)  # no per-batch .item(): it costs more than the step
         seen += len(idx)
-    return total / max(1, seen)
+    return float(total) / max(1, seen)

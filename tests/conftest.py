@@ -79,3 +79,23 @@ def run_cli(*args, check=True):
 def last_json(p):
     """The JSON summary: the last line of stdout."""
     return json.loads(p.stdout.strip().splitlines()[-1])
+
+
+def objective_gradient_error(objective, obj, x: np.ndarray) -> float:
+    """Relative error of an objective's autograd gradient at (14,) ``x`` against finite differences
+    (SciPy's ``check_grad``), scaled by max(1, |gradient|)."""
+    import torch
+    from scipy.optimize import check_grad
+
+    o = obj.double()
+
+    def f(v):
+        with torch.no_grad():
+            return float(objective(torch.from_numpy(v)[None], o).value[0])
+
+    def g(v):
+        q = torch.from_numpy(v)[None].requires_grad_()
+        (grad,) = torch.autograd.grad(objective(q, o).value.sum(), q)
+        return grad[0].numpy()
+
+    return check_grad(f, g, x, epsilon=1e-6) / max(1.0, float(np.linalg.norm(g(x))))

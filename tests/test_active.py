@@ -14,7 +14,6 @@ import h5py
 import numpy as np
 import pytest
 import torch
-from scipy.optimize import check_grad
 
 from activegrasp.active import (
     ARMS,
@@ -31,7 +30,7 @@ from activegrasp.geometry.grasp import CONFIG_DIM
 from activegrasp.models import GraspModel, load_model
 from activegrasp.perception.observation import ObjectObservation
 from activegrasp.planning.map_inference import MapConfig
-from conftest import last_json
+from conftest import last_json, objective_gradient_error
 from conftest import run_cli as run
 
 # ------------------------------------------------------------------------------------------ bandit
@@ -107,16 +106,6 @@ def test_uncertainty_objective_gradient_matches_finite_differences(random_model)
     m, obj = random_model
     objective = UncertaintyObjective(m)
     o = obj.double()
-
-    def f(x):
-        with torch.no_grad():
-            return float(objective(torch.from_numpy(x)[None], o).value[0])
-
-    def g(x):
-        q = torch.from_numpy(x)[None].requires_grad_()
-        (grad,) = torch.autograd.grad(objective(q, o).value.sum(), q)
-        return grad[0].numpy()
-
     rng = np.random.default_rng(0)
     checked = 0
     for _ in range(10):
@@ -125,7 +114,7 @@ def test_uncertainty_objective_gradient_matches_finite_differences(random_model)
             p = float(torch.exp(objective(torch.from_numpy(x)[None], o).terms["log_p_success"]))
         if abs(p - 0.5) < 1e-3:  # g has a kink at p = 0.5: no derivative there
             continue
-        assert check_grad(f, g, x, epsilon=1e-6) < 1e-4 * max(1.0, np.linalg.norm(g(x)))
+        assert objective_gradient_error(objective, obj, x) < 1e-4
         checked += 1
     assert checked >= 5
 

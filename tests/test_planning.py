@@ -5,14 +5,13 @@ import json
 import numpy as np
 import pytest
 import torch
-from scipy.optimize import check_grad
 
 from activegrasp.geometry.grasp import CONFIG_DIM
 from activegrasp.models import GraspModel, load_model
 from activegrasp.planning.map_inference import MapConfig, MapObjective, MapPlanner, optimise
 from activegrasp.planning.model_planner import ModelPlanner, observation_key, plan_feasible
 from activegrasp.types import Preshape
-from conftest import last_json
+from conftest import last_json, objective_gradient_error
 from conftest import run_cli as run
 
 SIZE = np.array([0.08, 0.06, 0.18])
@@ -68,21 +67,10 @@ def test_the_optimiser_takes_any_objective(random_model):
 def test_objective_gradient_matches_finite_differences(random_model):
     m, obj = random_model
     objective = MapObjective(m, 0.5)
-    o = obj.double()
-
-    def f(x):
-        with torch.no_grad():
-            return float(objective(torch.from_numpy(x)[None], o).value[0])
-
-    def g(x):
-        q = torch.from_numpy(x)[None].requires_grad_()
-        (grad,) = torch.autograd.grad(objective(q, o).value.sum(), q)
-        return grad[0].numpy()
-
     rng = np.random.default_rng(0)
     for _ in range(3):
         x = m.q_mean.double().numpy() + rng.normal(size=CONFIG_DIM) * 0.1
-        assert check_grad(f, g, x, epsilon=1e-6) < 1e-4 * max(1.0, np.linalg.norm(g(x)))
+        assert objective_gradient_error(objective, obj, x) < 1e-4
 
 
 def test_the_planner_always_plans_with_the_current_weights(random_model):

@@ -15,7 +15,7 @@ import sys
 
 from activegrasp.errors import ActiveGraspError, InputError, ParameterError
 
-COMMANDS = ("objects", "collect", "info", "train", "plan", "evaluate", "render", "active", "entropy")
+COMMANDS = ("objects", "collect", "info", "train", "plan", "evaluate", "render", "active", "entropy", "experiment", "report")
 
 
 class _Parser(argparse.ArgumentParser):

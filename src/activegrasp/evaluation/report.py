@@ -1,0 +1,252 @@
+"""The experiment's report (``activegrasp report DIR``): ``report.md`` and ``report.html`` with PNG
+figures beside them (``figures/``), offline (nothing is fetched), the paper's numbers next to ours."""
+
+from __future__ import annotations
+
+import html
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+
+from activegrasp.errors import InputError
+from activegrasp.geometry.grasp import CONFIG_NAMES
+from activegrasp.metrics import wilson_interval
+
+PAPER = {
+    "success": {"heuristic": None, "initial": 0.325, "passive": 0.525, "active": 0.50},
+    "side": {"initial": 0.786, "passive": 1.0, "active": 0.933},
+    "overhead": {"initial": 0.077, "passive": 0.345, "active": 0.24},
+    "entropy_active": {"config": -6.1, "palm_pose": 0.1, "joints": -6.0},
+    "entropy_heuristic": {"config": -33.6, "palm_pose": -1.5, "joints": -32.1},
+    "arms": {"max_success": (0.965, 8.11, 933), "max_uncertainty": (0.922, 4.15, 522), "explore": (0.933, 2.53, 597)},
+}
+METHODS = ("heuristic", "initial", "passive", "active")
+
+
+def _load(path: Path):
+    return json.loads(path.read_text())
+
+
+def _pct(x) -> str:
+    return "-" if x is None else f"{100 * x:.1f} %"
+
+
+def _num(x, digits: int = 3) -> str:
+    return "-" if x is None or not math.isfinite(x) else f"{x:.{digits}f}"
+
+
+def _rate_ci(k: int, n: int) -> str:
+    if not n:
+        return "-"
+    lo, hi = wilson_interval(k, n)
+    return f"{100 * k / n:.1f} % [{100 * lo:.0f}, {100 * hi:.0f}] ({k}/{n})"
+
+
+def _eval_results(out: Path) -> dict[str, dict[str, list[dict]]]:
+    """set -> method -> list over seeds of the evaluation result files."""
+    res: dict[str, dict[str, list[dict]]] = {}
+    for f in sorted((out / "eval").glob("*.json")):
+        parts = f.stem.split("_")
+        set_name, method = parts[0], parts[1]
+        res.setdefault(set_name, {}).setdefault(method, []).append(_load(f))
+    return res
+
+
+def write_report(out: str | Path) -> dict:
+    """Write ``report.md`` and ``report.html`` (and ``figures/*.png``) for the experiment in ``out``."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    out = Path(out)
+    if not (out / "experiment.json").is_file():
+        raise InputError(f"{out} is not an experiment folder (no experiment.json)")
+    exp = _load(out / "experiment.json")["config"]
+    stages = _load(out / "stages.json") if (out / "stages.json").is_file() else {}
+    figs = out / "figures"
+    figs.mkdir(exist_ok=True)
+    evals = _eval_results(out)
+    md: list[str] = [f"# activegrasp experiment: scale `{exp['scale']}`, seed {exp['seed']}, {exp['seeds']} learning seed(s)", ""]
+    md += ["Simulated reproduction of Lu, Van der Merwe and Hermans (IROS 2020). The paper's numbers are from a real "
+           "robot (40 attempts per method); ours are simulated, with 95 % Wilson intervals.", ""]
+    images: list[tuple[str, str]] = []
+
+    # ---- success rates (paper Fig. 6)
+    for set_name, by_method in evals.items():
+        md += [f"## Success on the test objects ({set_name})", "",
+               "| method | success (per run, seed 0) | mean ± std over seeds | side | overhead | paper | paper side / overhead |",
+               "|---|---|---|---|---|---|---|"]
+        for m in METHODS:
+            runs = by_method.get(m, [])
+            if not runs:
+                continue
+            r0 = runs[0]["overall"]
+            rates = [r["overall"]["success_rate"] for r in runs]
+            spread = f"{100 * np.mean(rates):.1f} ± {100 * np.std(rates):.1f} %" if len(rates) > 1 else "-"
+            side, over = r0["side"], r0["overhead"]
+            md.append(f"| {m} | {_rate_ci(r0['successes'], r0['n'])} | {spread} | {_rate_ci(side['successes'], side['n'])} | "
+                      f"{_rate_ci(over['successes'], over['n'])} | {_pct(PAPER['success'].get(m))} | "
+                      f"{_pct(PAPER['side'].get(m))} / {_pct(PAPER['overhead'].get(m))} |")
+        md.append("")
+        objects = list(by_method["heuristic"][0]["objects"]) if "heuristic" in by_method else []
+        md += ["| object | " + " | ".join(m for m in METHODS if m in by_method) + " |",
+               "|---|" + "---|" * sum(m in by_method for m in METHODS)]
+        for o in objects:
+            md.append(f"| {o} | " + " | ".join(
+                f"{by_method[m][0]['objects'][o]['successes']}/{by_method[m][0]['objects'][o]['n']}"
+                for m in METHODS if m in by_method) + " |")
+        md.append("")
+        fig, ax = plt.subplots(figsize=(max(6, 1.3 * len(objects) + 2), 3.6))
+        present = [m for m in METHODS if m in by_method]
+        w = 0.8 / max(1, len(present))
+        for j, m in enumerate(present):
+            blocks = [by_method[m][0]["objects"][o] for o in objects] + [by_method[m][0]["overall"]]
+            vals = np.array([b["success_rate"] or 0.0 for b in blocks])
+            lo = np.array([b["ci95"][0] for b in blocks])
+            hi = np.array([b["ci95"][1] for b in blocks])
+            x = np.arange(len(blocks)) + (j - (len(present) - 1) / 2) * w
+            ax.bar(x, vals, w, label=m, yerr=[vals - lo, hi - vals], capsize=2)
+        ax.set_xticks(np.arange(len(objects) + 1), [*objects, "ALL"], rotation=30, ha="right", fontsize=8)
+        ax.set_ylabel("success rate")
+        ax.set_ylim(0, 1)
+        ax.legend(fontsize=8)
+        ax.set_title(f"success per object, {set_name} (95 % Wilson intervals)", fontsize=9)
+        fig.tight_layout()
+        name = f"success_{set_name}.png"
+        fig.savefig(figs / name, dpi=100)
+        plt.close(fig)
+        images.append((name, f"Success per object and overall, {set_name}"))
+        md += [f"![success per object, {set_name}](figures/{name})", ""]
+        # calibration: predicted against observed success of executed grasps, per model
+        fig, ax = plt.subplots(figsize=(4.2, 3.6))
+        ax.plot([0, 1], [0, 1], "k:", lw=1)
+        for m in present:
+            if m == "heuristic":
+                continue
+            recs = [s for s in by_method[m][0].get("scenes", []) if s.get("p_success") is not None]
+            if not recs:
+                continue
+            p = np.array([s["p_success"] for s in recs])
+            y = np.array([s["success"] for s in recs], dtype=float)
+            bins = np.clip((p * 5).astype(int), 0, 4)
+            xs = [p[bins == b].mean() for b in range(5) if (bins == b).any()]
+            ys = [y[bins == b].mean() for b in range(5) if (bins == b).any()]
+            ax.plot(xs, ys, "o-", label=f"{m} (mean {p.mean():.2f} vs {y.mean():.2f})")
+        ax.set_xlabel("predicted p(success)")
+        ax.set_ylabel("observed success")
+        ax.legend(fontsize=7)
+        ax.set_title(f"calibration, {set_name}", fontsize=9)
+        fig.tight_layout()
+        name = f"calibration_{set_name}.png"
+        fig.savefig(figs / name, dpi=100)
+        plt.close(fig)
+        images.append((name, f"Calibration of the models, {set_name}"))
+        md += [f"![calibration, {set_name}](figures/{name})", ""]
+
+    # ---- entropy (paper Tables II-III)
+    if (out / "entropy.json").is_file():
+        ent = _load(out / "entropy.json")
+        md += ["## Diversity: differential entropy of a Gaussian fit [nats] (paper Tables II-III)", "",
+               "| set | config (14-D) | palm pose (6-D) | joints (8-D) |", "|---|---|---|---|"]
+        for key, e in ent.items():
+            if key.startswith("active") and "skipped" in e:
+                md.append(f"| {key} | {e['skipped']} | | |")
+            elif key.startswith("active"):
+                md.append(f"| {key} queries (n = {e['n']}) | " + " | ".join(f"{e['data'][b]:.2f}" for b in ("config", "palm_pose", "joints")) + " |")
+                md.append(f"| heuristic, 4 subsets of {e['n']} | " + " | ".join(
+                    f"{e['reference'][b]['mean']:.2f} ± {e['reference'][b]['std']:.2f}" for b in ("config", "palm_pose", "joints")) + " |")
+        md.append("| paper: active | " + " | ".join(str(PAPER["entropy_active"][b]) for b in ("config", "palm_pose", "joints")) + " |")
+        md.append("| paper: heuristic (thumb j0 constant) | " + " | ".join(str(PAPER["entropy_heuristic"][b]) for b in ("config", "palm_pose", "joints")) + " |")
+        md.append("")
+        a0 = next((e for k, e in ent.items() if k.startswith("active") and "data" in e), None)
+        if a0:
+            md += ["Marginal entropy per dimension (active queries / heuristic subsets): " + ", ".join(
+                f"{k} {a0['data_marginal'][k]:.2f} / {a0['reference_marginal'][k]:.2f}" for k in CONFIG_NAMES), ""]
+
+    # ---- the bandit (paper Table I) and the arms over the rounds
+    for run in sorted(out.glob("active_s*")):
+        if not (run / "arms.json").is_file():
+            continue
+        arms = _load(run / "arms.json")
+        md += [f"## Bandit statistics, {run.name} (paper Table I)", "",
+               "| arm | pulls | mean reward | mean query time [s] | query success | paper: reward / time [s] / pulls |",
+               "|---|---|---|---|---|---|"]
+        for a, s in arms.items():
+            pr = PAPER["arms"][a]
+            md.append(f"| {a} | {s['pulls']} | {_num(s['mean_reward'])} | {_num(s['mean_query_time_s'])} | "
+                      f"{_pct(s['query_success_rate'])} | {pr[0]} / {pr[1]} / {pr[2]} |")
+        md.append("")
+        log = [json.loads(x) for x in (run / "bandit.jsonl").read_text().splitlines()]
+        if log:
+            fig, axes = plt.subplots(1, 2, figsize=(9, 3.2))
+            for a in arms:
+                pulls = np.cumsum([x["arm"] == a for x in log])
+                axes[0].plot(pulls, label=a)
+                rs = [(x["t"], x["reward"]) for x in log if x["arm"] == a]
+                if rs:
+                    axes[1].plot(*zip(*rs, strict=True), ".", ms=3, label=a)
+            axes[0].set_xlabel("query")
+            axes[0].set_ylabel("cumulative pulls")
+            axes[1].set_xlabel("query")
+            axes[1].set_ylabel("reward")
+            for ax in axes:
+                ax.legend(fontsize=7)
+            fig.tight_layout()
+            name = f"arms_{run.name}.png"
+            fig.savefig(figs / name, dpi=100)
+            plt.close(fig)
+            images.append((name, f"Arm pulls and rewards over the queries, {run.name}"))
+            md += [f"![arms over the rounds, {run.name}](figures/{name})", ""]
+
+    # ---- training curves
+    for curves in sorted((out / "models").glob("*.curves.png")):
+        name = f"training_{curves.stem.replace('.curves', '')}.png"
+        (figs / name).write_bytes(curves.read_bytes())
+        images.append((name, f"Training curves, {curves.stem.replace('.curves', '')}"))
+        md += [f"![training curves](figures/{name})", ""]
+
+    # ---- stage times
+    md += ["## Stages", "", "| stage | wall time [s] |", "|---|---|"]
+    md += [f"| {k} | {v.get('wall_time_s', '-')} |" for k, v in stages.items()]
+    md.append("")
+    (out / "report.md").write_text("\n".join(md))
+    (out / "report.html").write_text(_html("\n".join(md)))
+    return {"report_md": str(out / "report.md"), "report_html": str(out / "report.html"),
+            "figures": [n for n, _ in images]}
+
+
+def _html(md: str) -> str:
+    """The report's markdown as a plain offline HTML page (tables, headings, images, paragraphs)."""
+    body, table = [], []
+
+    def flush_table():
+        if table:
+            rows = [r for r in table if not set(r.replace("|", "").strip()) <= {"-"}]
+            cells = [[html.escape(c.strip()) for c in r.strip().strip("|").split("|")] for r in rows]
+            body.append("<table><thead><tr>" + "".join(f"<th>{c}</th>" for c in cells[0]) + "</tr></thead><tbody>"
+                        + "".join("<tr>" + "".join(f"<td>{c}</td>" for c in r) + "</tr>" for r in cells[1:]) + "</tbody></table>")
+            table.clear()
+
+    for line in md.splitlines():
+        if line.startswith("|"):
+            table.append(line)
+            continue
+        flush_table()
+        if line.startswith("# "):
+            body.append(f"<h1>{html.escape(line[2:])}</h1>")
+        elif line.startswith("## "):
+            body.append(f"<h2>{html.escape(line[3:])}</h2>")
+        elif line.startswith("!["):
+            alt, src = line[2:].split("](", 1)
+            body.append(f'<figure><img src="{html.escape(src.rstrip(")"))}" alt="{html.escape(alt)}"><figcaption>{html.escape(alt)}</figcaption></figure>')
+        elif line.strip():
+            body.append(f"<p>{html.escape(line)}</p>")
+    flush_table()
+    style = ("body{font-family:sans-serif;max-width:1100px;margin:2em auto;padding:0 1em;color:#222}"
+             "table{border-collapse:collapse;margin:1em 0;font-size:14px}td,th{border:1px solid #bbb;padding:4px 8px}"
+             "th{background:#eee}img{max-width:100%}figcaption{font-size:12px;color:#555}")
+    return f"<!DOCTYPE html><html><head><meta charset='utf-8'><title>activegrasp report</title><style>{style}</style></head><body>{''.join(body)}</body></html>"
+

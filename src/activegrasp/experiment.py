@@ -1,0 +1,258 @@
+"""The paper's experiment in simulation (``activegrasp experiment``), one linear pipeline.
+
+    1. heuristic data: 10 sets on the training objects                      heuristic/set_NN.h5
+    2. for each learning seed k:
+         initial model on sets 0-4                                          models/initial_sK.pt
+         passive "more data" model on all 10 sets (the initial model's
+           frozen encoder, so the two differ only in what the heads saw)    models/passive_sK.pt
+         active learning from the initial model (its 5 sets for the
+           full updates)                                                     active_sK/
+    3. evaluation of the heuristic planner and every model on the test objects, identical scenes for
+       every method                                                          eval/<set>_<method>.json
+    4. entropy of the active queries against the heuristic data, the bandit table, the report.
+
+Every stage is cached: a finished stage is recorded in ``stages.json`` and never redone; a killed
+stage resumes (collection and active learning at the last committed scene or query) or is redone
+(training and evaluation write their files atomically at the end). A folder made with other
+settings, or holding files this command did not write, is refused.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import os
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+from activegrasp.errors import DatasetError, InputError, ParameterError
+
+SCALES = ("tiny", "small", "paper")
+EXPERIMENT_FORMAT = "activegrasp.experiment"
+TEST_OBJECTS_YCB = ("001_chips_can", "019_pitcher_base", "021_bleach_cleanser", "004_sugar_box", "006_mustard_bottle",
+                    "073-a_lego_duplo", "053_mini_soccer_ball", "025_mug")
+"""The paper's 8 test objects as named in the YCB layout."""
+
+
+@dataclass(frozen=True)
+class ScaleConfig:
+    """Sizes of every stage."""
+
+    train_objects: tuple[str, ...] | None  # None: the whole built-in training set
+    test_objects: tuple[str, ...] | None  # None: the built-in test set
+    scenes_per_object: int
+    grasps_per_scene: int
+    n_sets: int
+    initial_sets: int
+    epochs: int
+    ae_epochs: int
+    rounds: int
+    queries_per_round: int
+    full_update_every: int
+    poses_per_object: int
+    map_starts: int = 16
+    map_iter: int = 40
+
+
+SCALE_PRESETS = {
+    # the test suite's: under 2 minutes on 2 cores
+    "tiny": ScaleConfig(("can_01", "bottle_02", "box_02", "jar_00"), ("pringles_can", "sugar_box"), 1, 3, 4, 2,
+                        4, 1, 3, 6, 2, 1, map_starts=4, map_iter=10),
+    # make demo's: a few minutes on 2 cores
+    "small": ScaleConfig(None, None, 1, 3, 10, 5, 30, 4, 6, 8, 3, 3),
+    # the paper's sizes: 10 sets of 924 grasps (9,240; the paper 8,988), 128 x 16 queries, 25 poses per
+    # test object and method (200 attempts per method, the paper 40)
+    "paper": ScaleConfig(None, None, 3, 7, 10, 5, 90, 30, 128, 16, 4, 25),
+}
+
+
+@dataclass(frozen=True)
+class ExperimentConfig:
+    scale: str = "small"
+    seed: int = 0
+    seeds: int = 1
+    objects_dir: str | None = None  # mesh objects for a second test set (e.g. the YCB meshes)
+    ycb_test_objects: tuple[str, ...] = TEST_OBJECTS_YCB
+
+    def __post_init__(self) -> None:
+        if self.scale not in SCALES:
+            raise ParameterError("scale", f"must be one of {', '.join(SCALES)}, got {self.scale!r}")
+        if not isinstance(self.seeds, int) or not 1 <= self.seeds <= 10:
+            raise ParameterError("seeds", f"must be an integer from 1 to 10, got {self.seeds!r}")
+
+    @property
+    def sizes(self) -> ScaleConfig:
+        return SCALE_PRESETS[self.scale]
+
+    def resolved(self) -> dict:
+        return {**dataclasses.asdict(self), "sizes": dataclasses.asdict(self.sizes)}
+
+
+class _Folder:
+    """The experiment folder and its record of finished stages."""
+
+    def __init__(self, path: Path, config: ExperimentConfig) -> None:
+        self.path = path
+        meta = path / "experiment.json"
+        want = json.loads(json.dumps(config.resolved()))
+        if path.exists() and not path.is_dir():
+            raise InputError(f"--out {path} is a file, not an experiment folder")
+        if path.is_dir() and any(path.iterdir()):
+            if not meta.is_file():
+                raise InputError(f"{path} holds files that activegrasp experiment did not write; give an empty or new folder")
+            try:
+                stored = json.loads(meta.read_text())
+            except ValueError:
+                raise InputError(f"{meta} is not a readable experiment description") from None
+            if stored.get("format") != EXPERIMENT_FORMAT or stored.get("config") != want:
+                have = stored.get("config") or {}
+                diff = sorted(k for k in set(have) | set(want) if have.get(k) != want.get(k))
+                raise InputError(f"{path} holds an experiment made with other settings (differs in: {', '.join(diff)}); "
+                                 "use another --out")
+        else:
+            path.mkdir(parents=True, exist_ok=True)
+            _write_json(meta, {"format": EXPERIMENT_FORMAT, "format_version": 1, "config": want})
+        self.stages_file = path / "stages.json"
+        self.stages = json.loads(self.stages_file.read_text()) if self.stages_file.is_file() else {}
+
+    def done(self, stage: str) -> bool:
+        return stage in self.stages
+
+    def finish(self, stage: str, record: dict) -> None:
+        self.stages[stage] = record
+        _write_json(self.stages_file, self.stages)
+
+
+def _write_json(path: Path, obj) -> None:
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_text(json.dumps(obj, indent=1, default=str))  # insertion order: stages in the order they ran
+    os.replace(tmp, path)
+
+
+def run_experiment(config: ExperimentConfig, out: str | Path, workers: int = 1, quiet: bool = False,
+                   cache_dir: str | None = None) -> dict:
+    """Run (or resume) the whole experiment into ``out``; returns the stages' records and the report."""
+    from activegrasp.active import ActiveConfig, SimOracle, run_active
+    from activegrasp.collect import CollectConfig, collect
+    from activegrasp.evaluation.entropy import entropy_table, read_configs
+    from activegrasp.evaluation.evaluate import EvalConfig, evaluate
+    from activegrasp.evaluation.report import write_report
+    from activegrasp.pipeline.scene import SceneSetup
+    from activegrasp.planning.map_inference import MapConfig
+    from activegrasp.rng import child_seed
+    from activegrasp.sim.objects import ObjectRegistry
+    from activegrasp.training import TrainConfig, train_model
+
+    out = Path(out)
+    folder = _Folder(out, config)
+    sz = config.sizes
+    registry = ObjectRegistry.default(config.objects_dir, cache_dir=cache_dir)
+    train_objects = sz.train_objects or tuple(registry.names("train"))
+    test_sets = {"builtin": (sz.test_objects or tuple(registry.names("test")), None)}
+    if config.objects_dir:
+        missing = [o for o in config.ycb_test_objects if o not in registry.names()]
+        if missing:
+            raise InputError(f"--objects-dir {config.objects_dir} lacks the test objects {', '.join(missing)}")
+        test_sets["meshes"] = (config.ycb_test_objects, config.objects_dir)
+    for name in (o for objs, _ in test_sets.values() for o in objs):
+        registry.get(name)  # unknown names fail before any work
+
+    def say(msg: str) -> None:
+        if not quiet:
+            print(f"[experiment {time.strftime('%H:%M:%S')}] {msg}", file=sys.stderr, flush=True)
+
+    def stage(name: str, fn) -> dict:
+        if folder.done(name):
+            return folder.stages[name]
+        say(f"{name} ...")
+        t0 = time.perf_counter()
+        record = fn()
+        record["wall_time_s"] = round(time.perf_counter() - t0, 2)
+        folder.finish(name, record)
+        say(f"{name} done in {record['wall_time_s']:.0f} s")
+        return record
+
+    # ---- 1. heuristic data: 10 sets
+    (out / "heuristic").mkdir(exist_ok=True)
+    sets = [out / "heuristic" / f"set_{i:02d}.h5" for i in range(sz.n_sets)]
+    for i, path in enumerate(sets):
+        cfg = CollectConfig(objects=train_objects, scenes_per_object=sz.scenes_per_object,
+                            grasps_per_scene=sz.grasps_per_scene, seed=child_seed(config.seed, 0x5E7, i) % (2**31))
+        stage(f"heuristic_set_{i:02d}", lambda cfg=cfg, path=path: _summary(collect(cfg, path, workers=workers, quiet=True,
+                                                                                      cache_dir=cache_dir)))
+    initial_sets = [str(p) for p in sets[: sz.initial_sets]]
+
+    # ---- 2. the learning stages, per seed
+    (out / "models").mkdir(exist_ok=True)
+    map_config = MapConfig(n_starts=sz.map_starts, max_iter=sz.map_iter)
+    models: dict[str, dict[int, str]] = {"initial": {}, "passive": {}, "active": {}}
+    for k in range(config.seeds):
+        seed_k = child_seed(config.seed, 0x1EA2, k) % (2**31)
+        initial = out / "models" / f"initial_s{k}.pt"
+        passive = out / "models" / f"passive_s{k}.pt"
+        tc = TrainConfig(epochs=sz.epochs, ae_epochs=sz.ae_epochs, seed=seed_k, heldout_fraction=0.2)
+        stage(f"initial_s{k}", lambda tc=tc, initial=initial: _train_summary(train_model(initial_sets, initial, tc, quiet=True)))
+        stage(f"passive_s{k}", lambda tc=tc, initial=initial, passive=passive: _train_summary(
+            train_model([str(p) for p in sets], passive, tc, encoder=str(initial), quiet=True)))
+        acfg = ActiveConfig(objects=train_objects, rounds=sz.rounds, queries_per_round=sz.queries_per_round,
+                            full_update_every=sz.full_update_every, seed=seed_k, map=map_config)
+        active_dir = out / f"active_s{k}"
+
+        def active_stage(acfg=acfg, initial=initial, active_dir=active_dir):
+            with SimOracle(SceneSetup(), workers=workers, cache_dir=cache_dir) as oracle:
+                return run_active(acfg, initial, initial_sets, active_dir, oracle, quiet=True)
+
+        stage(f"active_s{k}", active_stage)
+        models["initial"][k], models["passive"][k], models["active"][k] = str(initial), str(passive), str(active_dir / "final.pt")
+
+    # ---- 3. evaluation: the same scenes for every method
+    (out / "eval").mkdir(exist_ok=True)
+    methods = [("heuristic", None, None)] + [(m, k, p) for m, per in models.items() for k, p in per.items()]
+    for set_name, (objects, objects_dir) in test_sets.items():
+        for method, k, model_path in methods:
+            tag = f"{set_name}_{method}" + ("" if k is None else f"_s{k}")
+            ec = EvalConfig(objects=tuple(objects), poses_per_object=sz.poses_per_object,
+                            planner="heuristic" if model_path is None else "model", model_path=model_path,
+                            seed=config.seed, objects_dir=objects_dir, map=map_config)
+            stage(f"eval_{tag}", lambda ec=ec, tag=tag: _eval_summary(evaluate(ec, out / "eval" / f"{tag}.json",
+                                                                               workers=workers, quiet=True, cache_dir=cache_dir)))
+
+    # ---- 4. entropy and the report
+    def entropy_stage() -> dict:
+        ref = _concat([read_configs(p) for p in sets])
+        res = {}
+        for k in range(config.seeds):
+            data = read_configs(out / f"active_s{k}" / "active.h5")
+            try:
+                res[f"active_s{k}"] = entropy_table(data, ref, subsets=4, seed=config.seed)
+            except DatasetError as exc:  # too few queries for a 14-D fit: say so in the report
+                res[f"active_s{k}"] = {"skipped": str(exc)}
+        res["heuristic_all"] = entropy_table(ref)
+        _write_json(out / "entropy.json", res)
+        return {"file": str(out / "entropy.json")}
+
+    stage("entropy", entropy_stage)
+    report = write_report(out)
+    return {"out": str(out), "stages": folder.stages, "report": report}
+
+
+def _concat(arrays):
+    import numpy as np
+
+    return np.concatenate(arrays)
+
+
+def _summary(info: dict) -> dict:
+    return {k: info[k] for k in ("path", "n_scenes", "n_grasps", "n_success", "n_infeasible", "success_rate")}
+
+
+def _train_summary(s: dict) -> dict:
+    return {k: s.get(k) for k in ("model", "heldout.roc_auc", "heldout.ece", "n_train_grasps", "curves_png")}
+
+
+def _eval_summary(r: dict) -> dict:
+    o = r["overall"]
+    return {"successes": o["successes"], "n": o["n"], "success_rate": o["success_rate"], "ci95": o["ci95"],
+            "results_file": r.get("results_file")}

@@ -1,0 +1,77 @@
+"""The experiment end to end at ``tiny`` scale: killed once, resumed, and its report complete."""
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import pytest
+
+from conftest import last_json
+from conftest import run_cli as run
+
+
+@pytest.fixture(scope="module")
+def tiny_experiment(tmp_path_factory):
+    out = tmp_path_factory.mktemp("exp") / "tiny"
+    args = [sys.executable, "-m", "activegrasp", "experiment", "--scale", "tiny", "--out", str(out), "--quiet"]
+    proc = subprocess.Popen(args, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    deadline = time.time() + 120
+    n_done = 0
+    while time.time() < deadline and proc.poll() is None:
+        try:
+            n_done = len(json.loads((out / "stages.json").read_text()))
+        except (OSError, ValueError):
+            n_done = 0
+        if n_done >= 3:  # in the middle of the heuristic sets
+            break
+        time.sleep(0.1)
+    assert proc.poll() is None, "the experiment finished before it could be killed"
+    os.kill(proc.pid, signal.SIGKILL)
+    proc.wait()
+    killed_at = json.loads((out / "stages.json").read_text())
+    r = last_json(run("experiment", "--scale", "tiny", "--out", str(out), "--quiet", "--json"))
+    return out, killed_at, r
+
+
+def test_the_resumed_experiment_finishes_every_stage_once(tiny_experiment):
+    out, killed_at, r = tiny_experiment
+    stages = r["stages"]
+    for name in ("heuristic_set_00", "heuristic_set_03", "initial_s0", "passive_s0", "active_s0", "eval_builtin_heuristic",
+                 "eval_builtin_initial_s0", "eval_builtin_passive_s0", "eval_builtin_active_s0", "entropy"):
+        assert name in stages, name
+    for name, rec in killed_at.items():  # what had finished was not redone
+        assert stages[name] == rec
+    assert json.loads((out / "experiment.json").read_text())["config"]["scale"] == "tiny"
+
+
+def test_the_report_has_every_section_with_numbers(tiny_experiment):
+    out, _, r = tiny_experiment
+    md = (out / "report.md").read_text()
+    for section in ("## Success on the test objects (builtin)", "## Diversity", "## Bandit statistics", "## Stages"):
+        assert section in md, section
+    for method in ("| heuristic |", "| initial |", "| passive |", "| active |"):
+        assert method in md
+    html = (out / "report.html").read_text()
+    assert html.startswith("<!DOCTYPE html>") and "<table>" in html and "http" not in html  # offline
+    for name in r["report"]["figures"]:
+        assert (out / "figures" / name).stat().st_size > 2000
+        assert f'src="figures/{name}"' in html
+
+
+def test_a_finished_experiment_is_not_redone_and_other_settings_are_refused(tiny_experiment, tmp_path):
+    out, _, r = tiny_experiment
+    work = {p: p.stat().st_mtime_ns for p in out.rglob("*") if p.is_file() and p.suffix in (".h5", ".pt", ".json")
+            and p.parent.name != "figures"}
+    again = last_json(run("experiment", "--scale", "tiny", "--out", str(out), "--quiet", "--json"))
+    assert again["stages"] == r["stages"]
+    assert {p: p.stat().st_mtime_ns for p in work} == work  # no dataset, model or result was written again
+    p = run("experiment", "--scale", "tiny", "--seed", "1", "--out", str(out), check=False)
+    assert p.returncode == 2 and "other settings" in p.stderr and len(p.stderr.strip().splitlines()) == 1
+    mine = tmp_path / "mine"
+    mine.mkdir()
+    (mine / "thesis.tex").write_text("precious")
+    p = run("experiment", "--scale", "tiny", "--out", str(mine), check=False)
+    assert p.returncode == 2 and "did not write" in p.stderr and (mine / "thesis.tex").read_text() == "precious"

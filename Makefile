@@ -16,17 +16,11 @@ $(STAMP): pyproject.toml
 	touch $(STAMP)
 
 demo: $(STAMP)
-	$(BIN)/activegrasp collect --objects train --scenes-per-object 2 --grasps-per-scene 3 \
-		--planner heuristic --out demo/geo.h5 --seed 0 --workers 2
-	$(BIN)/activegrasp info demo/geo.h5
-	$(BIN)/activegrasp train --data demo/geo.h5 --out demo/model.pt --epochs 30 --ae-epochs 4
-	$(BIN)/activegrasp evaluate --planner heuristic --objects test --poses-per-object 2 --workers 2 --out demo/eval_heuristic.json
-	$(BIN)/activegrasp evaluate --model demo/model.pt --objects test --poses-per-object 2 --workers 2 --out demo/eval_model.json
-	$(BIN)/activegrasp plan --model demo/model.pt --object sugar_box --scene-seed 0 --execute --render demo/pictures/planned.png
+	$(BIN)/activegrasp experiment --scale small --out demo/experiment --workers 2
+	$(BIN)/activegrasp plan --model demo/experiment/active_s0/final.pt --object sugar_box --scene-seed 0 --execute \
+		--render demo/pictures/planned.png
 	$(BIN)/activegrasp render --object can_00 --scene-seed 0 --grasps 3 --out demo/pictures
-	$(BIN)/activegrasp active --model demo/model.pt --data demo/geo.h5 --out demo/active --rounds 4 \
-		--queries-per-round 8 --full-update-every 2 --workers 2
-	$(BIN)/activegrasp entropy --data demo/active/active.h5 --reference demo/geo.h5
+	@echo "report: demo/experiment/report.html (and report.md); pictures: demo/pictures"
 
 test: $(STAMP)
 	$(BIN)/python -m pytest -q

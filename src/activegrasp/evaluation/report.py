@@ -108,7 +108,7 @@ def write_report(out: str | Path) -> dict:
             lo = np.array([b["ci95"][0] for b in blocks])
             hi = np.array([b["ci95"][1] for b in blocks])
             x = np.arange(len(blocks)) + (j - (len(present) - 1) / 2) * w
-            ax.bar(x, vals, w, label=m, yerr=[vals - lo, hi - vals], capsize=2)
+            ax.bar(x, vals, w, label=m, yerr=[np.clip(vals - lo, 0, None), np.clip(hi - vals, 0, None)], capsize=2)
         ax.set_xticks(np.arange(len(objects) + 1), [*objects, "ALL"], rotation=30, ha="right", fontsize=8)
         ax.set_ylabel("success rate")
         ax.set_ylim(0, 1)

@@ -74,6 +74,13 @@ def write_report(out: str | Path) -> dict:
            "robot (40 attempts per method); ours are simulated, with 95 % Wilson intervals.", ""]
     images: list[tuple[str, str]] = []
 
+    def save(fig, name: str, caption: str) -> None:
+        fig.tight_layout()
+        fig.savefig(figs / name, dpi=100)
+        plt.close(fig)
+        images.append((name, caption))
+        md.extend([f"![{caption}](figures/{name})", ""])
+
     # ---- success rates (paper Fig. 6)
     for set_name, by_method in evals.items():
         md += [f"## Success on the test objects ({set_name})", "",
@@ -114,12 +121,7 @@ def write_report(out: str | Path) -> dict:
         ax.set_ylim(0, 1)
         ax.legend(fontsize=8)
         ax.set_title(f"success per object, {set_name} (95 % Wilson intervals)", fontsize=9)
-        fig.tight_layout()
-        name = f"success_{set_name}.png"
-        fig.savefig(figs / name, dpi=100)
-        plt.close(fig)
-        images.append((name, f"Success per object and overall, {set_name}"))
-        md += [f"![success per object, {set_name}](figures/{name})", ""]
+        save(fig, f"success_{set_name}.png", f"Success per object and overall, {set_name}")
         # calibration: predicted against observed success of executed grasps, per model
         fig, ax = plt.subplots(figsize=(4.2, 3.6))
         ax.plot([0, 1], [0, 1], "k:", lw=1)
@@ -139,12 +141,7 @@ def write_report(out: str | Path) -> dict:
         ax.set_ylabel("observed success")
         ax.legend(fontsize=7)
         ax.set_title(f"calibration, {set_name}", fontsize=9)
-        fig.tight_layout()
-        name = f"calibration_{set_name}.png"
-        fig.savefig(figs / name, dpi=100)
-        plt.close(fig)
-        images.append((name, f"Calibration of the models, {set_name}"))
-        md += [f"![calibration, {set_name}](figures/{name})", ""]
+        save(fig, f"calibration_{set_name}.png", f"Calibration of the models, {set_name}")
 
     # ---- entropy (paper Tables II-III)
     if (out / "entropy.json").is_file():
@@ -194,12 +191,7 @@ def write_report(out: str | Path) -> dict:
             axes[1].set_ylabel("reward")
             for ax in axes:
                 ax.legend(fontsize=7)
-            fig.tight_layout()
-            name = f"arms_{run.name}.png"
-            fig.savefig(figs / name, dpi=100)
-            plt.close(fig)
-            images.append((name, f"Arm pulls and rewards over the queries, {run.name}"))
-            md += [f"![arms over the rounds, {run.name}](figures/{name})", ""]
+            save(fig, f"arms_{run.name}.png", f"Arm pulls and rewards over the queries, {run.name}")
 
     # ---- training curves
     for curves in sorted((out / "models").glob("*.curves.png")):

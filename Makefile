@@ -17,7 +17,7 @@ $(STAMP): pyproject.toml
 
 demo: $(STAMP)
 	$(BIN)/activegrasp experiment --scale small --out demo/experiment --workers 2
-	$(BIN)/activegrasp plan --model demo/experiment/active_s0/final.pt --object sugar_box --scene-seed 0 --execute \
+	$(BIN)/activegrasp plan --model demo/experiment/active_s0/final.pt --object mug --scene-seed 0 --execute \
 		--render demo/pictures/planned.png
 	$(BIN)/activegrasp render --object can_00 --scene-seed 0 --grasps 3 --out demo/pictures
 	@echo "report: demo/experiment/report.html (and report.md); pictures: demo/pictures"

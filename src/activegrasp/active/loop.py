@@ -157,7 +157,7 @@ def run_active(config: ActiveConfig, model_path: str | Path, data_paths: list[st
         if not (k * M <= n_done <= min(N, k + 1) * M):
             raise RunFolderError(f"{run.path}: {n_done} queries stored but {k} round checkpoints; the folder was damaged")
         model = load_model(run.checkpoint(k))[0] if k else init_model
-        rows = _stored_rows(run.file("active.h5")) if n_done else {}
+        rows = _stored_rows(run.file("active.h5"), with_voxels=True) if n_done else {}
         bandit = Bandit(config.strategy, config.ucb_c, config.seed)
         log_lines = []
         for t in range(n_done):
@@ -236,13 +236,18 @@ def run_active(config: ActiveConfig, model_path: str | Path, data_paths: list[st
     return summary
 
 
-def _stored_rows(path: Path) -> dict[str, np.ndarray]:
+def _stored_rows(path: Path, with_voxels: bool = False) -> dict[str, np.ndarray]:
+    """The committed grasp rows, with their scene's object name (and voxel grid and size)."""
     with open_for_reading(path) as f:
         g = read_table(f, "grasps")
-        s = read_table(f, "scenes")
+        n = int(f["commit"][0])
+        s = {"object": f["scenes"]["object"][:n].astype(str), "size": f["scenes"]["size"][:n]}
+        if with_voxels:
+            s["voxel"] = f["scenes"]["voxel"][:n]
     g["object"] = s["object"][g["scene_row"]]
-    g["scene_voxel"] = s["voxel"][g["scene_row"]]
     g["scene_size"] = s["size"][g["scene_row"]]
+    if with_voxels:
+        g["scene_voxel"] = s["voxel"][g["scene_row"]]
     return g
 
 

@@ -9,6 +9,8 @@
            full updates)                                                     active_sK/
     3. evaluation of the heuristic planner and every model on the test objects, identical scenes for
        every method                                                          eval/<set>_<method>.json
+       the prior weight of the MAP objective swept for the passive and
+       active models (seed 0, built-in test set)                             sweep/*.json
     4. entropy of the active queries against the heuristic data, the bandit table, the report.
 
 Every stage is cached: a finished stage is recorded in ``stages.json`` and never redone; a killed
@@ -30,6 +32,10 @@ from pathlib import Path
 from activegrasp.errors import DatasetError, InputError, ParameterError
 
 SCALES = ("tiny", "small", "paper")
+PRIOR_WEIGHTS = (0.0, 0.1, 0.5, 1.0, 2.0)
+"""The prior weights of the MAP objective swept for the passive and active models (seed 0, built-in
+test set): log p(q | z) is often +14 to +31 against log p(success) near -0.5, so the prior term can
+decide a plan on its own."""
 EXPERIMENT_FORMAT = "activegrasp.experiment"
 TEST_OBJECTS_YCB = ("001_chips_can", "019_pitcher_base", "021_bleach_cleanser", "004_sugar_box", "006_mustard_bottle",
                     "073-a_lego_duplo", "053_mini_soccer_ball", "025_mug")
@@ -209,6 +215,7 @@ def run_experiment(config: ExperimentConfig, out: str | Path, workers: int = 1, 
 
     # ---- 3. evaluation: the same scenes for every method
     (out / "eval").mkdir(exist_ok=True)
+    (out / "sweep").mkdir(exist_ok=True)
     methods = [("heuristic", None, None)] + [(m, k, p) for m, per in models.items() for k, p in per.items()]
     for set_name, (objects, objects_dir) in test_sets.items():
         for method, k, model_path in methods:
@@ -218,6 +225,18 @@ def run_experiment(config: ExperimentConfig, out: str | Path, workers: int = 1, 
                             seed=config.seed, objects_dir=objects_dir, map=map_config)
             stage(f"eval_{tag}", lambda ec=ec, tag=tag: _eval_summary(evaluate(ec, out / "eval" / f"{tag}.json",
                                                                                workers=workers, quiet=True, cache_dir=cache_dir)))
+
+    # ---- 3b. the prior weight of the MAP objective (paper: 0.5), for the passive and active models
+    for w in PRIOR_WEIGHTS:
+        if w == map_config.prior_weight:
+            continue  # the main evaluation above
+        sweep_map = dataclasses.replace(map_config, prior_weight=w)
+        for method in ("passive", "active"):
+            tag = f"builtin_{method}_s0_w{w:g}"
+            ec = EvalConfig(objects=tuple(test_sets["builtin"][0]), poses_per_object=sz.poses_per_object, planner="model",
+                            model_path=models[method][0], seed=config.seed, map=sweep_map)
+            stage(f"sweep_{tag}", lambda ec=ec, tag=tag: _eval_summary(evaluate(ec, out / "sweep" / f"{tag}.json",
+                                                                                 workers=workers, quiet=True, cache_dir=cache_dir)))
 
     # ---- 4. entropy and the report
     def entropy_stage() -> dict:

@@ -54,6 +54,19 @@ def _eval_results(out: Path) -> dict[str, dict[str, list[dict]]]:
     return res
 
 
+def _sweep_results(out: Path, main: dict[str, list[dict]]) -> dict[str, dict[float, dict]]:
+    """model -> prior weight -> overall block, the sweep's files plus the main evaluation at its weight."""
+    res: dict[str, dict[float, dict]] = {}
+    for f in sorted((out / "sweep").glob("builtin_*_s0_w*.json")) if (out / "sweep").is_dir() else []:
+        method, w = f.stem.split("_")[1], float(f.stem.rsplit("_w", 1)[1])
+        res.setdefault(method, {})[w] = _load(f)["overall"]
+    for method in res:
+        if main.get(method):
+            r = main[method][0]
+            res[method][float(r["config"]["map"]["prior_weight"])] = r["overall"]
+    return res
+
+
 def write_report(out: str | Path) -> dict:
     """Write ``report.md`` and ``report.html`` (and ``figures/*.png``) for the experiment in ``out``."""
     import matplotlib
@@ -142,6 +155,31 @@ def write_report(out: str | Path) -> dict:
         ax.legend(fontsize=7)
         ax.set_title(f"calibration, {set_name}", fontsize=9)
         save(fig, f"calibration_{set_name}.png", f"Calibration of the models, {set_name}")
+
+    # ---- the prior weight of the MAP objective
+    sweep = _sweep_results(out, evals.get("builtin", {}))
+    if sweep:
+        weights = sorted({w for per in sweep.values() for w in per})
+        md += ["## The prior weight of the MAP objective (built-in test set, seed 0; the paper uses 0.5)", "",
+               "| model | " + " | ".join(f"w = {w:g}" for w in weights) + " |", "|---|" + "---|" * len(weights)]
+        for m, per in sweep.items():
+            md.append(f"| {m} | " + " | ".join(
+                _rate_ci(per[w]["successes"], per[w]["n"]) + f", {per[w]['planning_failures']} plan fails" if w in per else "-"
+                for w in weights) + " |")
+        md.append("")
+        fig, ax = plt.subplots(figsize=(5, 3.4))
+        for m, per in sweep.items():
+            ws = sorted(per)
+            v = np.array([per[w]["success_rate"] for w in ws])
+            lo = np.array([per[w]["ci95"][0] for w in ws])
+            hi = np.array([per[w]["ci95"][1] for w in ws])
+            ax.errorbar(np.arange(len(ws)), v, yerr=[np.clip(v - lo, 0, None), np.clip(hi - v, 0, None)], marker="o", capsize=3, label=m)
+            ax.set_xticks(np.arange(len(ws)), [f"{w:g}" for w in ws])
+        ax.set_xlabel("prior weight w")
+        ax.set_ylabel("success rate")
+        ax.set_ylim(0, 1)
+        ax.legend(fontsize=8)
+        save(fig, "prior_weight_sweep.png", "Success against the prior weight of the MAP objective")
 
     # ---- entropy (paper Tables II-III)
     if (out / "entropy.json").is_file():

@@ -253,6 +253,55 @@ def run_experiment(config: ExperimentConfig, out: str | Path, workers: int = 1, 
         return {"file": str(out / "entropy.json")}
 
     stage("entropy", entropy_stage)
+
+    # ---- pictures: the active model's planned grasp on each test object (pose 0), and the first
+    # query of each arm (the paper's Fig. 5); skipped, and said so, without a GL backend
+    def pictures_stage() -> dict:
+        from activegrasp.active import ARMS
+        from activegrasp.active.loop import _stored_rows
+        from activegrasp.models import load_model
+        from activegrasp.pictures import preshape_picture
+        from activegrasp.pipeline.scene import SceneRunner, scene_jobs
+        from activegrasp.planning.model_planner import ModelPlanner, plan_feasible
+        from activegrasp.sim.render import gl_available
+        from activegrasp.types import Preshape
+
+        problem = gl_available()
+        if problem:
+            return {"skipped": problem}
+        figs = out / "figures"
+        written = []
+        runner = SceneRunner(SceneSetup(), cache_dir)
+        planner = ModelPlanner(load_model(models["active"][0])[0], map_config)
+        for job in scene_jobs(tuple(test_sets["builtin"][0]), 1, config.seed):
+            seen = runner.observe(job)
+            att = plan_feasible(lambda s, seen=seen: planner.plan_one(seen.obs, s), lambda p, seen=seen: runner.check(seen, p),
+                                seen.streams.planner % (2**31), map_config.max_replans)
+            if att.preshape is None:
+                continue
+            label = "success" if runner.execute(seen, att.preshape).label else "failure"
+            name = f"planned_{job.object_name}.png"
+            preshape_picture(seen.world, seen.trial, seen.settled, att.preshape, figs / name, seen.obs.world_T_object[:3, 3],
+                             f"{job.object_name}: active model, {att.preshape.grasp_type} grasp, "
+                             f"p(success) {att.preshape.meta['p_success']:.2f}, {label}")
+            written.append(name)
+        rows = _stored_rows(out / "active_s0" / "active.h5")
+        acfg0 = dataclasses.replace(acfg, seed=child_seed(config.seed, 0x1EA2, 0) % (2**31))
+        for arm in ARMS:
+            hits = [t for t in range(len(rows["arm"])) if rows["arm"][t] == arm]
+            if not hits:
+                continue
+            t = hits[0]
+            seen = runner.observe(acfg0.job(t))
+            p = Preshape(rows["world_T_palm"][t], rows["joints"][t], rows["config"][t], arm, rows["grasp_type"][t])
+            name = f"query_{arm}.png"
+            preshape_picture(seen.world, seen.trial, seen.settled, p, figs / name, seen.obs.world_T_object[:3, 3],
+                             f"query {t} ({arm}) on {rows['object'][t]}: reward {rows['reward'][t]:.3f}, "
+                             f"p(success) {rows['p_success'][t]:.2f}, {'success' if rows['label'][t] else 'failure'}")
+            written.append(name)
+        return {"written": written}
+
+    stage("pictures", pictures_stage)
     report = write_report(out)
     return {"out": str(out), "stages": folder.stages, "report": report}
 

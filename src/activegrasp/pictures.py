@@ -167,3 +167,25 @@ def render_scene(object_name: str, scene_seed: int, out_dir: str | Path, n_grasp
         "size_m": [round(float(x), 4) for x in row["size"]],
         "grasps": results,
     }
+
+
+def preshape_picture(world, trial, settled, preshape, path: Path, look_at: np.ndarray, title: str) -> str:
+    """Two views of the hand at ``preshape`` in the settled scene, written as a PNG at ``path``;
+    returns the path, or ``"skipped: <reason>"`` when no GL backend works here."""
+    import mujoco
+
+    from activegrasp.geometry.transforms import invert_transform
+    from activegrasp.sim.render import SceneRenderer, gl_available
+
+    problem = gl_available()
+    if problem:
+        return "skipped: " + problem
+    world.restore(settled)
+    trial._set_hand(preshape.world_T_palm @ invert_transform(world.body_T_site), preshape.joints)
+    mujoco.mj_forward(world.model, world.data)
+    with SceneRenderer(world, 640, 480) as r:
+        imgs = [r.render(r.free_camera(np.asarray(look_at) + [0, 0, 0.05], 0.6, az, -25)) for az in (150.0, 240.0)]
+    world.restore(settled)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    _save_png(path, _label(np.concatenate(imgs, axis=1), title))
+    return str(path)

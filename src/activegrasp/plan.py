@@ -13,7 +13,7 @@ import numpy as np
 import trimesh
 
 from activegrasp.errors import InputError
-from activegrasp.geometry.transforms import invert_transform, make_transform, matrix_to_quat_wxyz
+from activegrasp.geometry.transforms import make_transform, matrix_to_quat_wxyz
 from activegrasp.hand_spec import JOINT_NAMES
 from activegrasp.perception.cloud_io import cloud_to_world, load_cloud, parse_camera_pose
 from activegrasp.perception.observation import ObjectObservation, perceive
@@ -98,26 +98,8 @@ def plan_grasp(model_path: str, object_name: str | None = None, scene_seed: int 
         out = trial.run(scene, p.world_T_palm, p.joints)
         result["outcome"] = out.as_dict()
     if render:
-        result["picture"] = _render(world, trial, scene, p, Path(render), obs)
+        from activegrasp.pictures import preshape_picture
+
+        result["picture"] = preshape_picture(world, trial, scene, p, Path(render), obs.world_T_object[:3, 3],
+                                             f"planned {p.grasp_type} grasp, p(success) = {p.meta['p_success']:.2f}")
     return result
-
-
-def _render(world, trial, scene, p, path: Path, obs) -> str:
-    import mujoco
-
-    from activegrasp.pictures import _label, _save_png
-    from activegrasp.sim.render import SceneRenderer, gl_available
-
-    problem = gl_available()
-    if problem:
-        return "skipped: " + problem
-    world.restore(scene)
-    trial._set_hand(p.world_T_palm @ invert_transform(world.body_T_site), p.joints)
-    mujoco.mj_forward(world.model, world.data)
-    with SceneRenderer(world, 640, 480) as r:
-        c = obs.world_T_object[:3, 3]
-        imgs = [r.render(r.free_camera(c + [0, 0, 0.05], 0.6, az, -25)) for az in (150.0, 240.0)]
-    world.restore(scene)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    _save_png(path, _label(np.concatenate(imgs, axis=1), f"planned {p.grasp_type} grasp, p(success) = {p.meta['p_success']:.2f}"))
-    return str(path)

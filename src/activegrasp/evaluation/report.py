@@ -231,6 +231,17 @@ def write_report(out: str | Path) -> dict:
                 ax.legend(fontsize=7)
             save(fig, f"arms_{run.name}.png", f"Arm pulls and rewards over the queries, {run.name}")
 
+    # ---- pictures of planned grasps and of example queries (made by the experiment's pictures stage)
+    pics = stages.get("pictures", {})
+    if pics:
+        md += ["## Pictures: planned grasps of the active model, and one query of each arm (the paper's Fig. 5)", ""]
+        if "skipped" in pics:
+            md += [f"Pictures were skipped: {pics['skipped']}.", ""]
+        for name in pics.get("written", []):
+            if (figs / name).is_file():
+                images.append((name, name[:-4].replace("_", " ")))
+                md += [f"![{name[:-4].replace('_', ' ')}](figures/{name})", ""]
+
     # ---- training curves
     for curves in sorted((out / "models").glob("*.curves.png")):
         name = f"training_{curves.stem.replace('.curves', '')}.png"

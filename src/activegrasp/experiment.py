@@ -11,6 +11,8 @@
        every method                                                          eval/<set>_<method>.json
        the prior weight of the MAP objective swept for the passive and
        active models (seed 0, built-in test set)                             sweep/*.json
+       label efficiency: the active round checkpoints, and passive models
+       given the same numbers of extra heuristic grasps                      label_efficiency/
     4. entropy of the active queries against the heuristic data, the bandit table, the report.
 
 Every stage is cached: a finished stage is recorded in ``stages.json`` and never redone; a killed
@@ -238,6 +240,32 @@ def run_experiment(config: ExperimentConfig, out: str | Path, workers: int = 1, 
             stage(f"sweep_{tag}", lambda ec=ec, tag=tag: _eval_summary(evaluate(ec, out / "sweep" / f"{tag}.json",
                                                                                  workers=workers, quiet=True, cache_dir=cache_dir)))
 
+    # ---- 3c. label efficiency: test success against the number of training grasps, for the active
+    # model's round checkpoints and for passive models given the same numbers of extra heuristic grasps
+    (out / "label_efficiency").mkdir(exist_ok=True)
+    quarter = sorted({max(1, (sz.rounds * j) // 4) for j in (1, 2, 3)} - {sz.rounds})
+    for r in quarter:
+        ec = EvalConfig(objects=tuple(test_sets["builtin"][0]), poses_per_object=sz.poses_per_object, planner="model",
+                        model_path=str(out / "active_s0" / "checkpoints" / f"round_{r:04d}.pt"), seed=config.seed, map=map_config)
+        stage(f"label_active_r{r}", lambda ec=ec, r=r: {"extra_grasps": r * sz.queries_per_round, **_eval_summary(
+            evaluate(ec, out / "label_efficiency" / f"active_r{r}.json", workers=workers, quiet=True, cache_dir=cache_dir))})
+    tc0 = TrainConfig(epochs=sz.epochs, ae_epochs=sz.ae_epochs, seed=child_seed(config.seed, 0x1EA2, 0) % (2**31))
+    for r in [*quarter, sz.rounds]:
+        n_extra = r * sz.queries_per_round
+
+        def passive_n(n_extra=n_extra) -> dict:
+            extra = out / "label_efficiency" / f"extra_{n_extra}.h5"
+            _subset_dataset(sets[sz.initial_sets:], n_extra, child_seed(config.seed, 0x5AB, n_extra) % (2**31), extra)
+            model = out / "label_efficiency" / f"passive_n{n_extra}.pt"
+            train_model([*initial_sets, str(extra)], model, tc0, encoder=models["initial"][0], quiet=True)
+            ec = EvalConfig(objects=tuple(test_sets["builtin"][0]), poses_per_object=sz.poses_per_object, planner="model",
+                            model_path=str(model), seed=config.seed, map=map_config)
+            r_eval = evaluate(ec, out / "label_efficiency" / f"passive_n{n_extra}.json", workers=workers, quiet=True,
+                              cache_dir=cache_dir)
+            return {"extra_grasps": n_extra, **_eval_summary(r_eval)}
+
+        stage(f"label_passive_n{n_extra}", passive_n)
+
     # ---- 4. entropy and the report
     def entropy_stage() -> dict:
         ref = _concat([read_configs(p) for p in sets])
@@ -304,6 +332,33 @@ def run_experiment(config: ExperimentConfig, out: str | Path, workers: int = 1, 
     stage("pictures", pictures_stage)
     report = write_report(out)
     return {"out": str(out), "stages": folder.stages, "report": report}
+
+
+def _subset_dataset(sources: list[Path], n_grasps: int, seed: int, out: Path) -> None:
+    """Write a dataset of whole scenes drawn at random (seeded) from ``sources`` until it holds at
+    least ``n_grasps`` grasps (the passive side of the label-efficiency curve)."""
+    import numpy as np
+
+    from activegrasp.data.store import GraspStore, open_for_reading, read_table
+
+    tables = []
+    for p in sources:
+        with open_for_reading(p) as f:
+            tables.append((read_table(f, "scenes"), read_table(f, "grasps")))
+    pool = [(i, s) for i, (sc, _) in enumerate(tables) for s in range(len(sc["object"]))]
+    order = np.random.default_rng(seed).permutation(len(pool))
+    config = {"subset_of": [str(p) for p in sources], "n_grasps_at_least": n_grasps, "seed": seed}
+    with GraspStore.open(out, config) as store:
+        if store.n_grasps >= n_grasps:
+            return
+        for k in order[store.n_scenes:]:  # resumes where a killed run stopped
+            i, s = pool[k]
+            sc, g = tables[i]
+            start, count = int(sc["grasp_start"][s]), int(sc["grasp_count"][s])
+            grasps = [{c: g[c][j] for c in g} | {"scene_row": store.n_scenes} for j in range(start, start + count)]
+            store.append_scene({c: sc[c][s] for c in sc}, grasps)
+            if store.n_grasps >= n_grasps:
+                break
 
 
 def _concat(arrays):

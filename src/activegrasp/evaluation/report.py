@@ -156,6 +156,42 @@ def write_report(out: str | Path) -> dict:
         ax.set_title(f"calibration, {set_name}", fontsize=9)
         save(fig, f"calibration_{set_name}.png", f"Calibration of the models, {set_name}")
 
+    # ---- label efficiency: success against the number of training grasps
+    lab = {m: sorted([(v["extra_grasps"], v) for k, v in stages.items() if k.startswith(f"label_{m}")], key=lambda x: x[0])
+           for m in ("active", "passive")}
+    main = {m: stages.get(f"eval_builtin_{m}_s0") for m in ("initial", "active")}
+    if lab["active"] or lab["passive"]:
+        n0 = sum(v["n_grasps"] for k, v in stages.items() if k.startswith("heuristic_set_")) * exp["sizes"]["initial_sets"] // max(1, exp["sizes"]["n_sets"])
+        if main["active"]:
+            lab["active"].append((exp["sizes"]["rounds"] * exp["sizes"]["queries_per_round"], main["active"]))
+        md += ["## Label efficiency (built-in test set, seed 0)", "",
+               f"Test success against the training grasps beyond the initial model's {n0} heuristic grasps: the active "
+               "model's round checkpoints (its queries) against passive models given the same numbers of extra heuristic grasps.", "",
+               "| extra grasps | active | passive |", "|---|---|---|"]
+        ns = sorted({n for m in lab for n, _ in lab[m]})
+        by = {m: dict(lab[m]) for m in lab}
+        if main["initial"]:
+            md.append(f"| 0 (initial model) | {_rate_ci(main['initial']['successes'], main['initial']['n'])} | same |")
+        for n in ns:
+            md.append(f"| {n} | " + " | ".join(_rate_ci(by[m][n]["successes"], by[m][n]["n"]) if n in by[m] else "-"
+                                              for m in ("active", "passive")) + " |")
+        md.append("")
+        fig, ax = plt.subplots(figsize=(5, 3.4))
+        for m in ("active", "passive"):
+            pts = ([(0, main["initial"])] if main["initial"] else []) + lab[m]
+            if len(pts) < 2:
+                continue
+            x = np.array([n0 + n for n, _ in pts])
+            v = np.array([b["success_rate"] for _, b in pts])
+            lo = np.array([b["ci95"][0] for _, b in pts])
+            hi = np.array([b["ci95"][1] for _, b in pts])
+            ax.errorbar(x, v, yerr=[np.clip(v - lo, 0, None), np.clip(hi - v, 0, None)], marker="o", capsize=3, label=m)
+        ax.set_xlabel("training grasps (heuristic + extra)")
+        ax.set_ylabel("test success")
+        ax.set_ylim(0, 1)
+        ax.legend(fontsize=8)
+        save(fig, "label_efficiency.png", "Label efficiency: test success against training grasps")
+
     # ---- the prior weight of the MAP objective
     sweep = _sweep_results(out, evals.get("builtin", {}))
     if sweep:

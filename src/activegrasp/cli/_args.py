@@ -7,18 +7,16 @@ import json
 import math
 
 
-def positive_int(text: str) -> int:
-    v = integer(text)
-    if v < 1:
-        raise argparse.ArgumentTypeError(f"{v} is not positive (expected a positive integer)")
-    return v
+def _checked(parse, ok, problem: str, expected: str):
+    """An argparse type: ``parse(text)``, then ``ok(value)`` or "<value> <problem> (expected <expected>)"."""
 
+    def convert(text: str):
+        v = parse(text)
+        if not ok(v):
+            raise argparse.ArgumentTypeError(f"{v} {problem} (expected {expected})")
+        return v
 
-def nonneg_int(text: str) -> int:
-    v = integer(text)
-    if v < 0:
-        raise argparse.ArgumentTypeError(f"{v} is negative (expected an integer >= 0)")
-    return v
+    return convert
 
 
 def integer(text: str) -> int:
@@ -26,27 +24,6 @@ def integer(text: str) -> int:
         return int(text)
     except ValueError:
         raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
-
-
-def seed(text: str) -> int:
-    v = integer(text)
-    if not 0 <= v < 2**63:
-        raise argparse.ArgumentTypeError(f"{v} is out of range (expected an integer in [0, 2^63))")
-    return v
-
-
-def positive_float(text: str) -> float:
-    v = finite_float(text)
-    if not v > 0:
-        raise argparse.ArgumentTypeError(f"{v} is not positive (expected a positive number)")
-    return v
-
-
-def nonneg_float(text: str) -> float:
-    v = finite_float(text)
-    if v < 0:
-        raise argparse.ArgumentTypeError(f"{v} is negative (expected a number >= 0)")
-    return v
 
 
 def finite_float(text: str) -> float:
@@ -57,6 +34,13 @@ def finite_float(text: str) -> float:
     if not math.isfinite(v):
         raise argparse.ArgumentTypeError(f"{text!r} is not a finite number")
     return v
+
+
+positive_int = _checked(integer, lambda v: v >= 1, "is not positive", "a positive integer")
+nonneg_int = _checked(integer, lambda v: v >= 0, "is negative", "an integer >= 0")
+seed = _checked(integer, lambda v: 0 <= v < 2**63, "is out of range", "an integer in [0, 2^63)")
+positive_float = _checked(finite_float, lambda v: v > 0, "is not positive", "a positive number")
+nonneg_float = _checked(finite_float, lambda v: v >= 0, "is negative", "a number >= 0")
 
 
 def common(p: argparse.ArgumentParser, with_seed: bool = True, workers: bool = False) -> None:

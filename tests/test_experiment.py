@@ -40,7 +40,8 @@ def test_the_resumed_experiment_finishes_every_stage_once(tiny_experiment):
     out, killed_at, r = tiny_experiment
     stages = r["stages"]
     for name in ("heuristic_set_00", "heuristic_set_03", "initial_s0", "passive_s0", "active_s0", "eval_builtin_heuristic",
-                 "eval_builtin_initial_s0", "eval_builtin_passive_s0", "eval_builtin_active_s0", "entropy"):
+                 "eval_builtin_initial_s0", "eval_builtin_passive_s0", "eval_builtin_active_s0", "ablation_round-robin",
+                 "entropy"):
         assert name in stages, name
     for name, rec in killed_at.items():  # what had finished was not redone
         assert stages[name] == rec
@@ -50,7 +51,8 @@ def test_the_resumed_experiment_finishes_every_stage_once(tiny_experiment):
 def test_the_report_has_every_section_with_numbers(tiny_experiment):
     out, _, r = tiny_experiment
     md = (out / "report.md").read_text()
-    for section in ("## Success on the test objects (builtin)", "## Diversity", "## Bandit statistics", "## Stages"):
+    for section in ("## Success on the test objects (builtin)", "### Which differences survive (builtin, 1 learning seed(s))",
+                    "## Diversity", "## Bandit ablations", "| round-robin |", "## Bandit statistics", "## Stages"):
         assert section in md, section
     for method in ("| heuristic |", "| initial |", "| passive |", "| active |"):
         assert method in md
@@ -75,3 +77,24 @@ def test_a_finished_experiment_is_not_redone_and_other_settings_are_refused(tiny
     (mine / "thesis.tex").write_text("precious")
     p = run("experiment", "--scale", "tiny", "--out", str(mine), check=False)
     assert p.returncode == 2 and "did not write" in p.stderr and (mine / "thesis.tex").read_text() == "precious"
+
+
+def test_more_seeds_add_their_stages_to_a_finished_experiment(tiny_experiment):
+    """Run last: it extends the module's experiment with a second learning seed."""
+    out, _, r = tiny_experiment
+    again = last_json(run("experiment", "--scale", "tiny", "--seeds", "2", "--out", str(out), "--quiet", "--json"))
+    stages = again["stages"]
+    for name, rec in r["stages"].items():
+        if name != "entropy":  # the entropy table is redone to cover the new seed's queries
+            assert stages[name] == rec, name
+    for name in ("initial_s1", "passive_s1", "active_s1", "eval_builtin_initial_s1", "eval_builtin_active_s1"):
+        assert name in stages, name
+    assert stages["entropy"]["runs"] == ["ablation_round-robin", "active_s0", "active_s1"]
+    assert json.loads((out / "experiment.json").read_text())["config"]["seeds"] == 2
+    md = (out / "report.md").read_text()
+    assert "### Which differences survive (builtin, 2 learning seed(s))" in md
+    row = next(line for line in md.splitlines() if line.startswith("| active − passive |"))
+    assert len(row.split("|")[2].split(",")) == 2  # one difference per seed
+    assert row.split("|")[-2].strip() in ("survives", "does not survive")
+    fewer = last_json(run("experiment", "--scale", "tiny", "--out", str(out), "--quiet", "--json"))
+    assert fewer["stages"] == stages  # a smaller --seeds keeps the experiment's seeds and redoes nothing

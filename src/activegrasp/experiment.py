@@ -13,12 +13,15 @@
        active models (seed 0, built-in test set)                             sweep/*.json
        label efficiency: the active round checkpoints, and passive models
        given the same numbers of extra heuristic grasps                      label_efficiency/
+       bandit ablations: active learning from the seed-0 initial model with
+       round-robin, random and each arm alone in place of UCB                 ablation_<strategy>/
     4. entropy of the active queries against the heuristic data, the bandit table, the report.
 
 Every stage is cached: a finished stage is recorded in ``stages.json`` and never redone; a killed
 stage resumes (collection and active learning at the last committed scene or query) or is redone
 (training and evaluation write their files atomically at the end). A folder made with other
-settings, or holding files this command did not write, is refused.
+settings, or holding files this command did not write, is refused; the one setting that may grow is
+``--seeds``: running again with more seeds adds the new seeds' stages to a finished experiment.
 """
 
 from __future__ import annotations
@@ -62,17 +65,21 @@ class ScaleConfig:
     poses_per_object: int
     map_starts: int = 16
     map_iter: int = 40
+    ablations: tuple[str, ...] = ()  # bandit strategies run in place of UCB (seed 0), evaluated on the built-in test set
 
+
+ABLATIONS = ("round-robin", "random", "success", "uncertainty", "explore")
+"""The bandit ablations of the ``paper`` scale: the two baselines and each arm alone."""
 
 SCALE_PRESETS = {
     # the test suite's: under 2 minutes on 2 cores
     "tiny": ScaleConfig(("can_01", "bottle_02", "box_02", "jar_00"), ("pringles_can", "sugar_box"), 1, 3, 4, 2,
-                        4, 1, 3, 6, 2, 1, map_starts=4, map_iter=10),
+                        4, 1, 3, 6, 2, 1, map_starts=4, map_iter=10, ablations=("round-robin",)),
     # make demo's: a few minutes on 2 cores
     "small": ScaleConfig(None, None, 1, 3, 10, 5, 30, 4, 6, 8, 3, 3),
     # the paper's sizes: 10 sets of 924 grasps (9,240; the paper 8,988), 128 x 16 queries, 25 poses per
     # test object and method (200 attempts per method, the paper 40)
-    "paper": ScaleConfig(None, None, 3, 7, 10, 5, 90, 30, 128, 16, 4, 25),
+    "paper": ScaleConfig(None, None, 3, 7, 10, 5, 90, 30, 128, 16, 4, 25, ablations=ABLATIONS),
 }
 
 
@@ -114,14 +121,22 @@ class _Folder:
                 stored = json.loads(meta.read_text())
             except ValueError:
                 raise InputError(f"{meta} is not a readable experiment description") from None
-            if stored.get("format") != EXPERIMENT_FORMAT or stored.get("config") != want:
-                have = stored.get("config") or {}
+            if not isinstance(stored, dict) or stored.get("format") != EXPERIMENT_FORMAT or not isinstance(stored.get("config"), dict):
+                raise InputError(f"{meta} is not an activegrasp experiment description")
+            have = stored["config"]
+            if isinstance(have.get("seeds"), int) and have["seeds"] > want["seeds"]:
+                want["seeds"] = have["seeds"]  # a smaller --seeds than before: the experiment keeps its seeds
+            if have != want and {**have, "seeds": want["seeds"]} == want:
+                have = want  # more seeds than before: the new seeds' stages are added
+                _write_json(meta, {"format": EXPERIMENT_FORMAT, "format_version": 1, "config": want})
+            if have != want:
                 diff = sorted(k for k in set(have) | set(want) if have.get(k) != want.get(k))
                 raise InputError(f"{path} holds an experiment made with other settings (differs in: {', '.join(diff)}); "
                                  "use another --out")
         else:
             path.mkdir(parents=True, exist_ok=True)
             _write_json(meta, {"format": EXPERIMENT_FORMAT, "format_version": 1, "config": want})
+        self.seeds = int(want["seeds"])
         self.stages_file = path / "stages.json"
         self.stages = json.loads(self.stages_file.read_text()) if self.stages_file.is_file() else {}
 
@@ -196,7 +211,7 @@ def run_experiment(config: ExperimentConfig, out: str | Path, workers: int = 1, 
     (out / "models").mkdir(exist_ok=True)
     map_config = MapConfig(n_starts=sz.map_starts, max_iter=sz.map_iter)
     models: dict[str, dict[int, str]] = {"initial": {}, "passive": {}, "active": {}}
-    for k in range(config.seeds):
+    for k in range(folder.seeds):
         seed_k = child_seed(config.seed, 0x1EA2, k) % (2**31)
         initial = out / "models" / f"initial_s{k}.pt"
         passive = out / "models" / f"passive_s{k}.pt"
@@ -266,20 +281,45 @@ def run_experiment(config: ExperimentConfig, out: str | Path, workers: int = 1, 
 
         stage(f"label_passive_n{n_extra}", passive_n)
 
+    # ---- 3d. bandit ablations: the seed-0 active run with another query strategy in place of UCB
+    seed_0 = child_seed(config.seed, 0x1EA2, 0) % (2**31)
+    acfg0 = dataclasses.replace(acfg, seed=seed_0)
+    runs = {f"active_s{k}": out / f"active_s{k}" for k in range(folder.seeds)}
+    if sz.ablations:
+        (out / "ablation").mkdir(exist_ok=True)
+    for strategy in sz.ablations:
+        run_dir = out / f"ablation_{strategy}"
+
+        def ablation_stage(strategy=strategy, run_dir=run_dir) -> dict:
+            with SimOracle(SceneSetup(), workers=workers, cache_dir=cache_dir) as oracle:
+                record = run_active(dataclasses.replace(acfg0, strategy=strategy), models["initial"][0], initial_sets,
+                                    run_dir, oracle, quiet=True)
+            ec = EvalConfig(objects=tuple(test_sets["builtin"][0]), poses_per_object=sz.poses_per_object, planner="model",
+                            model_path=str(run_dir / "final.pt"), seed=config.seed, map=map_config)
+            r_eval = evaluate(ec, out / "ablation" / f"builtin_{strategy}.json", workers=workers, quiet=True,
+                              cache_dir=cache_dir)
+            return {"strategy": strategy, "arms": record["arms"], "query_success_rate": record["query_success_rate"],
+                    "eval": _eval_summary(r_eval)}
+
+        stage(f"ablation_{strategy}", ablation_stage)
+        runs[f"ablation_{strategy}"] = run_dir
+
     # ---- 4. entropy and the report
     def entropy_stage() -> dict:
         ref = _concat([read_configs(p) for p in sets])
         res = {}
-        for k in range(config.seeds):
-            data = read_configs(out / f"active_s{k}" / "active.h5")
+        for name, run_dir in runs.items():
+            data = read_configs(run_dir / "active.h5")
             try:
-                res[f"active_s{k}"] = entropy_table(data, ref, subsets=4, seed=config.seed)
+                res[name] = entropy_table(data, ref, subsets=4, seed=config.seed)
             except DatasetError as exc:  # too few queries for a 14-D fit: say so in the report
-                res[f"active_s{k}"] = {"skipped": str(exc)}
+                res[name] = {"skipped": str(exc)}
         res["heuristic_all"] = entropy_table(ref)
         _write_json(out / "entropy.json", res)
-        return {"file": str(out / "entropy.json")}
+        return {"file": str(out / "entropy.json"), "runs": sorted(runs)}
 
+    if folder.done("entropy") and folder.stages["entropy"].get("runs") != sorted(runs):
+        folder.stages.pop("entropy")  # seeds or ablations added since: the table covers every run
     stage("entropy", entropy_stage)
 
     # ---- pictures: the active model's planned grasp on each test object (pose 0), and the first
@@ -314,7 +354,6 @@ def run_experiment(config: ExperimentConfig, out: str | Path, workers: int = 1, 
                              f"p(success) {att.preshape.meta['p_success']:.2f}, {label}")
             written.append(name)
         rows = _stored_rows(out / "active_s0" / "active.h5")
-        acfg0 = dataclasses.replace(acfg, seed=child_seed(config.seed, 0x1EA2, 0) % (2**31))
         for arm in ARMS:
             hits = [t for t in range(len(rows["arm"])) if rows["arm"][t] == arm]
             if not hits:

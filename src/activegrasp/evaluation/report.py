@@ -12,7 +12,7 @@ import numpy as np
 
 from activegrasp.errors import InputError
 from activegrasp.geometry.grasp import CONFIG_NAMES
-from activegrasp.metrics import wilson_interval
+from activegrasp.metrics import mcnemar_exact, wilson_interval
 
 PAPER = {
     "success": {"heuristic": None, "initial": 0.325, "passive": 0.525, "active": 0.50},
@@ -23,6 +23,38 @@ PAPER = {
     "arms": {"max_success": (0.965, 8.11, 933), "max_uncertainty": (0.922, 4.15, 522), "explore": (0.933, 2.53, 597)},
 }
 METHODS = ("heuristic", "initial", "passive", "active")
+COMPARISONS = (("active", "passive"), ("active", "initial"), ("passive", "initial"), ("initial", "heuristic"))
+ALPHA = 0.05
+"""A difference between two methods survives when it has the same sign in every learning seed and the
+exact McNemar test on all paired attempts (the same scenes for both methods, pooled over the seeds)
+gives p < ALPHA."""
+
+
+def _outcomes(result: dict) -> dict[tuple, bool]:
+    return {(s["object"], int(s["pose"])): bool(s["success"]) for s in result.get("scenes", [])}
+
+
+def _paired_comparison(runs_a: list[dict], runs_b: list[dict]) -> dict:
+    """Per-seed differences of success rate and the pooled paired test; a method with one run (the
+    heuristic) is paired with every seed of the other."""
+    diffs, xa, xb = [], [], []
+    for k in range(max(len(runs_a), len(runs_b))):
+        oa, ob = _outcomes(runs_a[min(k, len(runs_a) - 1)]), _outcomes(runs_b[min(k, len(runs_b) - 1)])
+        keys = sorted(set(oa) & set(ob))
+        if not keys:
+            continue
+        xa += [oa[q] for q in keys]
+        xb += [ob[q] for q in keys]
+        diffs.append(float(np.mean([oa[q] for q in keys]) - np.mean([ob[q] for q in keys])))
+    if not diffs:
+        return {}
+    test = mcnemar_exact(np.array(xa), np.array(xb))
+    same_sign = all(d > 0 for d in diffs) or all(d < 0 for d in diffs)
+    if len(diffs) == 1:
+        verdict = "one seed only" + (f" (p = {test['p_value']:.3f})" if test["p_value"] < ALPHA else ", not separated")
+    else:
+        verdict = "survives" if same_sign and test["p_value"] < ALPHA else "does not survive"
+    return {"diffs": diffs, "n_pairs": len(xa), **test, "verdict": verdict}
 
 
 def _load(path: Path):
@@ -111,6 +143,21 @@ def write_report(out: str | Path) -> dict:
                       f"{_rate_ci(over['successes'], over['n'])} | {_pct(PAPER['success'].get(m))} | "
                       f"{_pct(PAPER['side'].get(m))} / {_pct(PAPER['overhead'].get(m))} |")
         md.append("")
+        rows = [(a, b, _paired_comparison(by_method[a], by_method[b])) for a, b in COMPARISONS
+                if by_method.get(a) and by_method.get(b)]
+        rows = [r for r in rows if r[2]]
+        if rows:
+            n_seeds = max(len(by_method.get(m, [])) for m in METHODS)
+            md += [f"### Which differences survive ({set_name}, {n_seeds} learning seed(s))", "",
+                   f"A difference survives when it has the same sign in every seed and the exact McNemar test on the paired "
+                   f"attempts (same scenes, pooled over seeds) gives p < {ALPHA}. The heuristic has one run, paired with each seed.", "",
+                   "| comparison | difference per seed [points] | mean ± std | wins / losses (paired) | p | verdict |",
+                   "|---|---|---|---|---|---|"]
+            for a, b, c in rows:
+                d = 100 * np.array(c["diffs"])
+                md.append(f"| {a} − {b} | {', '.join(f'{x:+.1f}' for x in d)} | {d.mean():+.1f} ± {d.std():.1f} | "
+                          f"{c['only_a']} / {c['only_b']} | {c['p_value']:.3g} | {c['verdict']} |")
+            md.append("")
         objects = list(by_method["heuristic"][0]["objects"]) if "heuristic" in by_method else []
         md += ["| object | " + " | ".join(m for m in METHODS if m in by_method) + " |",
                "|---|" + "---|" * sum(m in by_method for m in METHODS)]
@@ -223,9 +270,9 @@ def write_report(out: str | Path) -> dict:
         md += ["## Diversity: differential entropy of a Gaussian fit [nats] (paper Tables II-III)", "",
                "| set | config (14-D) | palm pose (6-D) | joints (8-D) |", "|---|---|---|---|"]
         for key, e in ent.items():
-            if key.startswith("active") and "skipped" in e:
+            if key != "heuristic_all" and "skipped" in e:
                 md.append(f"| {key} | {e['skipped']} | | |")
-            elif key.startswith("active"):
+            elif key != "heuristic_all":
                 md.append(f"| {key} queries (n = {e['n']}) | " + " | ".join(f"{e['data'][b]:.2f}" for b in ("config", "palm_pose", "joints")) + " |")
                 md.append(f"| heuristic, 4 subsets of {e['n']} | " + " | ".join(
                     f"{e['reference'][b]['mean']:.2f} ± {e['reference'][b]['std']:.2f}" for b in ("config", "palm_pose", "joints")) + " |")
@@ -236,6 +283,32 @@ def write_report(out: str | Path) -> dict:
         if a0:
             md += ["Marginal entropy per dimension (active queries / heuristic subsets): " + ", ".join(
                 f"{k} {a0['data_marginal'][k]:.2f} / {a0['reference_marginal'][k]:.2f}" for k in CONFIG_NAMES), ""]
+
+    # ---- bandit ablations: other query strategies in place of UCB (seed 0, built-in test set)
+    abl = {k[len("ablation_"):]: v for k, v in stages.items() if k.startswith("ablation_")}
+    if abl:
+        ucb_eval = evals.get("builtin", {}).get("active", [None])[0]
+        rows = ([("ucb (the active model)", _load(out / "active_s0" / "arms.json"), ucb_eval, None)]
+                if ucb_eval and (out / "active_s0" / "arms.json").is_file() else [])
+        for strategy, rec in abl.items():
+            f = out / "ablation" / f"builtin_{strategy}.json"
+            res = _load(f) if f.is_file() else None
+            test = _paired_comparison([res], [ucb_eval]) if res and ucb_eval else None
+            rows.append((strategy, rec["arms"], res, test))
+        md += ["## Bandit ablations (seed 0, built-in test set)", "",
+               "Active learning from the same initial model with another query strategy in place of UCB; "
+               "p: exact McNemar test against the UCB model on the same scenes.", "",
+               "| strategy | pulls (max success / max uncertainty / explore) | query success | test success | p vs UCB |",
+               "|---|---|---|---|---|"]
+        for name, arms, res, test in rows:
+            pulls = " / ".join(str(arms.get(a, {}).get("pulls", 0)) for a in PAPER["arms"])
+            n_q = sum(arms.get(a, {}).get("pulls", 0) for a in PAPER["arms"])
+            q_succ = sum(arms.get(a, {}).get("pulls", 0) * (arms.get(a, {}).get("query_success_rate") or 0) for a in PAPER["arms"])
+            o = res["overall"] if res else None
+            p_str = f"{test['p_value']:.3g}" if test else "-"
+            md.append(f"| {name} | {pulls} | {_pct(q_succ / n_q) if n_q else '-'} | "
+                      f"{_rate_ci(o['successes'], o['n']) if o else '-'} | {p_str} |")
+        md.append("")
 
     # ---- the bandit (paper Table I) and the arms over the rounds
     for run in sorted(out.glob("active_s*")):

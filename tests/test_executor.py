@@ -27,6 +27,20 @@ def _make_runner():
     return FakeRunner(7)
 
 
+class SlowRunner(FakeRunner):
+    """A fake runner whose jobs take 50 ms (so that a worker can be killed mid-run)."""
+
+    def run(self, job: int) -> tuple[int, int, int]:
+        import time
+
+        time.sleep(0.05)
+        return super().run(job)
+
+
+def _make_slow_runner():
+    return SlowRunner(7)
+
+
 @pytest.mark.parametrize("workers", [1, 2])
 def test_results_come_in_job_order(workers):
     jobs = list(range(25))[::-1]

@@ -18,7 +18,7 @@ from pathlib import Path
 from activegrasp.data.store import GraspStore, dataset_info
 from activegrasp.errors import ParameterError
 from activegrasp.perception.observation import PerceptionConfig
-from activegrasp.pipeline.executor import make_executor
+from activegrasp.pipeline.executor import Backend, make_executor
 from activegrasp.pipeline.rows import grasp_row, scene_row
 from activegrasp.pipeline.scene import SceneJob, SceneRunner, SceneSetup, scene_jobs
 from activegrasp.planning.heuristic import HeuristicConfig, HeuristicPlanner
@@ -99,12 +99,13 @@ class CollectWorker:
 
 
 def collect(config: CollectConfig, out: str | Path, workers: int = 1, quiet: bool = False,
-            cache_dir: str | None = None) -> dict:
+            cache_dir: str | None = None, backend: Backend | str | None = "local") -> dict:
     """Run (or resume) a collection into ``out``; returns the dataset summary plus run figures."""
     from tqdm import tqdm
 
     if workers < 1:
         raise ParameterError("workers", f"must be a positive integer, got {workers}")
+    backend = Backend.of(backend)
     worker = CollectWorker(config, cache_dir)  # validates objects and warms any mesh cache first
     jobs = config.jobs()
     t_start = time.perf_counter()
@@ -115,7 +116,7 @@ def collect(config: CollectConfig, out: str | Path, workers: int = 1, quiet: boo
                    disable=quiet or not sys.stderr.isatty(), desc="collect")
         n_trials = 0
         factory = functools.partial(CollectWorker, config, cache_dir)
-        with make_executor(factory, workers, runner=worker) as ex:
+        with make_executor(factory, workers, backend, runner=worker) as ex:
             for row, grasps in ex.map(todo):
                 for g in grasps:
                     g["scene_row"] = store.n_scenes
@@ -132,5 +133,6 @@ def collect(config: CollectConfig, out: str | Path, workers: int = 1, quiet: boo
         "wall_time_s": round(wall, 3),
         "trials_per_s": round(n_trials / wall, 3) if wall > 0 else None,
         "workers": workers,
+        "backend": backend.name,
     })
     return info

@@ -155,8 +155,19 @@ def _write_json(path: Path, obj) -> None:
 
 
 def run_experiment(config: ExperimentConfig, out: str | Path, workers: int = 1, quiet: bool = False,
-                   cache_dir: str | None = None) -> dict:
-    """Run (or resume) the whole experiment into ``out``; returns the stages' records and the report."""
+                   cache_dir: str | None = None, backend=None, device: str = "cpu") -> dict:
+    """Run (or resume) the whole experiment into ``out``; returns the stages' records and the report.
+    ``backend`` runs the simulated trials (local processes or Ray); ``device`` the training, planning
+    and active learning (cpu or cuda)."""
+    from activegrasp.pipeline.executor import Backend, backend_session
+
+    backend = Backend.of(backend)
+    with backend_session(backend, workers):
+        return _run_experiment(config, out, workers, quiet, cache_dir, backend, device)
+
+
+def _run_experiment(config: ExperimentConfig, out: str | Path, workers: int, quiet: bool, cache_dir: str | None,
+                    backend, device: str) -> dict:
     from activegrasp.active import ActiveConfig, SimOracle, run_active
     from activegrasp.collect import CollectConfig, collect
     from activegrasp.evaluation.entropy import entropy_table, read_configs
@@ -203,7 +214,7 @@ def run_experiment(config: ExperimentConfig, out: str | Path, workers: int = 1, 
     for i, path in enumerate(sets):
         cfg = CollectConfig(objects=train_objects, scenes_per_object=sz.scenes_per_object,
                             grasps_per_scene=sz.grasps_per_scene, seed=child_seed(config.seed, 0x5E7, i) % (2**31))
-        stage(f"heuristic_set_{i:02d}", lambda cfg=cfg, path=path: _summary(collect(cfg, path, workers=workers, quiet=True,
+        stage(f"heuristic_set_{i:02d}", lambda cfg=cfg, path=path: _summary(collect(cfg, path, workers=workers, backend=backend, quiet=True,
                                                                                       cache_dir=cache_dir)))
     initial_sets = [str(p) for p in sets[: sz.initial_sets]]
 
@@ -215,7 +226,7 @@ def run_experiment(config: ExperimentConfig, out: str | Path, workers: int = 1, 
         seed_k = child_seed(config.seed, 0x1EA2, k) % (2**31)
         initial = out / "models" / f"initial_s{k}.pt"
         passive = out / "models" / f"passive_s{k}.pt"
-        tc = TrainConfig(epochs=sz.epochs, ae_epochs=sz.ae_epochs, seed=seed_k, heldout_fraction=0.2)
+        tc = TrainConfig(epochs=sz.epochs, ae_epochs=sz.ae_epochs, seed=seed_k, heldout_fraction=0.2, device=device)
         stage(f"initial_s{k}", lambda tc=tc, initial=initial: _train_summary(train_model(initial_sets, initial, tc, quiet=True)))
         stage(f"passive_s{k}", lambda tc=tc, initial=initial, passive=passive: _train_summary(
             train_model([str(p) for p in sets], passive, tc, encoder=str(initial), quiet=True)))
@@ -224,8 +235,8 @@ def run_experiment(config: ExperimentConfig, out: str | Path, workers: int = 1, 
         active_dir = out / f"active_s{k}"
 
         def active_stage(acfg=acfg, initial=initial, active_dir=active_dir):
-            with SimOracle(SceneSetup(), workers=workers, cache_dir=cache_dir) as oracle:
-                return run_active(acfg, initial, initial_sets, active_dir, oracle, quiet=True)
+            with SimOracle(SceneSetup(), workers=workers, cache_dir=cache_dir, backend=backend) as oracle:
+                return run_active(acfg, initial, initial_sets, active_dir, oracle, quiet=True, device=device)
 
         stage(f"active_s{k}", active_stage)
         models["initial"][k], models["passive"][k], models["active"][k] = str(initial), str(passive), str(active_dir / "final.pt")
@@ -241,7 +252,7 @@ def run_experiment(config: ExperimentConfig, out: str | Path, workers: int = 1, 
                             planner="heuristic" if model_path is None else "model", model_path=model_path,
                             seed=config.seed, objects_dir=objects_dir, map=map_config)
             stage(f"eval_{tag}", lambda ec=ec, tag=tag: _eval_summary(evaluate(ec, out / "eval" / f"{tag}.json",
-                                                                               workers=workers, quiet=True, cache_dir=cache_dir)))
+                                                                               workers=workers, backend=backend, device=device, quiet=True, cache_dir=cache_dir)))
 
     # ---- 3b. the prior weight of the MAP objective (paper: 0.5), for the passive and active models
     for w in PRIOR_WEIGHTS:
@@ -253,7 +264,7 @@ def run_experiment(config: ExperimentConfig, out: str | Path, workers: int = 1, 
             ec = EvalConfig(objects=tuple(test_sets["builtin"][0]), poses_per_object=sz.poses_per_object, planner="model",
                             model_path=models[method][0], seed=config.seed, map=sweep_map)
             stage(f"sweep_{tag}", lambda ec=ec, tag=tag: _eval_summary(evaluate(ec, out / "sweep" / f"{tag}.json",
-                                                                                 workers=workers, quiet=True, cache_dir=cache_dir)))
+                                                                                 workers=workers, backend=backend, device=device, quiet=True, cache_dir=cache_dir)))
 
     # ---- 3c. label efficiency: test success against the number of training grasps, for the active
     # model's round checkpoints and for passive models given the same numbers of extra heuristic grasps
@@ -263,8 +274,8 @@ def run_experiment(config: ExperimentConfig, out: str | Path, workers: int = 1, 
         ec = EvalConfig(objects=tuple(test_sets["builtin"][0]), poses_per_object=sz.poses_per_object, planner="model",
                         model_path=str(out / "active_s0" / "checkpoints" / f"round_{r:04d}.pt"), seed=config.seed, map=map_config)
         stage(f"label_active_r{r}", lambda ec=ec, r=r: {"extra_grasps": r * sz.queries_per_round, **_eval_summary(
-            evaluate(ec, out / "label_efficiency" / f"active_r{r}.json", workers=workers, quiet=True, cache_dir=cache_dir))})
-    tc0 = TrainConfig(epochs=sz.epochs, ae_epochs=sz.ae_epochs, seed=child_seed(config.seed, 0x1EA2, 0) % (2**31))
+            evaluate(ec, out / "label_efficiency" / f"active_r{r}.json", workers=workers, backend=backend, device=device, quiet=True, cache_dir=cache_dir))})
+    tc0 = TrainConfig(epochs=sz.epochs, ae_epochs=sz.ae_epochs, seed=child_seed(config.seed, 0x1EA2, 0) % (2**31), device=device)
     for r in [*quarter, sz.rounds]:
         n_extra = r * sz.queries_per_round
 
@@ -275,7 +286,7 @@ def run_experiment(config: ExperimentConfig, out: str | Path, workers: int = 1, 
             train_model([*initial_sets, str(extra)], model, tc0, encoder=models["initial"][0], quiet=True)
             ec = EvalConfig(objects=tuple(test_sets["builtin"][0]), poses_per_object=sz.poses_per_object, planner="model",
                             model_path=str(model), seed=config.seed, map=map_config)
-            r_eval = evaluate(ec, out / "label_efficiency" / f"passive_n{n_extra}.json", workers=workers, quiet=True,
+            r_eval = evaluate(ec, out / "label_efficiency" / f"passive_n{n_extra}.json", workers=workers, backend=backend, device=device, quiet=True,
                               cache_dir=cache_dir)
             return {"extra_grasps": n_extra, **_eval_summary(r_eval)}
 
@@ -291,12 +302,12 @@ def run_experiment(config: ExperimentConfig, out: str | Path, workers: int = 1, 
         run_dir = out / f"ablation_{strategy}"
 
         def ablation_stage(strategy=strategy, run_dir=run_dir) -> dict:
-            with SimOracle(SceneSetup(), workers=workers, cache_dir=cache_dir) as oracle:
+            with SimOracle(SceneSetup(), workers=workers, cache_dir=cache_dir, backend=backend) as oracle:
                 record = run_active(dataclasses.replace(acfg0, strategy=strategy), models["initial"][0], initial_sets,
-                                    run_dir, oracle, quiet=True)
+                                    run_dir, oracle, quiet=True, device=device)
             ec = EvalConfig(objects=tuple(test_sets["builtin"][0]), poses_per_object=sz.poses_per_object, planner="model",
                             model_path=str(run_dir / "final.pt"), seed=config.seed, map=map_config)
-            r_eval = evaluate(ec, out / "ablation" / f"builtin_{strategy}.json", workers=workers, quiet=True,
+            r_eval = evaluate(ec, out / "ablation" / f"builtin_{strategy}.json", workers=workers, backend=backend, device=device, quiet=True,
                               cache_dir=cache_dir)
             return {"strategy": strategy, "arms": record["arms"], "query_success_rate": record["query_success_rate"],
                     "eval": _eval_summary(r_eval)}

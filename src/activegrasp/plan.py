@@ -63,7 +63,7 @@ def _result(p, obs: ObjectObservation, attempts) -> dict:
 def plan_grasp(model_path: str, object_name: str | None = None, scene_seed: int = 0, cloud: str | None = None,
                camera_pose: str | None = None, objects_dir: str | None = None, execute: bool = False,
                render: str | None = None, seed: int = 0, map_config: MapConfig | None = None,
-               cache_dir: str | None = None) -> dict:
+               cache_dir: str | None = None, device: str = "cpu") -> dict:
     from activegrasp.models import load_model
     from activegrasp.planning.model_planner import ModelPlanner, plan_feasible
 
@@ -72,7 +72,7 @@ def plan_grasp(model_path: str, object_name: str | None = None, scene_seed: int 
     if execute and cloud is not None:
         raise InputError("--execute needs a simulated scene (--object NAME), not a cloud")
     map_config = map_config or MapConfig()
-    model, _ = load_model(model_path)
+    model, _ = load_model(model_path, device)
     planner = ModelPlanner(model, map_config)
     scene = None
     if object_name is not None:

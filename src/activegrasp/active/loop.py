@@ -39,7 +39,7 @@ from activegrasp.active.run_folder import RunFolder, RunFolderError
 from activegrasp.data.store import GraspStore, open_for_reading, read_table
 from activegrasp.errors import ParameterError
 from activegrasp.geometry.grasp import grasp_type, pose_from_config
-from activegrasp.models.grasp_model import GraspModel, load_model, save_model
+from activegrasp.models.grasp_model import GraspModel, load_model, resolve_device, save_model
 from activegrasp.pipeline.jobs import SceneJob
 from activegrasp.pipeline.rows import grasp_row
 from activegrasp.planning.map_inference import MapConfig, one_thread
@@ -115,14 +115,15 @@ class _Features:
         with one_thread():
             for v, s in zip(voxels, sizes, strict=True):
                 out.append(self.model.object_features(torch.from_numpy(v.astype(np.float32))[None],
-                                                      torch.from_numpy(np.asarray(s, dtype=np.float32))[None]))
+                                                      torch.from_numpy(np.asarray(s, dtype=np.float32))[None]).cpu())
         return torch.cat(out) if out else torch.zeros(0, 103)
 
 
-def _head_data(q: np.ndarray, obj: torch.Tensor, y: np.ndarray, prior_data: str) -> HeadData:
+def _head_data(q: np.ndarray, obj: torch.Tensor, y: np.ndarray, prior_data: str, device: torch.device) -> HeadData:
     yt = torch.from_numpy(np.asarray(y, dtype=np.int64))
     prior = torch.ones_like(yt, dtype=torch.bool) if prior_data == "all" else yt == 1
-    return HeadData(q=torch.from_numpy(np.asarray(q, dtype=np.float32)), obj=obj, y=yt, prior=prior)
+    return HeadData(q=torch.from_numpy(np.asarray(q, dtype=np.float32)).to(device), obj=obj.to(device), y=yt.to(device),
+                    prior=prior.to(device))
 
 
 def _log_line(t: int, row: dict, scores: dict, counts: dict, strategy: str, label: int, feasible: int) -> dict:
@@ -134,12 +135,14 @@ def _log_line(t: int, row: dict, scores: dict, counts: dict, strategy: str, labe
 
 
 def run_active(config: ActiveConfig, model_path: str | Path, data_paths: list[str], out: str | Path, oracle: Oracle,
-               quiet: bool = False) -> dict:
-    """Run (or resume) Algorithm 1 into the run folder ``out``; returns the run's summary."""
+               quiet: bool = False, device: str | torch.device = "cpu") -> dict:
+    """Run (or resume) Algorithm 1 into the run folder ``out``; returns the run's summary. ``device``
+    runs the encoder and the head updates (cpu or cuda); the queries are planned on the CPU in float64."""
     t_start = time.perf_counter()
+    device = resolve_device(device)
     N, M, K = config.rounds, config.queries_per_round, config.full_update_every
     # ---- what this run is; a folder of another run (or of anything else) is refused
-    init_model, info = load_model(model_path)
+    init_model, info = load_model(model_path, device)
     identity = {"config": json.loads(json.dumps(dataclasses.asdict(config))),
                 "initial_model_weights": model_hash(init_model),  # the weights, not the file's timings
                 "heuristic_data_sha256": [file_sha256(Path(p)) for p in data_paths]}
@@ -156,7 +159,7 @@ def run_active(config: ActiveConfig, model_path: str | Path, data_paths: list[st
         k = run.completed_checkpoints()
         if not (k * M <= n_done <= min(N, k + 1) * M):
             raise RunFolderError(f"{run.path}: {n_done} queries stored but {k} round checkpoints; the folder was damaged")
-        model = load_model(run.checkpoint(k))[0] if k else init_model
+        model = load_model(run.checkpoint(k), device)[0] if k else init_model
         rows = _stored_rows(run.file("active.h5"), with_voxels=True) if n_done else {}
         bandit = Bandit(config.strategy, config.ucb_c, config.seed)
         log_lines = []
@@ -218,7 +221,7 @@ def run_active(config: ActiveConfig, model_path: str | Path, data_paths: list[st
                                    prior_batch_size=config.batch_size, schedule="constant",
                                    seed=child_seed(config.seed, KEY_UPDATE, r) % (2**63))
             with one_thread():
-                update_heads(model, _head_data(q, obj, y, prior_data), upd)
+                update_heads(model, _head_data(q, obj, y, prior_data, device), upd)
             save_model(run.checkpoint(r + 1), model, {**info["config"], "active": identity["config"]},
                        info["datasets"], {"round": r + 1, "n_active": n_done, "update": "full" if full else "round",
                                           "n_update_grasps": int(len(y))})

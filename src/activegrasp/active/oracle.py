@@ -16,7 +16,7 @@ from typing import Any, Protocol
 import numpy as np
 
 from activegrasp.perception.observation import ObjectObservation
-from activegrasp.pipeline.executor import make_executor
+from activegrasp.pipeline.executor import Backend, make_executor
 from activegrasp.pipeline.jobs import SceneJob
 
 
@@ -51,9 +51,10 @@ class SimOracle:
     """The simulated robot in ``workers`` processes (a context manager: the workers live across
     rounds, worlds compiled once per object)."""
 
-    def __init__(self, setup, workers: int = 1, cache_dir: str | None = None, backend: str = "local") -> None:
+    def __init__(self, setup, workers: int = 1, cache_dir: str | None = None, backend=None) -> None:
         factory = functools.partial(ActiveWorker, setup, cache_dir)
-        runner = ActiveWorker(setup, cache_dir) if workers == 1 else None
+        backend = Backend.of(backend)
+        runner = ActiveWorker(setup, cache_dir) if workers == 1 and backend.name == "local" else None
         self._ex = make_executor(factory, workers, backend, runner=runner)
 
     def __enter__(self) -> SimOracle:

@@ -50,6 +50,20 @@ def common(p: argparse.ArgumentParser, with_seed: bool = True, workers: bool = F
         p.add_argument("--seed", type=seed, default=0, help="master seed (default 0)")
     if workers:
         p.add_argument("--workers", type=positive_int, default=1, help="parallel processes (default 1)")
+        p.add_argument("--backend", default="local", choices=["local", "ray"],
+                       help="where the workers run: local processes or Ray actors (pip install 'activegrasp[ray]')")
+        p.add_argument("--ray-address", default=None,
+                       help="with --backend ray: auto or host:port joins a running cluster (default: a private one here)")
+
+
+def device(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--device", default="cpu", help="torch device for the networks: cpu, cuda, cuda:N or auto (default cpu)")
+
+
+def backend(args):
+    from activegrasp.pipeline.executor import Backend
+
+    return Backend(args.backend, args.ray_address)
 
 
 def objects_dir(p: argparse.ArgumentParser) -> None:

@@ -35,4 +35,4 @@ def run(args) -> dict:
         seed=args.seed,
         objects_dir=str(Path(args.objects_dir).resolve()) if args.objects_dir else None,
     )
-    return collect(config, out, workers=args.workers, quiet=args.quiet, cache_dir=args.cache_dir)
+    return collect(config, out, workers=args.workers, quiet=args.quiet, cache_dir=args.cache_dir, backend=_args.backend(args))

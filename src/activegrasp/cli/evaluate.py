@@ -18,6 +18,7 @@ def add_arguments(p) -> None:
     p.add_argument("--out", default=None, help="write the full results (every scene) to this JSON file")
     _args.objects_dir(p)
     _args.map_options(p)
+    _args.device(p)
     _args.common(p, workers=True)
 
 
@@ -29,7 +30,8 @@ def run(args) -> dict:
                         model_path=str(Path(args.model).resolve()) if args.model else None, seed=args.seed,
                         objects_dir=str(Path(args.objects_dir).resolve()) if args.objects_dir else None,
                         map=_args.map_config(args))
-    return evaluate(config, args.out, workers=args.workers, quiet=args.quiet, cache_dir=args.cache_dir)
+    return evaluate(config, args.out, workers=args.workers, quiet=args.quiet, cache_dir=args.cache_dir,
+                    backend=_args.backend(args), device=args.device)
 
 
 def human(r: dict) -> str:

@@ -15,6 +15,7 @@ def add_arguments(p) -> None:
     p.add_argument("--seeds", type=_args.positive_int, default=1, help="independent seeds of the learning stages (default 1)")
     p.add_argument("--objects-dir", default=None, help="mesh objects holding the paper's 8 test objects (e.g. the YCB meshes): a second test set")
     p.add_argument("--cache-dir", default=None, help="where convex decompositions are cached")
+    _args.device(p)
     _args.common(p, workers=True)
 
 
@@ -23,7 +24,8 @@ def run(args) -> dict:
 
     config = ExperimentConfig(scale=args.scale, seed=args.seed, seeds=args.seeds,
                               objects_dir=str(Path(args.objects_dir).resolve()) if args.objects_dir else None)
-    return run_experiment(config, args.out, workers=args.workers, quiet=args.quiet, cache_dir=args.cache_dir)
+    return run_experiment(config, args.out, workers=args.workers, quiet=args.quiet, cache_dir=args.cache_dir,
+                          backend=_args.backend(args), device=args.device)
 
 
 def human(r: dict) -> str:

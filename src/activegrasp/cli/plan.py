@@ -18,6 +18,7 @@ def add_arguments(p) -> None:
     p.add_argument("--render", default=None, help="write a PNG of the planned grasp here")
     _args.objects_dir(p)
     _args.map_options(p)
+    _args.device(p)
     _args.common(p)
 
 
@@ -26,7 +27,8 @@ def run(args) -> dict:
 
     return plan_grasp(args.model, object_name=args.object, scene_seed=args.scene_seed, cloud=args.cloud,
                       camera_pose=args.camera_pose, objects_dir=args.objects_dir, execute=args.execute,
-                      render=args.render, seed=args.seed, map_config=_args.map_config(args), cache_dir=args.cache_dir)
+                      render=args.render, seed=args.seed, map_config=_args.map_config(args), cache_dir=args.cache_dir,
+                      device=args.device)
 
 
 def human(r: dict) -> str:

@@ -24,7 +24,7 @@ def add_arguments(p) -> None:
     p.add_argument("--class-weight", default="none", choices=["none", "balanced"])
     p.add_argument("--prior-data", default="success", choices=["all", "success"], help="grasps the prior is fitted to (default success)")
     p.add_argument("--exclude-infeasible", action="store_true", help="leave colliding preshapes out of training")
-    p.add_argument("--device", default="cpu", help="cpu, cuda, cuda:N or auto (default cpu)")
+    _args.device(p)
     _args.common(p)
 
 

@@ -21,7 +21,7 @@ import numpy as np
 
 from activegrasp.errors import ParameterError
 from activegrasp.metrics import wilson_interval
-from activegrasp.pipeline.executor import make_executor
+from activegrasp.pipeline.executor import Backend, make_executor
 from activegrasp.pipeline.rows import grasp_row, jsonable_row
 from activegrasp.pipeline.scene import SceneJob, SceneRunner, SceneSetup, scene_jobs
 from activegrasp.planning.heuristic import HeuristicConfig, HeuristicPlanner
@@ -64,14 +64,14 @@ class EvalConfig:
 class EvalWorker:
     """Per-process state: the scene runner plus the planner under test."""
 
-    def __init__(self, config: EvalConfig, cache_dir: str | None = None) -> None:
+    def __init__(self, config: EvalConfig, cache_dir: str | None = None, device: str = "cpu") -> None:
         self.config = config
         self.scenes = SceneRunner(config.setup, cache_dir)
         if config.planner == "model":
             from activegrasp.models import load_model
             from activegrasp.planning.model_planner import ModelPlanner
 
-            model, _ = load_model(config.model_path)
+            model, _ = load_model(config.model_path, device)
             self.planner = ModelPlanner(model, config.map)
         else:
             self.planner = HeuristicPlanner(HeuristicConfig(), camera_position=config.setup.camera_position,
@@ -130,21 +130,28 @@ def summarise(records: list[dict]) -> dict:
 
 
 def evaluate(config: EvalConfig, out: str | Path | None = None, workers: int = 1, quiet: bool = False,
-             cache_dir: str | None = None) -> dict:
+             cache_dir: str | None = None, backend: Backend | str | None = "local", device: str = "cpu") -> dict:
     from tqdm import tqdm
 
     t0 = time.perf_counter()
-    worker = EvalWorker(config, cache_dir)  # fails early on bad objects or a bad model
+    if config.planner == "model":
+        from activegrasp.models.grasp_model import resolve_device
+
+        device = str(resolve_device(device))  # "auto" decided once, here
+    worker = EvalWorker(config, cache_dir, device)  # fails early on bad objects or a bad model
     jobs = config.jobs()
     records = []
     bar = tqdm(total=len(jobs), unit="scene", file=sys.stderr, disable=quiet or not sys.stderr.isatty(), desc="evaluate")
-    with make_executor(functools.partial(EvalWorker, config, cache_dir), workers, runner=worker) as ex:
+    backend = Backend.of(backend)
+    with make_executor(functools.partial(EvalWorker, config, cache_dir, device), workers, backend, runner=worker,
+                       gpu=device.startswith("cuda")) as ex:
         for rec in ex.map(jobs):
             records.append(rec)
             bar.update(1)
     bar.close()
     summary = summarise(records)
-    result = {"config": dataclasses.asdict(config), **summary, "wall_time_s": time.perf_counter() - t0, "workers": workers}
+    result = {"config": dataclasses.asdict(config), **summary, "wall_time_s": time.perf_counter() - t0, "workers": workers,
+              "backend": backend.name}
     if out is not None:
         p = Path(out)
         p.parent.mkdir(parents=True, exist_ok=True)

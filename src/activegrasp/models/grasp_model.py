@@ -25,7 +25,7 @@ from pathlib import Path
 import torch
 from torch import nn
 
-from activegrasp.errors import ModelError
+from activegrasp.errors import ModelError, ParameterError
 from activegrasp.geometry.grasp import CONFIG_WIDTH
 from activegrasp.models.networks import (
     CONFIG_DIM,
@@ -141,8 +141,23 @@ def read_checkpoint(path: str | os.PathLike) -> dict:
     return blob
 
 
+def resolve_device(name: str | torch.device) -> torch.device:
+    """``cpu``, ``cuda``, ``cuda:N`` or ``auto`` (CUDA when there is one) as a torch device; CUDA asked for
+    on a machine without it is refused."""
+    if isinstance(name, torch.device):
+        name = str(name)
+    if name == "auto":
+        return torch.device("cuda" if torch.cuda.is_available() else "cpu")
+    if name.startswith("cuda") and not torch.cuda.is_available():
+        raise ParameterError("device", f"{name!r}: CUDA is not available here; use cpu or auto")
+    if name != "cpu" and not name.startswith("cuda"):
+        raise ParameterError("device", f"must be cpu, cuda, cuda:N or auto, got {name!r}")
+    return torch.device(name)
+
+
 def load_model(path: str | os.PathLike, device: str | torch.device = "cpu") -> tuple[GraspModel, dict]:
-    """(model in eval mode, info with ``config``, ``datasets``, ``metrics``)."""
+    """(model in eval mode on ``device``, info with ``config``, ``datasets``, ``metrics``)."""
+    device = resolve_device(device)
     blob = read_checkpoint(path)
     model = GraspModel()
     try:

@@ -3,17 +3,20 @@
 An executor is a context manager that lives across calls: its workers are started once, each builds
 one runner with ``factory()`` (a picklable callable) and keeps it (worlds compiled once per object),
 and every ``map(jobs)`` yields ``runner.run(job)`` for each job in the order of ``jobs``. Results
-never depend on the number of workers: every job carries its own seed. The local process pool is the
-first implementation; a cluster backend (Ray) implements the same protocol.
+never depend on the number of workers or the backend: every job carries its own seed. Two backends:
+the local process pool (``LocalExecutor``, the default) and Ray actors (``ray_executor.RayExecutor``,
+optional, for a cluster).
 """
 
 from __future__ import annotations
 
+import contextlib
 import os
 import threading
 import time
 from collections.abc import Callable, Iterable, Iterator
 from concurrent.futures import ProcessPoolExecutor
+from dataclasses import dataclass
 from multiprocessing import get_context
 from typing import Any, Protocol
 
@@ -21,7 +24,27 @@ from activegrasp.errors import ParameterError
 
 _RUNNER: Any = None
 THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
-BACKENDS = ("local",)
+BACKENDS = ("local", "ray")
+
+
+@dataclass(frozen=True)
+class Backend:
+    """Where the workers run: ``local`` processes, or ``ray`` actors (``ray_address`` None starts a
+    private Ray instance on this machine only; ``auto`` or ``host:port`` joins a running cluster)."""
+
+    name: str = "local"
+    ray_address: str | None = None
+
+    def __post_init__(self) -> None:
+        if self.name not in BACKENDS:
+            raise ParameterError("backend", f"must be one of {', '.join(BACKENDS)}, got {self.name!r}")
+        if self.ray_address is not None and (self.name != "ray" or not isinstance(self.ray_address, str)
+                                             or not self.ray_address.strip()):
+            raise ParameterError("ray_address", "is for --backend ray: auto or host:port")
+
+    @classmethod
+    def of(cls, backend: Backend | str | None) -> Backend:
+        return backend if isinstance(backend, Backend) else cls(backend or "local")
 
 
 class Runner(Protocol):
@@ -104,9 +127,30 @@ class LocalExecutor:
         yield from self._pool.map(_run, jobs, chunksize=1)
 
 
-def make_executor(factory: Callable[[], Runner], workers: int = 1, backend: str = "local",
-                  runner: Runner | None = None) -> Executor:
-    """The executor of ``backend`` (today: ``local``)."""
-    if backend not in BACKENDS:
-        raise ParameterError("backend", f"must be one of {', '.join(BACKENDS)}, got {backend!r}")
+def make_executor(factory: Callable[[], Runner], workers: int = 1, backend: Backend | str | None = "local",
+                  runner: Runner | None = None, gpu: bool = False) -> Executor:
+    """The executor of ``backend`` (``local`` or ``ray``, a name or a ``Backend``). ``gpu``: the runners
+    use CUDA (Ray actors then share one GPU's worth, 1/workers each; local workers see every GPU)."""
+    backend = Backend.of(backend)
+    if backend.name == "ray":
+        from activegrasp.pipeline.ray_executor import RayExecutor
+
+        return RayExecutor(factory, workers, backend.ray_address, num_gpus=1.0 / workers if gpu else 0.0)
     return LocalExecutor(factory, workers, runner)
+
+
+@contextlib.contextmanager
+def backend_session(backend: Backend | str | None, workers: int):
+    """Hold the backend's connection across many executors (one Ray start for a whole experiment)."""
+    backend = Backend.of(backend)
+    if backend.name != "ray":
+        yield
+        return
+    from activegrasp.pipeline import ray_executor
+
+    started = ray_executor.start_ray(workers, backend.ray_address)
+    try:
+        yield
+    finally:
+        if started:
+            ray_executor._ray().shutdown()

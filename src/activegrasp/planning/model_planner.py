@@ -39,8 +39,8 @@ class ObjectFeatures:
         if key != self._key:
             vox = torch.from_numpy(obs.voxel.astype(np.float32))[None]
             size = torch.from_numpy(obs.size.astype(np.float32))[None]
-            with one_thread():
-                self._value = self.model.object_features(vox, size)
+            with one_thread():  # the encoder runs on the model's device; planning on the CPU, in float64
+                self._value = self.model.object_features(vox, size).cpu()
             self._key = key
         return self._value
 

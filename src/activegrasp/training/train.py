@@ -30,7 +30,7 @@ import numpy as np
 import torch
 
 from activegrasp.errors import DatasetError, InputError, ParameterError
-from activegrasp.models.grasp_model import GraspModel, load_model, save_model
+from activegrasp.models.grasp_model import GraspModel, load_model, resolve_device, save_model
 from activegrasp.training.autoencoder import train_autoencoder
 from activegrasp.training.data import GraspData, load_grasp_data
 from activegrasp.training.heads import HeadData, HeadUpdateConfig, head_metrics, update_heads
@@ -73,16 +73,6 @@ class TrainConfig:
             raise ParameterError("class_weight", f"must be one of {', '.join(CLASS_WEIGHTS)}, got {self.class_weight!r}")
         if self.prior_data not in PRIOR_DATA:
             raise ParameterError("prior_data", f"must be one of {', '.join(PRIOR_DATA)}, got {self.prior_data!r}")
-
-
-def resolve_device(name: str) -> torch.device:
-    if name == "auto":
-        return torch.device("cuda" if torch.cuda.is_available() else "cpu")
-    if name.startswith("cuda") and not torch.cuda.is_available():
-        raise ParameterError("device", f"{name!r}: CUDA is not available here; use cpu or auto")
-    if name != "cpu" and not name.startswith("cuda"):
-        raise ParameterError("device", f"must be cpu, cuda, cuda:N or auto, got {name!r}")
-    return torch.device(name)
 
 
 def split_objects(objects: list[str], config: TrainConfig) -> tuple[list[str], list[str]]:

@@ -1,0 +1,172 @@
+"""The Ray backend of the executor protocol (``--backend ray``): long-lived actors on a Ray cluster.
+
+Each actor builds one runner with the same ``factory()`` as the local pool's workers and keeps it
+(worlds compiled once per object, not per task). Jobs travel in batches, at most two in flight per
+actor, so the round trip is hidden behind work. An actor that dies (its process killed, its node
+lost) is replaced by a fresh one and its batch runs again there; the results do not change, since
+every job carries its own seed. Results are yielded in job order, as soon as the prefix is done.
+
+``ray`` is an optional dependency (``pip install 'activegrasp[ray]'``), imported only here.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from collections import deque
+from collections.abc import Callable, Iterable, Iterator
+from typing import Any
+
+from activegrasp.errors import InputError, ParameterError
+
+MAX_BATCH = 16
+IN_FLIGHT_PER_ACTOR = 2
+MAX_ATTEMPTS = 4
+"""A batch whose actor died is run again on a fresh actor, at most this many times in all."""
+
+
+def _ray():
+    try:
+        import ray
+    except ImportError:
+        raise InputError("--backend ray needs Ray: pip install 'activegrasp[ray]'") from None
+    return ray
+
+
+class _RunnerActor:
+    """Holds one runner for the actor's lifetime."""
+
+    def __init__(self, factory: Callable[[], Any]) -> None:
+        self.runner = factory()
+
+    def run_batch(self, jobs: list) -> list:
+        return [self.runner.run(job) for job in jobs]
+
+    def pid(self) -> int:
+        return os.getpid()
+
+
+def _first_line(exc: BaseException) -> str:
+    text = str(exc).strip()
+    return text.splitlines()[0] if text else type(exc).__name__
+
+
+def start_ray(workers: int, address: str | None) -> bool:
+    """Connect to Ray unless already connected: ``address`` None starts a private instance of
+    ``workers`` CPUs bound to 127.0.0.1, else join the cluster there. True when this call connected."""
+    ray = _ray()
+    if ray.is_initialized():
+        return False
+    kwargs = dict(include_dashboard=False, log_to_driver=False, logging_level="ERROR", configure_logging=True)
+    try:
+        if address is None:
+            ray.init(num_cpus=workers, _node_ip_address="127.0.0.1", **kwargs)
+        else:
+            ray.init(address=address, **kwargs)
+    except (ConnectionError, RuntimeError, ValueError) as exc:
+        where = "a local Ray instance" if address is None else f"the Ray cluster at {address!r}"
+        raise InputError(f"could not start or join {where}: {_first_line(exc)}") from None
+    return True
+
+
+def batch_size_for(n_jobs: int, workers: int) -> int:
+    """About four batches per actor (to balance uneven jobs), at most ``MAX_BATCH`` jobs each."""
+    return max(1, min(MAX_BATCH, math.ceil(n_jobs / (4 * workers))))
+
+
+class RayExecutor:
+    """``workers`` Ray actors of one CPU each. ``address`` None starts a private Ray instance bound to
+    127.0.0.1 (shut down on exit); ``"auto"`` or ``host:port`` joins a running cluster (left running)."""
+
+    def __init__(self, factory: Callable[[], Any], workers: int = 1, address: str | None = None,
+                 batch_size: int | None = None, num_gpus: float = 0.0) -> None:
+        if not isinstance(workers, int) or workers < 1:
+            raise ParameterError("workers", f"must be a positive integer, got {workers!r}")
+        if batch_size is not None and (not isinstance(batch_size, int) or batch_size < 1):
+            raise ParameterError("batch_size", f"must be a positive integer, got {batch_size!r}")
+        self.factory = factory
+        self.workers = workers
+        self.address = address
+        self.batch_size = batch_size
+        self.num_gpus = num_gpus
+        self._actors: list = []
+        self._started_ray = False
+        self.restarts = 0  # actors replaced after dying, over the executor's life
+
+    def __enter__(self) -> RayExecutor:
+        ray = _ray()
+        self._started_ray = start_ray(self.workers, self.address)
+        self._actor_cls = ray.remote(num_cpus=1, num_gpus=self.num_gpus, max_restarts=0, max_task_retries=0)(_RunnerActor)
+        self._actors = [self._new_actor() for _ in range(self.workers)]
+        return self
+
+    def _new_actor(self):
+        return self._actor_cls.remote(self.factory)
+
+    def __exit__(self, *exc: object) -> None:
+        if not self._actors and not self._started_ray:
+            return
+        ray = _ray()
+        for a in self._actors:
+            ray.kill(a)
+        self._actors = []
+        if self._started_ray:
+            ray.shutdown()
+            self._started_ray = False
+
+    def actor_pids(self) -> list[int]:
+        """Process ids of the live actors (the tests kill one)."""
+        ray = _ray()
+        return ray.get([a.pid.remote() for a in self._actors])
+
+    def map(self, jobs: Iterable[Any]) -> Iterator[Any]:
+        if not self._actors:
+            raise RuntimeError("use the executor inside a with block")
+        ray = _ray()
+        from ray.exceptions import RayActorError  # ActorDiedError, ActorUnavailableError
+
+        jobs = list(jobs)
+        size = self.batch_size or batch_size_for(len(jobs), self.workers)
+        batches = [jobs[i:i + size] for i in range(0, len(jobs), size)]
+        todo = deque(range(len(batches)))
+        attempts = [0] * len(batches)
+        results: dict[int, list] = {}
+        running: dict[Any, tuple[int, int]] = {}  # object ref -> (batch, actor slot)
+        load = [0] * len(self._actors)
+        next_out = 0
+        while next_out < len(batches):
+            while todo:  # keep every actor fed
+                slot = min(range(len(load)), key=load.__getitem__)
+                if load[slot] >= IN_FLIGHT_PER_ACTOR:
+                    break
+                b = todo.popleft()
+                attempts[b] += 1
+                running[self._actors[slot].run_batch.remote(batches[b])] = (b, slot)
+                load[slot] += 1
+            ready, _ = ray.wait(list(running), num_returns=1)
+            b, slot = running.pop(ready[0])
+            load[slot] -= 1
+            try:
+                results[b] = ray.get(ready[0])
+            except RayActorError as exc:
+                if attempts[b] >= MAX_ATTEMPTS:
+                    raise RuntimeError(f"a batch of {len(batches[b])} jobs failed on {attempts[b]} Ray actors; giving up "
+                                       f"(last: {_first_line(exc)})") from None
+                self._replace(slot, running, todo, load)
+                todo.appendleft(b)
+            while next_out in results:
+                yield from results.pop(next_out)
+                next_out += 1
+
+    def _replace(self, slot: int, running: dict, todo: deque, load: list) -> None:
+        """The actor in ``slot`` died: a fresh one takes its place; its other batches run again."""
+        ray = _ray()
+        dead = self._actors[slot]
+        for ref, (b, s) in list(running.items()):
+            if s == slot:
+                running.pop(ref)
+                todo.appendleft(b)
+        ray.kill(dead)
+        self._actors[slot] = self._new_actor()
+        load[slot] = 0
+        self.restarts += 1

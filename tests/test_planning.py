@@ -303,3 +303,32 @@ def test_evaluation_records_repeat_exactly_for_any_worker_count(tiny_model, tmp_
         scenes.append([{k: v for k, v in r.items() if k != "plan_time_s"} for r in recs])
     assert scenes[0] == scenes[1] == scenes[2]
     assert any(not r["planning_failure"] for r in scenes[0])
+
+
+def test_heads_bound_to_one_object_equal_the_full_heads(random_model):
+    """The planner's object-only precomputation (classifier object branch, prior mixture) changes no value."""
+    from activegrasp.planning.map_inference import Float64Heads
+
+    m, obj = random_model
+    m64 = Float64Heads(m).get()
+    obj64 = obj.double()
+    q = torch.from_numpy(np.random.default_rng(0).normal(size=(32, 14))) * m64.q_std + m64.q_mean
+    h = m64.at_object(obj64)
+    torch.testing.assert_close(h.log_p_success(q), m64.log_p_success(q, obj64), rtol=0, atol=1e-12)
+    torch.testing.assert_close(h.log_prior(q), m64.log_prior(q, obj64), rtol=0, atol=1e-10)
+    with pytest.raises(ValueError, match="one object input"):
+        m64.at_object(obj64.expand(2, -1))
+
+
+def test_prior_starts_are_drawn_on_the_cpu_for_every_device(random_model):
+    """A CPU generator seeds the prior samples whatever the model's device: the same seed, the same starts."""
+    m, obj = random_model
+    planner = MapPlanner(m, MapConfig(n_starts=8))
+    a, b = planner.prior_starts(obj, 8, 3), planner.prior_starts(obj, 8, 3)
+    np.testing.assert_array_equal(a, b)
+    assert not np.array_equal(a, planner.prior_starts(obj, 8, 4))
+    if torch.cuda.is_available():  # on a GPU machine: the same starts up to float tolerance
+        import copy
+
+        mc = copy.deepcopy(m).to("cuda")
+        np.testing.assert_allclose(MapPlanner(mc, MapConfig(n_starts=8)).prior_starts(obj.cuda(), 8, 3), a, atol=1e-5)

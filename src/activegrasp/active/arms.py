@@ -97,14 +97,20 @@ class UncertaintyObjective:
     def __init__(self, model: GraspModel) -> None:
         self.heads = Float64Heads(model)
 
+    def bind(self, obj: torch.Tensor):
+        h = self.heads.get().at_object(obj)
+
+        def value(q: torch.Tensor) -> ObjectiveValue:
+            lps, lpr = h.log_p_success(q), h.log_prior(q)
+            p = torch.exp(lps)
+            f = 0.5 * torch.sigmoid(lpr)
+            g = torch.minimum(p, 1.0 - p)
+            return ObjectiveValue(f + g, {"f": f, "g": g, "log_p_success": lps, "log_prior": lpr})
+
+        return value
+
     def __call__(self, q: torch.Tensor, obj: torch.Tensor) -> ObjectiveValue:
-        m = self.heads.get()
-        lps = m.log_p_success(q, obj)
-        lpr = m.log_prior(q, obj)
-        p = torch.exp(lps)
-        f = 0.5 * torch.sigmoid(lpr)
-        g = torch.minimum(p, 1.0 - p)
-        return ObjectiveValue(f + g, {"f": f, "g": g, "log_p_success": lps, "log_prior": lpr})
+        return self.bind(obj)(q)
 
 
 class QueryArms:

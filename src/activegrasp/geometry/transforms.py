@@ -23,9 +23,12 @@ def quat_wxyz_to_matrix(quat: np.ndarray) -> np.ndarray:
 
 
 def matrix_to_quat_wxyz(rot: np.ndarray) -> np.ndarray:
-    """(3, 3) rotation matrix -> (4,) quaternion (w, x, y, z) with w >= 0."""
-    x, y, z, w = Rotation.from_matrix(np.asarray(rot, dtype=float)).as_quat()
-    q = np.array([w, x, y, z])
+    """(3, 3) rotation matrix -> (4,) quaternion (w, x, y, z) with w >= 0 (MuJoCo's ``mju_mat2Quat``:
+    a trial converts a dozen poses, and SciPy's general path costs more than the physics around it)."""
+    import mujoco
+
+    q = np.empty(4)
+    mujoco.mju_mat2Quat(q, np.ascontiguousarray(rot, dtype=float).reshape(9))
     return q if q[0] >= 0 else -q
 
 

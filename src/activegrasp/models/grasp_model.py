@@ -19,6 +19,7 @@ Checkpoints are a plain dict of tensors, strings and numbers written with ``torc
 from __future__ import annotations
 
 import json
+import math
 import os
 from pathlib import Path
 
@@ -102,9 +103,41 @@ class GraspModel(nn.Module):
     def log_prior(self, q: torch.Tensor, obj: torch.Tensor) -> torch.Tensor:
         return self.prior.log_prob(self._norm_q(q), self._match(q, obj)) - torch.log(self.q_std).sum()
 
+    def at_object(self, obj: torch.Tensor) -> ObjectHeads:
+        """Both heads at one (1, F) object input, with everything that depends on the object alone
+        computed once (a planner evaluates thousands of configurations of one object)."""
+        return ObjectHeads(self, obj)
+
     def sample_prior(self, obj: torch.Tensor, n: int, generator: torch.Generator | None = None) -> torch.Tensor:
         with torch.no_grad():
             return self.prior.sample(obj, n, generator) * self.q_std + self.q_mean
+
+
+class ObjectHeads:
+    """``log_p_success(q)`` and ``log_prior(q)`` of (B, 14) configurations at a fixed object: the
+    classifier's object branch and the prior's mixture parameters are evaluated once, here."""
+
+    def __init__(self, model: GraspModel, obj: torch.Tensor) -> None:
+        if obj.shape[0] != 1:
+            raise ValueError(f"ObjectHeads takes one object input (1, F), got {tuple(obj.shape)}")
+        self.model = model
+        with torch.no_grad():
+            self.embedding = model.classifier.obj(obj)  # (1, 64)
+            mean, log_std, log_w = model.prior.params(obj)  # (1, K, 14), (1, K, 14), (1, K)
+        self.mean, self.inv_std = mean, torch.exp(-log_std)
+        self.const = log_w - log_std.sum(-1) - 0.5 * CONFIG_DIM * math.log(2 * math.pi) - torch.log(model.q_std).sum()
+
+    def logit_success(self, q: torch.Tensor) -> torch.Tensor:
+        c = self.model.classifier
+        h = torch.cat([self.embedding.expand(q.shape[0], -1), c.cfg(self.model._norm_q(q))], dim=-1)
+        return c.out(c.fuse(h)).squeeze(-1)
+
+    def log_p_success(self, q: torch.Tensor) -> torch.Tensor:
+        return nn.functional.logsigmoid(self.logit_success(q))
+
+    def log_prior(self, q: torch.Tensor) -> torch.Tensor:
+        z = (self.model._norm_q(q).unsqueeze(1) - self.mean) * self.inv_std
+        return torch.logsumexp(self.const - 0.5 * (z**2).sum(-1), dim=-1)
 
 
 def save_model(path: str | os.PathLike, model: GraspModel, config: dict, datasets: list[dict], metrics: dict) -> None:

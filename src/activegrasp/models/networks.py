@@ -126,12 +126,13 @@ class MDNPrior(nn.Module):
         return torch.logsumexp(log_w + comp, dim=-1)
 
     def sample(self, obj: torch.Tensor, n: int, generator: torch.Generator | None = None) -> torch.Tensor:
-        """(B, n, 14) normalised samples."""
+        """(B, n, 14) normalised samples. The random draws are made on the CPU in float32 (``generator``
+        is a CPU generator), so a seed gives the same samples on every device."""
         mean, log_std, log_w = self.params(obj)
         b = mean.shape[0]
-        comp = torch.multinomial(log_w.exp(), n, replacement=True, generator=generator)  # (B, n)
-        idx = comp.unsqueeze(-1).expand(b, n, CONFIG_DIM)
+        comp = torch.multinomial(log_w.exp().float().cpu(), n, replacement=True, generator=generator)  # (B, n)
+        idx = comp.to(mean.device).unsqueeze(-1).expand(b, n, CONFIG_DIM)
         mu = torch.gather(mean, 1, idx)
         sd = torch.gather(log_std, 1, idx).exp()
-        eps = torch.randn(mu.shape, generator=generator, dtype=mu.dtype, device=mu.device)
+        eps = torch.randn(mu.shape, generator=generator, dtype=torch.float32).to(mu.device, mu.dtype)
         return mu + sd * eps

@@ -20,7 +20,7 @@ from __future__ import annotations
 import copy
 import math
 import time
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass, field
 from typing import Protocol
@@ -61,20 +61,38 @@ class ObjectiveValue:
 
 
 class Objective(Protocol):
+    """Any callable ``(q, obj) -> ObjectiveValue``; one with ``bind(obj)`` (returning ``q ->
+    ObjectiveValue``) is bound once per optimisation, so that its object-only work is done once."""
+
     def __call__(self, q: torch.Tensor, obj: torch.Tensor) -> ObjectiveValue:
         """Value of (B, 14) float64 configurations ``q`` for the (1, F) float64 object input."""
         ...
 
 
+_BLAS = None
+
+
+def _blas():
+    """threadpoolctl's controller of the loaded BLAS libraries (made once: it scans the process)."""
+    global _BLAS
+    if _BLAS is None:
+        from threadpoolctl import ThreadpoolController
+
+        _BLAS = ThreadpoolController()
+    return _BLAS
+
+
 @contextmanager
 def one_thread() -> Iterator[None]:
-    """Run torch on one intra-op thread here. Planning makes many tiny batched calls: on a busy
-    machine extra threads only oversubscribe the cores (measured 20x slower with the default
-    threads), and one thread also makes the float reductions the same in every process."""
+    """Run torch and BLAS (SciPy's L-BFGS-B calls OpenBLAS) on one thread here. Planning makes many
+    tiny calls: on a busy machine extra threads only oversubscribe the cores (measured 20x slower
+    with torch's default threads, 4x with OpenBLAS's spinning ones), and one thread also makes the
+    float reductions the same in every process."""
     n = torch.get_num_threads()
     torch.set_num_threads(1)
     try:
-        yield
+        with _blas().limit(limits=1, user_api="blas"):
+            yield
     finally:
         torch.set_num_threads(n)
 
@@ -117,11 +135,18 @@ class MapObjective:
         self.heads = Float64Heads(model)
         self.prior_weight = prior_weight
 
+    def bind(self, obj: torch.Tensor) -> Callable[[torch.Tensor], ObjectiveValue]:
+        h = self.heads.get().at_object(obj)
+        w = self.prior_weight
+
+        def value(q: torch.Tensor) -> ObjectiveValue:
+            lps, lpr = h.log_p_success(q), h.log_prior(q)
+            return ObjectiveValue(lps + w * lpr, {"log_p_success": lps, "log_prior": lpr})
+
+        return value
+
     def __call__(self, q: torch.Tensor, obj: torch.Tensor) -> ObjectiveValue:
-        m = self.heads.get()
-        lps = m.log_p_success(q, obj)
-        lpr = m.log_prior(q, obj)
-        return ObjectiveValue(lps + self.prior_weight * lpr, {"log_p_success": lps, "log_prior": lpr})
+        return self.bind(obj)(q)
 
 
 @dataclass
@@ -156,15 +181,16 @@ def optimise(objective: Objective, obj: torch.Tensor, bounds: tuple[np.ndarray, 
         nonlocal n_eval
         n_eval += 1
         q = torch.from_numpy(x.reshape(n, CONFIG_DIM)).requires_grad_(True)
-        total = -objective(q, obj64).value.sum()
+        total = -at(q).value.sum()
         (g,) = torch.autograd.grad(total, q)
         return float(total.detach()), g.numpy().reshape(-1).astype(np.float64)
 
     def evaluate(x: np.ndarray) -> ObjectiveValue:
         with torch.no_grad():
-            return objective(torch.from_numpy(x), obj64)
+            return at(torch.from_numpy(x))
 
     with one_thread():
+        at = objective.bind(obj64) if hasattr(objective, "bind") else (lambda q: objective(q, obj64))
         start_val = evaluate(starts).value.numpy()
         res = minimize(f, starts.reshape(-1), jac=True, method="L-BFGS-B",
                        bounds=list(zip(np.tile(lo, n), np.tile(hi, n), strict=True)),
@@ -194,9 +220,9 @@ class MapPlanner:
 
     def prior_starts(self, obj: torch.Tensor, n: int, seed: int) -> np.ndarray:
         """(n, 14) samples of the prior, seeded."""
-        gen = torch.Generator().manual_seed(int(seed))
+        gen = torch.Generator().manual_seed(int(seed))  # on the CPU for every device (see MDNPrior.sample)
         with one_thread():
-            return self.model.sample_prior(obj, n, gen)[0].cpu().numpy().astype(np.float64)
+            return self.model.sample_prior(obj.to(self.model.q_mean.device), n, gen)[0].cpu().numpy().astype(np.float64)
 
     def plan(self, obj: torch.Tensor, size: np.ndarray, seed: int = 0, objective: Objective | None = None,
              max_evaluations: int | None = None) -> MapResult:

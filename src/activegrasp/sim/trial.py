@@ -118,6 +118,9 @@ class GraspTrial:
         for i, sub in enumerate(self._joint_subtree):
             self._subtree_mask[sub, i] = True
         self._thumb_mask = np.array([j.startswith("th") for j in CLOSING_JOINTS])
+        self._no_touch = np.zeros(len(CLOSING_JOINTS), dtype=bool)
+        self._env_geom_mask = np.zeros(m.ngeom, dtype=bool)
+        self._env_geom_mask[[world.table_geom, world.floor_geom]] = True
         self._upper = world.hand_joint_range[:, 1]
 
     # ------------------------------------------------------------------------------------------
@@ -135,9 +138,25 @@ class GraspTrial:
         h1, h2 = hand[g1], hand[g2]
         ho = (h1 & obj[g2]) | (h2 & obj[g1])
         hand_geom = np.where(h1, g1, g2)[ho]
-        env = np.isin(g1, (self.world.table_geom, self.world.floor_geom)) | np.isin(g2, (self.world.table_geom, self.world.floor_geom))
+        env = self._env_geom_mask[g1] | self._env_geom_mask[g2]
         hand_env = ((h1 | h2) & env).any()
         return m.geom_bodyid[hand_geom], float(max(0.0, -dist.min())), bool(hand_env)
+
+    def _touching(self) -> np.ndarray:
+        """(n_closing,) True where a hand body at or beyond that closing joint touches the object (the
+        closing loop's per-tick test, mask lookups only)."""
+        d, w = self.world.data, self.world
+        n = d.ncon
+        if n == 0:
+            return self._no_touch
+        con = d.contact
+        g1, g2 = con.geom1[:n], con.geom2[:n]
+        h1 = w.hand_geom_mask[g1]
+        ho = (h1 & w.object_geom_mask[g2]) | (w.hand_geom_mask[g2] & w.object_geom_mask[g1])
+        if not ho.any():
+            return self._no_touch
+        bodies = self.world.model.geom_bodyid[np.where(h1, g1, g2)[ho]]
+        return self._subtree_mask[bodies].any(axis=0)
 
     def _set_hand(self, world_T_body: np.ndarray, joints16: np.ndarray) -> None:
         w = self.world
@@ -224,15 +243,21 @@ class GraspTrial:
         max_pen = 0.0
         unstable = False
 
+        badqacc = d.warning[mujoco.mjtWarning.mjWARN_BADQACC]  # reset by mj_resetData in restore
+
         def step(n_ticks: int = 1) -> None:
             nonlocal phys, sim_t, max_pen, unstable
             t0 = time.perf_counter()
             mujoco.mj_step(m, d, n_sub * n_ticks)
             phys += time.perf_counter() - t0
             sim_t += dt * n_ticks
-            if d.ncon:
-                max_pen = max(max_pen, float(-d.contact.dist[: d.ncon].min()))
-            if max_pen > cfg.unstable_penetration or d.warning[mujoco.mjtWarning.mjWARN_BADQACC].number > 0 or not np.isfinite(d.qacc).all():
+            n = d.ncon
+            if n:
+                pen = -d.contact.dist[:n].min()
+                if pen > max_pen:
+                    max_pen = float(pen)
+            # MuJoCo's own check: a non-finite or huge acceleration resets the state and counts a BADQACC warning
+            if max_pen > cfg.unstable_penetration or badqacc.number > 0:
                 unstable = True
 
         # ---- close: move until contact or stall, then squeeze
@@ -253,8 +278,7 @@ class GraspTrial:
             d.ctrl[:] = target
             step()
             t += dt
-            bodies, _, _ = self._hand_contacts()
-            touching = self._subtree_mask[bodies].any(axis=0) if bodies.size else np.zeros(len(ci), dtype=bool)
+            touching = self._touching()
             q = d.qpos[q_idx]
             slow = np.abs(d.qvel[v_idx]) < cfg.stall_speed
             stall_count = np.where(slow & (cur - q > 0.1), stall_count + 1, 0)
@@ -274,9 +298,11 @@ class GraspTrial:
         # ---- lift, then hold
         z0 = d.mocap_pos[w.mocap_id].copy()
         n_lift = max(1, int(round(cfg.lift_time / dt)))
-        for k in range(1, n_lift + 1):
-            s = k / n_lift
-            d.mocap_pos[w.mocap_id] = z0 + np.array([0.0, 0.0, cfg.lift_height * (10 * s**3 - 15 * s**4 + 6 * s**5)])
+        s = np.arange(1, n_lift + 1) / n_lift
+        lift_z = z0[2] + cfg.lift_height * (10 * s**3 - 15 * s**4 + 6 * s**5)  # minimum-jerk profile
+        mocap = d.mocap_pos[w.mocap_id]
+        for k in range(n_lift):
+            mocap[2] = lift_z[k]
             step()
             if unstable:
                 break

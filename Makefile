@@ -32,9 +32,13 @@ lint: $(STAMP)
 	$(BIN)/ruff check src tests benchmarks
 
 bench: $(STAMP)
+	# every benchmark, then the README's table from their JSON (about 15 minutes on 2 cores)
 	$(BIN)/python benchmarks/bench_sim.py --out benchmarks/results/bench_sim.json
 	$(BIN)/python benchmarks/bench_train.py --out benchmarks/results/bench_train.json
-	@echo "bench_plan.py and bench_active.py need a trained model: see README (Benchmarks)"
+	$(BIN)/python benchmarks/bench_plan.py --out benchmarks/results/bench_plan.json
+	$(BIN)/python benchmarks/bench_active.py --out benchmarks/results/bench_active.json
+	$(BIN)/python benchmarks/bench_backends.py --out benchmarks/results/bench_backends.json
+	$(BIN)/python benchmarks/readme_table.py
 
 clean:
 	rm -rf $(VENV) demo .pytest_cache

@@ -8,15 +8,12 @@ on 16 queries) and the every-K-th full update on 10,000 grasps (5 epochs, batch 
 from __future__ import annotations
 
 import argparse
-import json
-import os
-import platform
 import time
-from pathlib import Path
 
 import numpy as np
 import torch
 
+from _common import bench_model, write
 from activegrasp.active import ARMS, QueryArms
 from activegrasp.models import load_model
 from activegrasp.pipeline.scene import SceneRunner, SceneSetup, scene_jobs
@@ -43,12 +40,12 @@ def _update_time(model, n: int, obj_dim: int, reps: int, prior_on_all: bool = Fa
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--model", required=True)
+    ap.add_argument("--model", default=None, help="model file (default: a small one trained once, cached)")
     ap.add_argument("--scenes", type=int, default=24, help="scenes of the training objects to plan queries for")
     ap.add_argument("--out", default="benchmarks/results/bench_active.json")
     args = ap.parse_args()
     torch.set_num_threads(1)
-    model, _ = load_model(args.model)
+    model, _ = load_model(bench_model(args.model))
     names = tuple(o.name for o in ObjectRegistry.default().select("train"))
     rng = np.random.default_rng(0)
     picked = tuple(rng.choice(names, size=min(args.scenes, len(names)), replace=False))
@@ -72,8 +69,7 @@ def main() -> None:
                 saturated += int(r.terms["log_prior"][0] > np.log(99))
     obj_dim = int(features(observations[0]).shape[1])
     res = {
-        "machine": {"cpu_count": os.cpu_count(), "platform": platform.platform(), "processor": platform.processor(),
-                    "torch": torch.__version__, "threads": 1},
+        "threads": {"threads": 1},
         "scenes": len(observations),
         "query_time_s": {a: {"median": round(float(np.median(t)), 4), "p90": round(float(np.percentile(t, 90)), 4),
                              "mean": round(float(np.mean(t)), 4)} for a, t in times.items()},
@@ -86,9 +82,7 @@ def main() -> None:
         "full_update_10000_grasps_prior_on_all_s": round(_update_time(model, 10_000, obj_dim, 1, prior_on_all=True), 3),
         "targets": {"query_median_s": 0.1, "round_update_s": 0.5, "full_update_10000_s": 5.0},
     }
-    Path(args.out).parent.mkdir(parents=True, exist_ok=True)
-    Path(args.out).write_text(json.dumps(res, indent=2))
-    print(json.dumps(res, indent=2))
+    write(args.out, res)
 
 
 if __name__ == "__main__":

@@ -10,15 +10,12 @@ same wall time.
 from __future__ import annotations
 
 import argparse
-import json
-import os
-import platform
 import time
-from pathlib import Path
 
 import numpy as np
 import torch
 
+from _common import bench_model, write
 from activegrasp.models import load_model
 from activegrasp.pipeline.scene import SceneRunner, SceneSetup, scene_jobs
 from activegrasp.planning.map_inference import MapConfig
@@ -28,14 +25,14 @@ from activegrasp.sim.objects import ObjectRegistry
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--model", required=True)
+    ap.add_argument("--model", default=None, help="model file (default: a small one trained once, cached)")
     ap.add_argument("--objects", default="test", help="object selection (default: the 8 test objects)")
     ap.add_argument("--poses", type=int, default=5, help="scenes per object")
     ap.add_argument("--starts", type=int, default=MapConfig().n_starts)
     ap.add_argument("--max-iter", type=int, default=MapConfig().max_iter)
     ap.add_argument("--out", default="benchmarks/results/bench_plan.json")
     args = ap.parse_args()
-    model, _ = load_model(args.model)
+    model, _ = load_model(bench_model(args.model))
     names = tuple(o.name for o in ObjectRegistry.default().select(args.objects))
     runner = SceneRunner(SceneSetup())
     observations = [runner.observe(job).obs for job in scene_jobs(names, args.poses, seed=0)]
@@ -56,22 +53,29 @@ def main() -> None:
         gains.append(p.meta["objective"] - best)
         wins += p.meta["objective"] >= best
     t = np.array(times)
+    n_default = torch.get_num_threads()
+    torch.set_num_threads(1)  # the same plans on one core (a fresh planner: features computed again)
+    one = ModelPlanner(model, MapConfig(n_starts=args.starts, max_iter=args.max_iter))
+    t1 = []
+    for k, obs in enumerate(observations):
+        t0 = time.perf_counter()
+        one.plan_one(obs, seed=k)
+        t1.append(time.perf_counter() - t0)
     res = {
-        "machine": {"cpu_count": os.cpu_count(), "platform": platform.platform(), "processor": platform.processor(),
-                    "torch": torch.__version__, "torch_default_threads": torch.get_num_threads()},
+        "threads": {"torch_default_threads": n_default},
         "path": "ModelPlanner.plan_one (object features + MAP), default torch threads in the caller",
         "scenes": len(observations), "starts": args.starts, "max_iter": args.max_iter,
         "plan_time_median_s": round(float(np.median(t)), 4),
         "plan_time_p90_s": round(float(np.percentile(t, 90)), 4),
+        "plan_time_median_one_thread_s": round(float(np.median(t1)), 4),
+        "plan_time_p90_one_thread_s": round(float(np.percentile(t1, 90)), 4),
         "single_start_restarts_in_equal_time_mean": round(float(np.mean(single_runs)), 2),
         "objective_gain_over_single_start_equal_time_mean": round(float(np.mean(gains)), 3),
         "objective_gain_over_single_start_equal_time_median": round(float(np.median(gains)), 3),
         "multi_start_at_least_as_good_fraction": round(wins / len(observations), 3),
-        "target_median_s": 0.1,
+        "target_median_one_thread_s": 0.05,
     }
-    Path(args.out).parent.mkdir(parents=True, exist_ok=True)
-    Path(args.out).write_text(json.dumps(res, indent=2))
-    print(json.dumps(res, indent=2))
+    write(args.out, res)
 
 
 if __name__ == "__main__":

@@ -10,9 +10,6 @@ scene (ray-cast capture + perception), and the speed-up of ``collect`` with 2 wo
 from __future__ import annotations
 
 import argparse
-import json
-import os
-import platform
 import tempfile
 import time
 from pathlib import Path
@@ -20,6 +17,7 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
+from _common import write
 from activegrasp.collect import CollectConfig, CollectWorker, collect
 from activegrasp.pipeline.scene import SceneJob
 
@@ -83,16 +81,21 @@ def capture_and_perceive(worker: CollectWorker, name: str, reps: int = 5) -> dic
 
 
 def worker_speedup(names, scenes: int, grasps: int) -> dict:
+    """``collect`` with 1 and 2 workers: cold (the pool's start-up included) and warm (the pool alive
+    from the cold run, as in an experiment's later stages or a second collection)."""
     cfg = CollectConfig(objects=tuple(names), scenes_per_object=scenes, grasps_per_scene=grasps, seed=11)
     res = {}
     with tempfile.TemporaryDirectory() as d:
         for w in (1, 2):
-            t0 = time.perf_counter()
-            collect(cfg, Path(d) / f"w{w}.h5", workers=w, quiet=True)
-            res[w] = time.perf_counter() - t0
+            for kind in ("cold", "warm"):
+                t0 = time.perf_counter()
+                collect(cfg, Path(d) / f"w{w}_{kind}.h5", workers=w, quiet=True)
+                res[w, kind] = time.perf_counter() - t0
     n = len(names) * scenes * grasps
-    return {"trials": n, "wall_1_worker_s": round(res[1], 2), "wall_2_workers_s": round(res[2], 2),
-            "speedup_2_over_1": round(res[1] / res[2], 2)}
+    return {"trials": n, "wall_1_worker_s": round(res[1, "warm"], 2), "wall_2_workers_s": round(res[2, "warm"], 2),
+            "speedup_2_over_1": round(res[1, "warm"] / res[2, "warm"], 3),
+            "wall_2_workers_cold_s": round(res[2, "cold"], 2),
+            "speedup_2_over_1_cold": round(res[1, "cold"] / res[2, "cold"], 3)}
 
 
 def main() -> None:
@@ -103,8 +106,7 @@ def main() -> None:
     ap.add_argument("--grasps", type=int, default=6)
     args = ap.parse_args()
 
-    result = {"machine": {"cpu_count": os.cpu_count(), "platform": platform.platform(), "processor": platform.processor(),
-                          "mujoco": mujoco.__version__}}
+    result = {}
     runner = CollectWorker(CollectConfig(objects=BUILTIN, scenes_per_object=1, grasps_per_scene=1))
     result["builtin"] = trial_figures(runner, BUILTIN, args.scenes, args.grasps)
     result["builtin"]["raw_mujoco_steps_per_s"] = round(raw_steps_per_s(runner, "can_02"), 0)
@@ -116,13 +118,10 @@ def main() -> None:
     result["workers"] = worker_speedup(BUILTIN, 6, args.grasps)
     result["targets"] = {
         "trials_per_s_per_core_builtin": ">= 4",
-        "physics_share": ">= 0.80",
-        "speedup_2_workers": ">= 1.7",
+        "physics_share": ">= 0.90",
+        "speedup_2_workers": ">= 1.85",
     }
-    out = Path(args.out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    out.write_text(json.dumps(result, indent=2))
-    print(json.dumps(result, indent=2))
+    write(args.out, result)
 
 
 if __name__ == "__main__":

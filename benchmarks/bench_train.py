@@ -7,15 +7,12 @@ epoch per 1,000 grasps (cached codes), inference time per batch of 64 configurat
 from __future__ import annotations
 
 import argparse
-import json
-import os
-import platform
 import time
-from pathlib import Path
 
 import torch
 from torch import nn
 
+from _common import write
 from activegrasp.models import GraspModel
 
 
@@ -63,17 +60,14 @@ def main() -> None:
         (model.log_p_success(q64, o1) + 0.5 * model.log_prior(q64, o1)).sum().backward()
     infer = (time.perf_counter() - t0) / reps
     res = {
-        "machine": {"cpu_count": os.cpu_count(), "platform": platform.platform(), "torch": torch.__version__,
-                    "device": str(dev), "threads": torch.get_num_threads()},
+        "device": str(dev), "threads": torch.get_num_threads(),
         "encoder_time_per_scene_s": round(enc, 5),
         "classifier_epoch_per_1000_grasps_s": round(min(times["classifier"]) / n * 1000, 4),
         "prior_epoch_per_1000_grasps_s": round(min(times["prior"]) / n * 1000, 4),
         "heads_epoch_10000_grasps_s": round((min(times["classifier"]) + min(times["prior"])) / n * 10000, 3),
         "objective_and_gradient_batch_64_s": round(infer, 6),
     }
-    Path(args.out).parent.mkdir(parents=True, exist_ok=True)
-    Path(args.out).write_text(json.dumps(res, indent=2))
-    print(json.dumps(res, indent=2))
+    write(args.out, res)
 
 
 if __name__ == "__main__":

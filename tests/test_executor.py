@@ -49,13 +49,29 @@ def test_results_come_in_job_order(workers):
     assert out == [j * j + 7 for j in jobs]
 
 
-def test_workers_live_across_calls():
+def test_workers_live_across_calls_and_executors():
     with LocalExecutor(_make_runner, 2) as ex:
         first = list(ex.map(range(6)))
         second = list(ex.map(range(6)))
-    pids = {r[1] for r in first} | {r[1] for r in second}
+    with LocalExecutor(_make_runner, 2) as ex:  # a second executor of the same factory: same workers, same runners
+        third = list(ex.map(range(6)))
+    pids = {r[1] for r in first} | {r[1] for r in second} | {r[1] for r in third}
     assert os.getpid() not in pids and len(pids) <= 2
-    assert sum(r[2] for r in second) > sum(r[2] for r in first)  # the runners kept their state
+    for pid in pids:  # each worker's runner kept its state
+        calls = [[r[2] for r in rs if r[1] == pid] for rs in (first, second, third)]
+        seen = [c for c in calls if c]
+        assert all(max(a) < min(b) for a, b in zip(seen, seen[1:], strict=False))
+
+
+def test_a_worker_that_dies_is_replaced_and_its_jobs_run_again():
+    with LocalExecutor(_make_slow_runner, 2) as ex:
+        out = []
+        for r in ex.map(range(30)):
+            out.append(r)
+            if len(out) == 3:
+                os.kill(r[1], 9)
+        assert ex.restarts == 1
+    assert [r[0] for r in out] == [j * j + 7 for j in range(30)]
 
 
 def test_one_worker_runs_here_on_the_given_runner():

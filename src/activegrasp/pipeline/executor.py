@@ -10,19 +10,23 @@ optional, for a cluster).
 
 from __future__ import annotations
 
+import atexit
 import contextlib
+import hashlib
 import os
+import pickle
 import threading
 import time
+from collections import OrderedDict
 from collections.abc import Callable, Iterable, Iterator
 from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass
 from multiprocessing import get_context
 from typing import Any, Protocol
 
 from activegrasp.errors import ParameterError
 
-_RUNNER: Any = None
 THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
 BACKENDS = ("local", "ray")
 
@@ -73,19 +77,80 @@ def _exit_with_parent(parent: int) -> None:
             os._exit(0)
 
 
-def _init(factory: Callable[[], Runner], parent: int) -> None:
-    global _RUNNER
+# ---- worker side: every worker keeps the runners of the last few factories it was sent
+RUNNERS_PER_WORKER = 4
+_RUNNERS: OrderedDict[str, Runner] = OrderedDict()
+
+
+def _init(parent: int) -> None:
+    # one BLAS/OpenMP thread per worker (torch reads OMP_NUM_THREADS when it is first imported, after
+    # this): the workers already fill the cores, and spinning threads of several processes cost more
+    os.environ.update({k: "1" for k in THREAD_VARS if k not in os.environ})
     threading.Thread(target=_exit_with_parent, args=(parent,), daemon=True).start()
-    _RUNNER = factory()
 
 
-def _run(job: Any) -> Any:
-    return _RUNNER.run(job)
+def runner_for(key: str, factory_blob: bytes) -> Runner:
+    """This worker's runner of the factory pickled in ``factory_blob`` (built on first use, kept)."""
+    runner = _RUNNERS.get(key)
+    if runner is None:
+        runner = pickle.loads(factory_blob)()  # our own driver pickled it: a factory, never user data
+        _RUNNERS[key] = runner
+        while len(_RUNNERS) > RUNNERS_PER_WORKER:
+            _RUNNERS.popitem(last=False)
+    else:
+        _RUNNERS.move_to_end(key)
+    return runner
+
+
+def _run(key: str, factory_blob: bytes, job: Any) -> Any:
+    return runner_for(key, factory_blob).run(job)
+
+
+def pickled_factory(factory: Callable[[], Runner]) -> tuple[str, bytes]:
+    """(key, bytes) of a factory: equal factories (same class, same configuration) share a key, so
+    a worker that already built that runner reuses it."""
+    blob = pickle.dumps(factory)
+    return hashlib.blake2b(blob, digest_size=16).hexdigest(), blob
+
+
+# ---- driver side: one pool per worker count, alive for the whole process
+_POOLS: dict[int, ProcessPoolExecutor] = {}
+MAX_POOL_RESTARTS = 3
+
+
+def _pool(workers: int) -> ProcessPoolExecutor:
+    pool = _POOLS.get(workers)
+    if pool is None:
+        pool = ProcessPoolExecutor(max_workers=workers, mp_context=get_context("spawn"), initializer=_init,
+                                   initargs=(os.getpid(),))
+        _POOLS[workers] = pool
+    return pool
+
+
+def _drop_pool(workers: int) -> None:
+    pool = _POOLS.pop(workers, None)
+    if pool is not None:
+        pool.shutdown(wait=False, cancel_futures=True)
+
+
+def close_pools() -> None:
+    """Shut every worker pool down (also done at exit)."""
+    for w in list(_POOLS):
+        _drop_pool(w)
+
+
+atexit.register(close_pools)
 
 
 class LocalExecutor:
     """``workers`` spawned processes on this machine; with one worker the jobs run in this process
-    (on ``runner`` when one is given, so its warm state is reused)."""
+    (on ``runner`` when one is given, so its warm state is reused).
+
+    The processes outlive the executor: one pool per worker count serves every executor of this
+    process (an experiment's collections and evaluations start their workers once), and each worker
+    keeps the runners of its last ``RUNNERS_PER_WORKER`` factories. A pool whose worker died is
+    replaced and the unfinished jobs run again on the new one (results do not change: every job
+    carries its seed)."""
 
     def __init__(self, factory: Callable[[], Runner], workers: int = 1, runner: Runner | None = None) -> None:
         if not isinstance(workers, int) or workers < 1:
@@ -93,38 +158,45 @@ class LocalExecutor:
         self.factory = factory
         self.workers = workers
         self._runner = runner
-        self._pool: ProcessPoolExecutor | None = None
-        self._saved_env: dict[str, str | None] = {}
+        self._entered = False
+        self.restarts = 0  # pools replaced after a worker died, over this executor's life
 
     def __enter__(self) -> LocalExecutor:
         if self.workers > 1:
-            # one BLAS/OpenMP thread per worker (torch reads OMP_NUM_THREADS too): the workers already
-            # fill the cores, and spinning threads of several processes on them cost more than they give
-            self._saved_env = {k: os.environ.get(k) for k in THREAD_VARS}
-            os.environ.update({k: "1" for k in THREAD_VARS if self._saved_env[k] is None})
-            self._pool = ProcessPoolExecutor(max_workers=self.workers, mp_context=get_context("spawn"),
-                                             initializer=_init, initargs=(self.factory, os.getpid()))
+            self._key, self._blob = pickled_factory(self.factory)
+            _pool(self.workers)  # workers start now, while the caller prepares its first jobs
         elif self._runner is None:
             self._runner = self.factory()
+        self._entered = True
         return self
 
     def __exit__(self, *exc: object) -> None:
-        if self._pool is not None:
-            self._pool.shutdown(wait=exc[0] is None, cancel_futures=True)
-            self._pool = None
-            for k, v in self._saved_env.items():
-                if v is None:
-                    os.environ.pop(k, None)
+        self._entered = False
 
     def map(self, jobs: Iterable[Any]) -> Iterator[Any]:
+        if not self._entered:
+            raise RuntimeError("use the executor inside a with block")
         jobs = list(jobs)
-        if self._pool is None:
-            if self._runner is None:
-                raise RuntimeError("use the executor inside a with block")
+        if self.workers == 1:
             for job in jobs:
                 yield self._runner.run(job)
             return
-        yield from self._pool.map(_run, jobs, chunksize=1)
+        done = 0
+        while done < len(jobs):
+            futures = [_pool(self.workers).submit(_run, self._key, self._blob, job) for job in jobs[done:]]
+            try:
+                for f in futures:
+                    result = f.result()
+                    done += 1
+                    yield result
+            except BrokenProcessPool:
+                _drop_pool(self.workers)
+                self.restarts += 1
+                if self.restarts > MAX_POOL_RESTARTS:
+                    raise RuntimeError(f"worker processes died {self.restarts} times; giving up") from None
+            finally:
+                for f in futures:
+                    f.cancel()
 
 
 def make_executor(factory: Callable[[], Runner], workers: int = 1, backend: Backend | str | None = "local",
@@ -153,4 +225,4 @@ def backend_session(backend: Backend | str | None, workers: int):
         yield
     finally:
         if started:
-            ray_executor._ray().shutdown()
+            ray_executor.stop_ray()

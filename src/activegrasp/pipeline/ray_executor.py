@@ -1,10 +1,12 @@
 """The Ray backend of the executor protocol (``--backend ray``): long-lived actors on a Ray cluster.
 
-Each actor builds one runner with the same ``factory()`` as the local pool's workers and keeps it
-(worlds compiled once per object, not per task). Jobs travel in batches, at most two in flight per
-actor, so the round trip is hidden behind work. An actor that dies (its process killed, its node
-lost) is replaced by a fresh one and its batch runs again there; the results do not change, since
-every job carries its own seed. Results are yielded in job order, as soon as the prefix is done.
+Each actor builds its runner with the same ``factory()`` as the local pool's workers and keeps it
+(worlds compiled once per object, not per task); like the local workers, the actors outlive one
+executor (they serve every executor of the Ray session, keeping the runners of their last few
+factories). Jobs travel in batches, at most two in flight per actor, so the round trip is hidden
+behind work. An actor that dies (its process killed, its node lost) is replaced by a fresh one and
+its batches run again there; the results do not change, since every job carries its own seed.
+Results are yielded in job order, as soon as the prefix is done.
 
 ``ray`` is an optional dependency (``pip install 'activegrasp[ray]'``), imported only here.
 """
@@ -34,16 +36,45 @@ def _ray():
 
 
 class _RunnerActor:
-    """Holds one runner for the actor's lifetime."""
+    """A worker of the Ray session: the runners of its last few factories (``runner_for``)."""
 
-    def __init__(self, factory: Callable[[], Any]) -> None:
-        self.runner = factory()
+    def __init__(self) -> None:
+        from activegrasp.pipeline.executor import _init
 
-    def run_batch(self, jobs: list) -> list:
-        return [self.runner.run(job) for job in jobs]
+        _init(os.getppid())
+
+    def run_batch(self, key: str, factory_blob: bytes, jobs: list) -> list:
+        from activegrasp.pipeline.executor import runner_for
+
+        runner = runner_for(key, factory_blob)
+        return [runner.run(job) for job in jobs]
 
     def pid(self) -> int:
         return os.getpid()
+
+
+_ACTORS: dict[int, list] = {}  # worker count -> actors of the current Ray session
+
+
+def _actor_class(num_gpus: float):
+    """The actor of one CPU. Ray starts workers at niceness 15 (measured 2.6x slower trials on a busy
+    2-core machine); simulation workers are the job, so they run at the driver's priority."""
+    return _ray().remote(num_cpus=1, num_gpus=num_gpus, max_restarts=0, max_task_retries=0,
+                         runtime_env={"env_vars": {"RAY_worker_niceness": "0"}})(_RunnerActor)
+
+
+def _actors(workers: int, num_gpus: float) -> list:
+    actors = _ACTORS.get(workers)
+    if actors is None:
+        cls = _actor_class(num_gpus)
+        actors = _ACTORS[workers] = [cls.remote() for _ in range(workers)]
+    return actors
+
+
+def stop_ray() -> None:
+    """Disconnect from Ray (a private instance stops); the actors go with it."""
+    _ACTORS.clear()
+    _ray().shutdown()
 
 
 def _first_line(exc: BaseException) -> str:
@@ -94,24 +125,17 @@ class RayExecutor:
         self.restarts = 0  # actors replaced after dying, over the executor's life
 
     def __enter__(self) -> RayExecutor:
-        ray = _ray()
+        from activegrasp.pipeline.executor import pickled_factory
+
         self._started_ray = start_ray(self.workers, self.address)
-        self._actor_cls = ray.remote(num_cpus=1, num_gpus=self.num_gpus, max_restarts=0, max_task_retries=0)(_RunnerActor)
-        self._actors = [self._new_actor() for _ in range(self.workers)]
+        self._key, self._blob = pickled_factory(self.factory)
+        self._actors = _actors(self.workers, self.num_gpus)
         return self
 
-    def _new_actor(self):
-        return self._actor_cls.remote(self.factory)
-
     def __exit__(self, *exc: object) -> None:
-        if not self._actors and not self._started_ray:
-            return
-        ray = _ray()
-        for a in self._actors:
-            ray.kill(a)
         self._actors = []
         if self._started_ray:
-            ray.shutdown()
+            stop_ray()
             self._started_ray = False
 
     def actor_pids(self) -> list[int]:
@@ -141,7 +165,7 @@ class RayExecutor:
                     break
                 b = todo.popleft()
                 attempts[b] += 1
-                running[self._actors[slot].run_batch.remote(batches[b])] = (b, slot)
+                running[self._actors[slot].run_batch.remote(self._key, self._blob, batches[b])] = (b, slot)
                 load[slot] += 1
             ready, _ = ray.wait(list(running), num_returns=1)
             b, slot = running.pop(ready[0])
@@ -167,6 +191,6 @@ class RayExecutor:
                 running.pop(ref)
                 todo.appendleft(b)
         ray.kill(dead)
-        self._actors[slot] = self._new_actor()
+        self._actors[slot] = _actor_class(self.num_gpus).remote()  # self._actors is the session's list: later executors get the new one
         load[slot] = 0
         self.restarts += 1

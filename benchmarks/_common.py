@@ -1,0 +1,69 @@
+"""What every benchmark shares: the machine it ran on, writing its JSON, and a small model for the
+planning and active-learning benchmarks when none is given."""
+
+from __future__ import annotations
+
+import json
+import os
+import platform
+import time
+from pathlib import Path
+
+CACHE = Path(__file__).resolve().parent / ".cache"
+
+
+def machine() -> dict:
+    """The machine a figure was measured on (CPU model, cores, GPU, library versions, date)."""
+    import mujoco
+    import numpy as np
+    import torch
+
+    cpu = platform.processor()
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                cpu = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    info = {"cpu": cpu, "cpu_count": os.cpu_count(), "platform": platform.platform(), "python": platform.python_version(),
+            "numpy": np.__version__, "mujoco": mujoco.__version__, "torch": torch.__version__,
+            "gpu": torch.cuda.get_device_name(0) if torch.cuda.is_available() else None,
+            "measured_at": time.strftime("%Y-%m-%dT%H:%M:%S%z")}
+    try:
+        import ray
+
+        info["ray"] = ray.__version__
+    except ImportError:
+        pass
+    return info
+
+
+def write(out: str | Path, result: dict) -> None:
+    result = {"machine": machine(), **result}
+    p = Path(out)
+    p.parent.mkdir(parents=True, exist_ok=True)
+    tmp = p.with_name(p.name + ".tmp")
+    tmp.write_text(json.dumps(result, indent=2))
+    os.replace(tmp, p)
+    print(json.dumps(result, indent=2))
+
+
+def bench_model(path: str | None) -> str:
+    """``path``, or a small model trained here once (cached in benchmarks/.cache): heuristic data on
+    the training objects (1 scene x 6 grasps each), 20 epochs, 3 autoencoder epochs. Planning speed
+    depends on the networks' sizes, not on how well they were trained."""
+    if path:
+        return path
+    from activegrasp.collect import CollectConfig, collect
+    from activegrasp.training import TrainConfig, train_model
+
+    CACHE.mkdir(exist_ok=True)
+    data, model = CACHE / "bench_data.h5", CACHE / "bench_model.pt"
+    if not model.is_file():
+        from activegrasp.sim.objects import ObjectRegistry
+
+        objects = tuple(ObjectRegistry.default().names("train"))
+        collect(CollectConfig(objects=objects, scenes_per_object=1, grasps_per_scene=6, seed=0), data, workers=2, quiet=True)
+        train_model([str(data)], model, TrainConfig(epochs=20, ae_epochs=3, seed=0), quiet=True)
+    return str(model)

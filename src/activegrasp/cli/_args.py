@@ -36,7 +36,13 @@ def finite_float(text: str) -> float:
     return v
 
 
-positive_int = _checked(integer, lambda v: v >= 1, "is not positive", "a positive integer")
+def count(maximum: int):
+    """A positive integer of at most ``maximum``: counts are checked before any work, so a typo such
+    as 1e20 scenes is refused instead of growing memory until the machine gives out."""
+    return _checked(integer, lambda v: 1 <= v <= maximum, "is out of range", f"an integer from 1 to {maximum:,}")
+
+
+positive_int = count(1_000_000)
 nonneg_int = _checked(integer, lambda v: v >= 0, "is negative", "an integer >= 0")
 seed = _checked(integer, lambda v: 0 <= v < 2**63, "is out of range", "an integer in [0, 2^63)")
 positive_float = _checked(finite_float, lambda v: v > 0, "is not positive", "a positive number")
@@ -49,7 +55,7 @@ def common(p: argparse.ArgumentParser, with_seed: bool = True, workers: bool = F
     if with_seed:
         p.add_argument("--seed", type=seed, default=0, help="master seed (default 0)")
     if workers:
-        p.add_argument("--workers", type=positive_int, default=1, help="parallel processes (default 1)")
+        p.add_argument("--workers", type=count(1024), default=1, help="parallel processes (default 1)")
         p.add_argument("--backend", default="local", choices=["local", "ray"],
                        help="where the workers run: local processes or Ray actors (pip install 'activegrasp[ray]')")
         p.add_argument("--ray-address", default=None,
@@ -73,10 +79,10 @@ def objects_dir(p: argparse.ArgumentParser) -> None:
 
 def map_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--prior-weight", type=nonneg_float, default=0.5, help="weight of log p(q | z) in the objective (default 0.5)")
-    p.add_argument("--starts", type=positive_int, default=16, help="prior samples optimised together (default 16)")
+    p.add_argument("--starts", type=count(4096), default=16, help="prior samples optimised together (default 16)")
     p.add_argument("--max-iter", type=positive_int, default=40, help="L-BFGS-B iterations (default 40)")
     p.add_argument("--position-margin", type=positive_float, default=0.15, help="palm box: object extents / 2 + this [m]")
-    p.add_argument("--max-replans", type=positive_int, default=5, help="plans tried when the preshape collides (default 5)")
+    p.add_argument("--max-replans", type=count(1000), default=5, help="plans tried when the preshape collides (default 5)")
 
 
 def map_config(args):

@@ -13,8 +13,8 @@ HELP = "collect grasp trials with a planner into an HDF5 dataset (resumable)"
 
 def add_arguments(p) -> None:
     p.add_argument("--objects", default="train", help="train, test, dir, all or a comma-separated list of names")
-    p.add_argument("--scenes-per-object", type=_args.positive_int, default=2)
-    p.add_argument("--grasps-per-scene", type=_args.positive_int, default=3)
+    p.add_argument("--scenes-per-object", type=_args.count(100_000), default=2)
+    p.add_argument("--grasps-per-scene", type=_args.count(1000), default=3)
     p.add_argument("--planner", default="heuristic", help="grasp planner (heuristic)")
     p.add_argument("--out", required=True, help="dataset file (.h5); an existing one is resumed, never overwritten")
     _args.objects_dir(p)

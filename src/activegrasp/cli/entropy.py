@@ -10,7 +10,7 @@ HELP = "differential entropy of the grasps of a dataset (14-D configurations, 6-
 def add_arguments(p) -> None:
     p.add_argument("--data", required=True, help="dataset file (.h5)")
     p.add_argument("--reference", default=None, help="a reference dataset (e.g. heuristic grasps): random subsets of the same size")
-    p.add_argument("--subsets", type=_args.positive_int, default=4, help="reference subsets (default 4, the paper's)")
+    p.add_argument("--subsets", type=_args.count(1000), default=4, help="reference subsets (default 4, the paper's)")
     _args.common(p)
 
 

@@ -14,7 +14,7 @@ def add_arguments(p) -> None:
     g.add_argument("--model", default=None, help="model file (.pt)")
     g.add_argument("--planner", default=None, choices=["heuristic"], help="evaluate the heuristic planner instead")
     p.add_argument("--objects", default="test", help="test, train, dir, all or a comma-separated list (default test)")
-    p.add_argument("--poses-per-object", type=_args.positive_int, default=5)
+    p.add_argument("--poses-per-object", type=_args.count(10_000), default=5)
     p.add_argument("--out", default=None, help="write the full results (every scene) to this JSON file")
     _args.objects_dir(p)
     _args.map_options(p)

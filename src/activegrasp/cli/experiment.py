@@ -12,7 +12,7 @@ HELP = "the paper's experiment: heuristic data, initial / passive / active model
 def add_arguments(p) -> None:
     p.add_argument("--scale", default="small", choices=["tiny", "small", "paper"], help="sizes of every stage (default small)")
     p.add_argument("--out", required=True, help="experiment folder (created; an existing one of the same settings is resumed)")
-    p.add_argument("--seeds", type=_args.positive_int, default=1, help="independent seeds of the learning stages (default 1)")
+    p.add_argument("--seeds", type=_args.count(10), default=1, help="independent seeds of the learning stages (default 1)")
     p.add_argument("--objects-dir", default=None, help="mesh objects holding the paper's 8 test objects (e.g. the YCB meshes): a second test set")
     p.add_argument("--cache-dir", default=None, help="where convex decompositions are cached")
     _args.device(p)

@@ -10,7 +10,7 @@ HELP = "pictures of a scene and of heuristic grasp trials (PNG)"
 def add_arguments(p) -> None:
     p.add_argument("--object", required=True)
     p.add_argument("--scene-seed", type=_args.seed, default=0)
-    p.add_argument("--grasps", type=_args.positive_int, default=2, help="grasp trials to picture (default 2)")
+    p.add_argument("--grasps", type=_args.count(100), default=2, help="grasp trials to picture (default 2)")
     p.add_argument("--out", required=True, help="output folder")
     _args.objects_dir(p)
     _args.common(p, with_seed=False)

@@ -127,16 +127,43 @@ def _create(path: Path, config: dict) -> None:
     os.replace(tmp, path)
 
 
+DAMAGE = (OSError, RuntimeError, KeyError, ValueError, TypeError, IndexError)
+"""What h5py and numpy raise on a truncated, damaged or hand-edited file."""
+
+
 def check_format(f: h5py.File, path: Path, versions: tuple[int, ...] = READABLE_VERSIONS) -> int:
     """The file's format version, if it is one of ``versions``; else a :class:`DatasetError`."""
     fmt = f.attrs.get("format")
+    if isinstance(fmt, bytes):
+        fmt = fmt.decode(errors="replace")
     if fmt != FORMAT_NAME:
         raise DatasetError(f"{path} is not an activegrasp grasp dataset (format {fmt!r}, expected {FORMAT_NAME!r})")
-    ver = int(f.attrs.get("format_version", -1))
+    raw = f.attrs.get("format_version", None)
+    ver = int(raw) if isinstance(raw, (int, np.integer)) and not isinstance(raw, bool) else None
     if ver not in versions:
-        raise DatasetError(f"{path} has format version {ver}; this activegrasp reads version "
-                           f"{' and '.join(map(str, versions))}")
+        raise DatasetError(f"{path} has format version {raw!r}; this activegrasp reads version "
+                           f"{' and '.join(map(str, versions))} (an integer)")
     return ver
+
+
+def check_structure(f: h5py.File, path: Path) -> None:
+    """The groups, columns and commit counters a reader relies on, checked once at open: a damaged
+    or hand-edited file is refused here, in one line naming it, before any row is read."""
+    try:
+        commit = np.asarray(f["commit"][:])
+        if commit.shape != (2,) or commit.dtype.kind not in "iu":
+            raise DatasetError(f"{path} is damaged: its commit counters are {commit.tolist()!r}, not two integers")
+        for group, i in (("scenes", 0), ("grasps", 1)):
+            g = f[group]
+            lengths = {name: ds.shape[0] for name, ds in g.items()}
+            n = int(commit[i])
+            if n < 0 or (lengths and n > min(lengths.values())):
+                raise DatasetError(f"{path} is damaged: it says {n} {group} are committed but holds "
+                                   f"{min(lengths.values()) if lengths else 0}")
+    except DatasetError:
+        raise
+    except DAMAGE as exc:
+        raise DatasetError(f"{path} is damaged or truncated ({type(exc).__name__}: {str(exc).splitlines()[0] if str(exc) else ''})") from None
 
 
 def _is_hdf5(path: Path) -> bool:
@@ -146,6 +173,40 @@ def _is_hdf5(path: Path) -> bool:
         return False
 
 
+HDF5_SIGNATURE = b"\x89HDF\r\n\x1a\n"
+
+
+def hdf5_end_address(path: Path) -> int | None:
+    """The end-of-file address the HDF5 superblock records (None when it cannot be read). A file
+    shorter than that was truncated: HDF5 itself would retry its reads for minutes (SWMR)."""
+    try:
+        with open(path, "rb") as fh:
+            head = fh.read(96)
+    except OSError:
+        return None
+    if not head.startswith(HDF5_SIGNATURE) or len(head) < 12:
+        return None
+    version = head[8]
+    if version in (2, 3):
+        size_o = head[9]
+        at = 12 + 2 * size_o  # signature, version, sizes, flags; base and extension addresses
+    elif version in (0, 1):
+        size_o = head[13]
+        at = 24 + (4 if version == 1 else 0) + 2 * size_o  # ... flags, [indexed K]; base, free-space addresses
+    else:
+        return None
+    if size_o not in (2, 4, 8) or len(head) < at + size_o:
+        return None
+    return int.from_bytes(head[at:at + size_o], "little")
+
+
+def _check_not_truncated(path: Path) -> None:
+    end = hdf5_end_address(path)
+    size = path.stat().st_size
+    if end is not None and size < end:
+        raise DatasetError(f"{path} is truncated: {size:,} bytes of the {end:,} its header records; nothing was read")
+
+
 def open_for_reading(path: str | os.PathLike) -> h5py.File:
     """Open a dataset read-only (also while another process is writing it)."""
     p = Path(path)
@@ -153,14 +214,20 @@ def open_for_reading(path: str | os.PathLike) -> h5py.File:
         raise DatasetError(f"{p} does not exist")
     if not _is_hdf5(p):
         raise DatasetError(f"{p} is not an HDF5 file, so not an activegrasp dataset")
+    _check_not_truncated(p)
     try:
         f = h5py.File(p, "r", libver="latest", swmr=True)
     except OSError:
         try:
             f = h5py.File(p, "r")
         except OSError as exc:
-            raise DatasetError(f"cannot open {p}: {exc}") from None
-    check_format(f, p)
+            raise DatasetError(f"{p} is damaged or truncated and cannot be opened ({str(exc).splitlines()[0]})") from None
+    try:
+        check_format(f, p)
+        check_structure(f, p)
+    except BaseException:
+        f.close()
+        raise
     return f
 
 
@@ -201,8 +268,11 @@ class GraspStore:
             if not _is_hdf5(p):
                 raise DatasetError(f"{p} exists and is not an HDF5 file; refusing to overwrite it")
             with open_for_reading(p) as f:
-                stored = json.loads(f.attrs.get("config", "{}"))
-                version = int(f.attrs["format_version"])
+                version = check_format(f, p)
+                try:
+                    stored = json.loads(f.attrs.get("config", "{}"))
+                except (TypeError, ValueError):
+                    raise DatasetError(f"{p} is damaged: its config attribute is not JSON; refusing to touch it") from None
             if version != FORMAT_VERSION:
                 raise DatasetError(f"{p} has format version {version}: it can be read but not extended (this "
                                    f"activegrasp writes version {FORMAT_VERSION}); use another --out")
@@ -290,7 +360,15 @@ def _enc(value, col: Column):
 
 def read_table(f: h5py.File, group: str) -> dict[str, np.ndarray]:
     """All committed rows of ``scenes`` or ``grasps`` as arrays (strings decoded), in the current
-    format's conventions whatever the file's version."""
+    format's conventions whatever the file's version; a damaged file is a :class:`DatasetError`."""
+    try:
+        return _read_table(f, group)
+    except DAMAGE as exc:
+        raise DatasetError(f"{f.filename} is damaged: reading its {group} failed ({type(exc).__name__}: "
+                           f"{str(exc).splitlines()[0] if str(exc) else ''})") from None
+
+
+def _read_table(f: h5py.File, group: str) -> dict[str, np.ndarray]:
     n = int(f["commit"][0 if group == "scenes" else 1])
     out = {}
     for name, ds in f[group].items():
@@ -322,7 +400,10 @@ def dataset_info(path: str | os.PathLike) -> dict:
     with open_for_reading(path) as f:
         scenes = read_table(f, "scenes")
         grasps = read_table(f, "grasps")
-        config = json.loads(f.attrs.get("config", "{}"))
+        try:
+            config = json.loads(f.attrs.get("config", "{}"))
+        except (TypeError, ValueError):
+            raise DatasetError(f"{path} is damaged: its config attribute is not JSON") from None
         version = check_format(f, Path(path))
     obj_of_grasp = scenes["object"][grasps["scene_row"]] if len(grasps["scene_row"]) else np.array([], dtype=str)
     objects = {}

@@ -21,6 +21,7 @@ import numpy as np
 
 from activegrasp.errors import ParameterError
 from activegrasp.metrics import wilson_interval
+from activegrasp.outputs import check_output, write_text_atomic
 from activegrasp.pipeline.executor import Backend, make_executor
 from activegrasp.pipeline.rows import grasp_row, jsonable_row
 from activegrasp.pipeline.scene import SceneJob, SceneRunner, SceneSetup, scene_jobs
@@ -129,11 +130,24 @@ def summarise(records: list[dict]) -> dict:
     }
 
 
+def _is_result_file(p: Path) -> bool:
+    """An evaluation result this command wrote (JSON with its config, overall block and scenes)."""
+    try:
+        if p.stat().st_size > 2**30:
+            return False
+        d = json.loads(p.read_text())
+    except (OSError, ValueError, UnicodeDecodeError):
+        return False
+    return isinstance(d, dict) and {"config", "overall", "scenes"} <= set(d)
+
+
 def evaluate(config: EvalConfig, out: str | Path | None = None, workers: int = 1, quiet: bool = False,
              cache_dir: str | None = None, backend: Backend | str | None = "local", device: str = "cpu") -> dict:
     from tqdm import tqdm
 
     t0 = time.perf_counter()
+    if out is not None:  # before any work: a path holding something else is refused, not replaced
+        out = check_output(out, "--out", "an evaluation result (.json)", _is_result_file)
     if config.planner == "model":
         from activegrasp.models.grasp_model import resolve_device
 
@@ -153,8 +167,6 @@ def evaluate(config: EvalConfig, out: str | Path | None = None, workers: int = 1
     result = {"config": dataclasses.asdict(config), **summary, "wall_time_s": time.perf_counter() - t0, "workers": workers,
               "backend": backend.name}
     if out is not None:
-        p = Path(out)
-        p.parent.mkdir(parents=True, exist_ok=True)
-        p.write_text(json.dumps({**result, "scenes": records}, indent=1))
-        result["results_file"] = str(p)
+        write_text_atomic(out, json.dumps({**result, "scenes": records}, indent=1))
+        result["results_file"] = str(out)
     return result

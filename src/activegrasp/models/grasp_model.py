@@ -35,6 +35,7 @@ from activegrasp.models.networks import (
     SuccessClassifier,
     VoxelEncoder,
 )
+from activegrasp.outputs import atomic_path
 
 MODEL_FORMAT = "activegrasp.model"
 MODEL_FORMAT_VERSION = 2
@@ -152,9 +153,8 @@ def save_model(path: str | os.PathLike, model: GraspModel, config: dict, dataset
         "metrics": json.dumps(metrics, sort_keys=True),
         "state_dict": {k: v.detach().cpu() for k, v in model.state_dict().items()},
     }
-    tmp = p.with_name(p.name + ".tmp")
-    torch.save(blob, tmp)
-    os.replace(tmp, p)
+    with atomic_path(p) as tmp:  # removed if interrupted: never a half-written model
+        torch.save(blob, tmp)
 
 
 def read_checkpoint(path: str | os.PathLike) -> dict:

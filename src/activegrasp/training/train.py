@@ -29,8 +29,15 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from activegrasp.errors import DatasetError, InputError, ParameterError
-from activegrasp.models.grasp_model import GraspModel, load_model, resolve_device, save_model
+from activegrasp.errors import DatasetError, InputError, ModelError, ParameterError
+from activegrasp.models.grasp_model import (
+    GraspModel,
+    load_model,
+    read_checkpoint,
+    resolve_device,
+    save_model,
+)
+from activegrasp.outputs import check_output, write_text_atomic
 from activegrasp.training.autoencoder import train_autoencoder
 from activegrasp.training.data import GraspData, load_grasp_data
 from activegrasp.training.heads import HeadData, HeadUpdateConfig, head_metrics, update_heads
@@ -105,6 +112,28 @@ def head_data(data: GraspData, idx: np.ndarray, obj_all: torch.Tensor, prior_dat
                     obj=obj_all[torch.from_numpy(data.grasp_scene).to(device)[i]], y=y, prior=prior)
 
 
+SIDE_FILES = (".curves.csv", ".curves.png", ".metrics.json")
+
+
+def _is_model(p: Path) -> bool:
+    try:
+        read_checkpoint(p)
+        return True
+    except ModelError:
+        return False
+
+
+def check_model_output(out: Path) -> None:
+    """Refuse ``out`` when it holds anything but an activegrasp model, or when it is new but its side
+    files (another model's curves or metrics) exist: nothing a user made is replaced."""
+    out = check_output(out, "--out", "a model (.pt)", _is_model)
+    if not out.exists():
+        stem = out.with_suffix("")
+        taken = [stem.with_name(stem.name + s) for s in SIDE_FILES if stem.with_name(stem.name + s).exists()]
+        if taken:
+            raise InputError(f"--out {out}: {taken[0]} exists and belongs to no model there; give a new path (nothing was written)")
+
+
 def train_model(data_paths: list[str], out: str | Path, config: TrainConfig, encoder: str | None = None,
                 quiet: bool = False) -> dict:
     """Train and save a grasp model; returns the JSON summary (metrics with plain keys)."""
@@ -114,6 +143,7 @@ def train_model(data_paths: list[str], out: str | Path, config: TrainConfig, enc
     out = Path(out)
     if out.suffix != ".pt":
         raise ParameterError("out", f"{out} must end in .pt")
+    check_model_output(out)
     device = resolve_device(config.device)
     torch.manual_seed(config.seed)
 
@@ -186,7 +216,7 @@ def train_model(data_paths: list[str], out: str | Path, config: TrainConfig, enc
         "curves_csv": str(stem.with_name(stem.name + ".curves.csv")),
         "curves_png": plot,
     }
-    stem.with_name(stem.name + ".metrics.json").write_text(json.dumps(summary, indent=1, default=float))
+    write_text_atomic(stem.with_name(stem.name + ".metrics.json"), json.dumps(summary, indent=1, default=float))
     return summary
 
 

@@ -1,0 +1,59 @@
+"""Output files: refuse a path that holds something activegrasp did not write, and write atomically
+(a temporary file beside the target, renamed over it; removed when the write fails), so that no
+output is ever half-written and no user file is ever replaced."""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import tempfile
+from collections.abc import Callable, Iterator
+from pathlib import Path
+
+from activegrasp.errors import InputError
+
+
+def check_output(path: str | os.PathLike, flag: str, what: str, ours: Callable[[Path], bool]) -> Path:
+    """``path`` as a place to write ``what``: refused (one line, nothing touched) when it is a folder,
+    lies under a regular file, or exists and ``ours(path)`` says it is not a file this command wrote."""
+    p = Path(path)
+    if p.is_dir():
+        raise InputError(f"{flag} {p} is a folder; give the path of {what}")
+    for parent in p.parents:
+        if parent.exists():
+            if not parent.is_dir():
+                raise InputError(f"{flag} {p}: {parent} is a file, not a folder")
+            if not os.access(parent, os.W_OK | os.X_OK):
+                raise InputError(f"{flag} {p}: cannot write in {parent} (permission denied)")
+            break
+    if len(p.name.encode()) > 255:
+        raise InputError(f"{flag} {p.name[:40]}...: a file name is at most 255 bytes")
+    if p.exists() and not ours(p):
+        raise InputError(f"{flag} {p} already holds something that is not {what} written by activegrasp; "
+                         "give a new path (nothing was written)")
+    return p
+
+
+@contextlib.contextmanager
+def atomic_path(path: str | os.PathLike) -> Iterator[Path]:
+    """A temporary path beside ``path``: write it inside the block; at the end it replaces ``path``,
+    or it is removed when the block fails (an interrupted write leaves nothing behind)."""
+    p = Path(path)
+    p.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{p.name}.", suffix=".tmp", dir=p.parent)
+    os.close(fd)
+    umask = os.umask(0)
+    os.umask(umask)
+    os.chmod(tmp, 0o666 & ~umask)  # mkstemp's 0600 would stay on the output
+    try:
+        yield Path(tmp)
+        os.replace(tmp, p)
+    except BaseException:
+        with contextlib.suppress(OSError):
+            os.unlink(tmp)
+        raise
+
+
+def write_text_atomic(path: str | os.PathLike, text: str) -> None:
+    with atomic_path(path) as tmp:
+        tmp.write_text(text)

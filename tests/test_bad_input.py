@@ -33,6 +33,30 @@ def files(tmp_path_factory):
         shutil.copy(good, d / name)
         with h5py.File(d / name, "a") as f:
             edit(f)
+    # a real (untrained) model and damaged copies of it; clouds, camera poses and manifests
+    import pickle
+
+    import torch
+
+    from activegrasp.models.grasp_model import GraspModel, save_model
+
+    m = GraspModel()
+    m.set_normalisation(torch.randn(50, 14), torch.rand(5, 3) * 0.2 + 0.05)
+    save_model(d / "model.pt", m, {}, [], {})
+    blob = torch.load(d / "model.pt", weights_only=True)
+    for name, change in (("m_badcfg.pt", {"config": "{broken"}), ("m_ver1str.pt", {"format_version": "1"}),
+                         ("m_nan.pt", {"state_dict": {k: torch.full_like(v, float("nan")) if v.is_floating_point() else v
+                                                  for k, v in blob["state_dict"].items()}})):
+        torch.save({**blob, **change}, d / name)
+    rng = np.random.default_rng(0)
+    np.save(d / "cloud_complex.npy", rng.random((100, 3)) + 1j)
+    np.save(d / "cloud.npy", rng.random((100, 3)))
+    (d / "pose.npy").write_bytes(pickle.dumps({"not": "a matrix"}))
+    (d / "pose_words.txt").write_text("one two three four")
+    for sub, text in (("objs_mass", '{"objects": {"a": {"mass_kg": "heavy"}}}'), ("objs_str", '{"objects": {"a": "x"}}'),
+                      ("objs_top", '{"a": {"mass_kg": 0.2}}')):
+        (d / sub).mkdir()
+        (d / sub / "objects.json").write_text(text)
     (d / "exp_foreign").mkdir()
     (d / "exp_foreign" / "thesis.tex").write_text("precious")
     return d
@@ -75,6 +99,17 @@ CASES = [
     ("experiment", "--scale", "huge", "--out", "{d}/e"),
     ("report", "{d}/exp_foreign"),
     ("render", "--object", "no_such_object", "--out", "{d}/pics"),
+    ("plan", "--model", "{d}/m_badcfg.pt", "--object", "mug"),
+    ("plan", "--model", "{d}/m_ver1str.pt", "--object", "mug"),
+    ("plan", "--model", "{d}/m_nan.pt", "--object", "mug"),
+    ("plan", "--model", "{d}/model.pt", "--cloud", "{d}/cloud_complex.npy"),
+    ("plan", "--model", "{d}/model.pt", "--cloud", "{d}/cloud.npy", "--camera-pose", "{d}/pose.npy"),
+    ("plan", "--model", "{d}/model.pt", "--cloud", "{d}/cloud.npy", "--camera-pose", "{d}/pose_words.txt"),
+    ("plan", "--model", "{d}/model.pt", "--object", "mug", "--prior-weight", "inf"),
+    ("objects", "--objects-dir", "{d}/objs_mass"),
+    ("objects", "--objects-dir", "{d}/objs_str"),
+    ("objects", "--objects-dir", "{d}/objs_top"),
+    ("objects", "--objects-dir", "{d}/objs_mass", "--cache-dir", "{d}/words.txt"),
 ]
 
 

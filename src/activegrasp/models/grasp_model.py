@@ -170,7 +170,21 @@ def read_checkpoint(path: str | os.PathLike) -> dict:
     if blob.get("format_version") != MODEL_FORMAT_VERSION:
         ver = blob.get("format_version")
         hint = "; retrain it (version 1 used another angle convention)" if ver == 1 else ""
-        raise ModelError(f"{p} has model format version {ver!r}; this activegrasp reads version {MODEL_FORMAT_VERSION}{hint}")
+        raise ModelError(f"{p} has model format version {ver!r}; this activegrasp reads version {MODEL_FORMAT_VERSION} "
+                         f"(the integer){hint}")
+    for key in ("config", "datasets", "metrics"):
+        try:
+            value = json.loads(blob[key])
+        except (KeyError, TypeError, ValueError):
+            raise ModelError(f"{p} is damaged: its {key!r} entry is missing or not JSON") from None
+        if not isinstance(value, dict if key != "datasets" else list):
+            raise ModelError(f"{p} is damaged: its {key!r} entry is not a {'mapping' if key != 'datasets' else 'list'}")
+    sd = blob.get("state_dict")
+    if not isinstance(sd, dict) or not all(isinstance(v, torch.Tensor) for v in sd.values()):
+        raise ModelError(f"{p} is damaged: it holds no weights")
+    bad = next((k for k, v in sd.items() if v.is_floating_point() and not torch.isfinite(v).all()), None)
+    if bad is not None:
+        raise ModelError(f"{p} holds non-finite weights ({bad}); it cannot plan or be trained further")
     return blob
 
 

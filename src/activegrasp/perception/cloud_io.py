@@ -75,19 +75,32 @@ def load_cloud(path: str | Path) -> np.ndarray:
     except Exception as exc:
         raise PerceptionError(f"cannot read cloud {p}: {type(exc).__name__}: {exc}".splitlines()[0]) from None
     pts = np.asarray(pts)
-    if pts.ndim != 2 or pts.shape[1] != 3 or not np.issubdtype(pts.dtype, np.number):
-        raise PerceptionError(f"a point cloud is an (N, 3) array of numbers, got shape {pts.shape} in {p}")
-    return pts.astype(np.float64)
+    if pts.ndim != 2 or pts.shape[1] != 3 or pts.dtype.kind not in "iuf":
+        raise PerceptionError(f"a point cloud is an (N, 3) array of real numbers, got shape {pts.shape} of "
+                              f"{pts.dtype} in {p}")
+    pts = pts.astype(np.float64)
+    finite = np.isfinite(pts).all(axis=1)
+    if not finite.any():
+        raise PerceptionError(f"cloud {p} holds no finite point")
+    return pts[finite]  # sensors mark missing returns with NaN: dropped
 
 
 def parse_camera_pose(text: str) -> np.ndarray:
     """``"x,y,z,qw,qx,qy,qz"`` (world_T_camera, quaternion w first) or a file with a 4x4 matrix -> (4, 4)."""
     p = Path(text)
     if p.suffix in (".npy", ".txt") and p.is_file():
-        T = np.load(p) if p.suffix == ".npy" else np.loadtxt(p)
-        if np.shape(T) != (4, 4):
-            raise PerceptionError(f"--camera-pose file {p} must hold a 4x4 matrix, has shape {np.shape(T)}")
-        return np.asarray(T, dtype=float)
+        try:
+            T = np.load(p, allow_pickle=False) if p.suffix == ".npy" else np.loadtxt(p, ndmin=2)
+        except (ValueError, OSError, EOFError) as exc:  # words, a pickle, a damaged file
+            raise PerceptionError(f"--camera-pose file {p} is not a 4x4 matrix of numbers "
+                                  f"({str(exc).splitlines()[0] if str(exc) else type(exc).__name__})") from None
+        if np.shape(T) != (4, 4) or np.asarray(T).dtype.kind not in "iuf":
+            raise PerceptionError(f"--camera-pose file {p} must hold a 4x4 matrix of real numbers, has shape {np.shape(T)}")
+        T = np.asarray(T, dtype=float)
+        R = T[:3, :3]
+        if not np.isfinite(T).all() or not np.allclose(R @ R.T, np.eye(3), atol=1e-3) or not np.allclose(T[3], [0, 0, 0, 1]):
+            raise PerceptionError(f"--camera-pose file {p} is not a rigid transform (rotation block orthonormal, last row 0 0 0 1)")
+        return T
     try:
         vals = [float(v) for v in text.split(",")]
     except ValueError:

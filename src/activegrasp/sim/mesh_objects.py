@@ -65,10 +65,37 @@ def _manifest(root: Path) -> dict:
         return {}
     try:
         data = json.loads(f.read_text())
-    except (OSError, json.JSONDecodeError) as exc:
-        raise MeshError(f"cannot read manifest {f}: {exc}") from None
-    objs = data.get("objects", {}) if isinstance(data, dict) else {}
-    return objs if isinstance(objs, dict) else {}
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise MeshError(f"cannot read manifest {f}: {str(exc).splitlines()[0]}") from None
+    if not isinstance(data, dict):
+        raise MeshError(f"manifest {f} must be a JSON object with an \"objects\" mapping, got {type(data).__name__}")
+    if "objects" not in data:
+        if any(isinstance(v, dict) for v in data.values()):
+            raise MeshError(f"manifest {f} maps names at its top level; put them under \"objects\": {{name: {{...}}}}")
+        return {}
+    objs = data["objects"]
+    if not isinstance(objs, dict):
+        raise MeshError(f"manifest {f}: \"objects\" must map names to entries, got {type(objs).__name__}")
+    for name, entry in objs.items():
+        _check_entry(f, name, entry)
+    return objs
+
+
+def _check_entry(f: Path, name: str, entry) -> None:
+    """One manifest entry: a mapping whose known keys have their types (unknown keys are notes)."""
+    if not isinstance(entry, dict):
+        raise MeshError(f"manifest {f}: the entry of {name!r} must be a mapping, got {type(entry).__name__}")
+    for key, lo, hi in (("mass_kg", 1e-4, 1000.0), ("friction", 1e-3, 5.0)):
+        if key in entry:
+            v = entry[key]
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not lo <= v <= hi:
+                raise MeshError(f"manifest {f}: {name}.{key} is {v!r}; expected a number from {lo:g} to {hi:g}")
+    for key in ("mesh", "collision_dir"):
+        if key in entry and not isinstance(entry[key], str):
+            raise MeshError(f"manifest {f}: {name}.{key} must be a file name (a string), got {entry[key]!r}")
+    if "collision_parts" in entry and not (isinstance(entry["collision_parts"], list)
+                                           and all(isinstance(x, str) for x in entry["collision_parts"])):
+        raise MeshError(f"manifest {f}: {name}.collision_parts must be a list of file names")
 
 
 def _urdf_mass(folder: Path) -> float | None:
@@ -199,6 +226,8 @@ def load_objects_dir(path: str | os.PathLike, cache_dir: str | os.PathLike | Non
     if not root.is_dir():
         raise MeshError(f"--objects-dir {root} is not a folder")
     cache = Path(cache_dir) if cache_dir else default_cache_dir()
+    if cache.exists() and not cache.is_dir():
+        raise MeshError(f"--cache-dir {cache} is a file, not a folder")
     manifest = _manifest(root)
     found: list[ObjectSpec] = []
     for entry_path in sorted(root.iterdir()):

@@ -127,7 +127,7 @@ def _create(path: Path, config: dict) -> None:
     os.replace(tmp, path)
 
 
-DAMAGE = (OSError, RuntimeError, KeyError, ValueError, TypeError, IndexError)
+DAMAGE = (OSError, RuntimeError, KeyError, ValueError, TypeError, IndexError, AttributeError)
 """What h5py and numpy raise on a truncated, damaged or hand-edited file."""
 
 
@@ -141,7 +141,8 @@ def check_format(f: h5py.File, path: Path, versions: tuple[int, ...] = READABLE_
     raw = f.attrs.get("format_version", None)
     ver = int(raw) if isinstance(raw, (int, np.integer)) and not isinstance(raw, bool) else None
     if ver not in versions:
-        raise DatasetError(f"{path} has format version {raw!r}; this activegrasp reads version "
+        shown = ver if ver is not None else repr(raw.tolist() if isinstance(raw, np.ndarray) else raw)
+        raise DatasetError(f"{path} has format version {shown}; this activegrasp reads version "
                            f"{' and '.join(map(str, versions))} (an integer)")
     return ver
 
@@ -155,7 +156,11 @@ def check_structure(f: h5py.File, path: Path) -> None:
             raise DatasetError(f"{path} is damaged: its commit counters are {commit.tolist()!r}, not two integers")
         for group, i in (("scenes", 0), ("grasps", 1)):
             g = f[group]
-            lengths = {name: ds.shape[0] for name, ds in g.items()}
+            lengths = {}
+            for name, ds in g.items():
+                if not isinstance(ds, h5py.Dataset) or not ds.shape:
+                    raise DatasetError(f"{path} is damaged: {group}/{name} is not a column")
+                lengths[name] = ds.shape[0]
             n = int(commit[i])
             if n < 0 or (lengths and n > min(lengths.values())):
                 raise DatasetError(f"{path} is damaged: it says {n} {group} are committed but holds "
@@ -215,13 +220,18 @@ def open_for_reading(path: str | os.PathLike) -> h5py.File:
     if not _is_hdf5(p):
         raise DatasetError(f"{p} is not an HDF5 file, so not an activegrasp dataset")
     _check_not_truncated(p)
+    # a plain read first: on damaged metadata SWMR mode retries its reads for minutes, a plain read
+    # fails at once; SWMR only for a file a writer holds (live, or one whose writer died)
     try:
-        f = h5py.File(p, "r", libver="latest", swmr=True)
-    except OSError:
+        f = h5py.File(p, "r")
+    except OSError as exc:
+        msg = str(exc)
+        if not any(k in msg for k in ("already open for write", "lock", "consistency flags")):
+            raise DatasetError(f"{p} is damaged or truncated and cannot be opened ({msg.splitlines()[0] if msg else 'OSError'})") from None
         try:
-            f = h5py.File(p, "r")
-        except OSError as exc:
-            raise DatasetError(f"{p} is damaged or truncated and cannot be opened ({str(exc).splitlines()[0]})") from None
+            f = h5py.File(p, "r", libver="latest", swmr=True)
+        except OSError as exc2:
+            raise DatasetError(f"{p} is damaged or truncated and cannot be opened ({str(exc2).splitlines()[0]})") from None
     try:
         check_format(f, p)
         check_structure(f, p)

@@ -147,3 +147,50 @@ def test_hand_object_contacts_use_the_objects_friction(registry):
     for f in seen["object_table"]:
         assert f[0] == pytest.approx(max(low.friction, 0.6))
     assert mujoco.mjtCone.mjCONE_ELLIPTIC == world.model.opt.cone
+
+
+def test_unstable_physics_is_recorded_and_never_a_success(can_world):
+    """A trial whose physics is flagged unstable (here: any penetration counts) is labelled failure."""
+    world, scene = can_world
+    T, j = power_grasp(world.obj.extents)
+    out = GraspTrial(world, TrialConfig(unstable_penetration=1e-9)).run(scene, T, j)
+    assert out.feasible and out.unstable and not out.label and out.lift_height == 0.0
+
+
+@pytest.mark.parametrize("hold_test", ["shake", "2g"])
+def test_stricter_hold_tests_are_never_more_lenient_and_leave_the_world_as_it_was(can_world, hold_test):
+    world, scene = can_world
+    T, j = power_grasp(world.obj.extents)
+    base = GraspTrial(world).run(scene, T, j).as_dict()
+    strict = GraspTrial(world, TrialConfig(hold_test=hold_test)).run(scene, T, j)
+    assert strict.feasible and not strict.unstable
+    assert strict.label <= base["label"] and strict.lift_height <= base["lift_height"] + 0.005
+    assert strict.sim_time > 0.5 * base["sim_time"]  # the hold ran
+    assert not world.data.xfrc_applied.any()  # the extra weight is gone after the trial
+    again = GraspTrial(world).run(scene, T, j).as_dict()
+    for k in ("physics_time", "wall_time"):
+        again.pop(k), base.pop(k)
+    assert again == base  # the default trial is unchanged by the variant run before it
+
+
+def test_hold_test_names_are_checked():
+    from activegrasp.errors import InputError
+
+    with pytest.raises(InputError, match="hold_test"):
+        TrialConfig(hold_test="wobble")
+
+
+def test_labels_need_hand_contact_and_repeat(registry):
+    """Oracle self-test on heuristic grasps: no success without hand-object contact at the end, and
+    the same grasp gives the same label and lift on repeat."""
+    from activegrasp.collect import CollectConfig, CollectWorker
+    from activegrasp.pipeline.scene import SceneJob
+
+    w = CollectWorker(CollectConfig(objects=("can_01",), scenes_per_object=1, grasps_per_scene=1))
+    for s in range(2):
+        o = w.scenes.observe(SceneJob(0, "can_01", s, 500 + s))
+        for p in w.planner.plan(o.obs, 4, seed=s):
+            a, b = w.scenes.execute(o, p), w.scenes.execute(o, p)
+            assert (a.label, a.lift_height, a.n_contacts) == (b.label, b.lift_height, b.n_contacts)
+            assert not a.label or a.n_contacts > 0
+

@@ -40,6 +40,10 @@ HAND_LINKS = ("palm",) + tuple(f"{f}_{link}" for f in ("ff", "mf", "rf", "th") f
 """Bit i of ``TrialOutcome.contact_links`` is set when link ``HAND_LINKS[i]`` touches the object."""
 
 
+HOLD_TESTS = ("static", "shake", "2g")
+SHAKE_AMPLITUDE, SHAKE_HZ = 0.02, 2.0
+
+
 @dataclass(frozen=True)
 class TrialConfig:
     """Grasp-trial parameters. Lengths [m], times [s], speeds [rad/s]."""
@@ -60,13 +64,19 @@ class TrialConfig:
     control_dt: float = 0.01
     unstable_penetration: float = 0.02
     collision_tolerance: float = 0.0005
+    hold_test: str = "static"
+    """How the lifted object is held before the success test: ``static`` (the paper's), ``shake``
+    (the palm oscillates 2 cm at 2 Hz sideways for the hold time) or ``2g`` (the object's weight is
+    doubled by a downward force for the hold time). Stricter variants, for checking labels."""
 
     def __post_init__(self) -> None:
         for k, v in asdict(self).items():
-            if k != "approach_checks" and not (v >= 0):
+            if k not in ("approach_checks", "hold_test") and not (v >= 0):
                 raise InputError(f"trial config {k} must be >= 0, got {v}")
         if self.success_lift > self.lift_height:
             raise InputError("success_lift cannot exceed lift_height")
+        if self.hold_test not in HOLD_TESTS:
+            raise InputError(f"trial config hold_test must be one of {', '.join(HOLD_TESTS)}, got {self.hold_test!r}")
 
 
 @dataclass
@@ -306,10 +316,22 @@ class GraspTrial:
             step()
             if unstable:
                 break
-        for _ in range(int(round(cfg.hold_time / dt / chunk))):
-            if unstable:
-                break
-            step(chunk)
+        n_hold = int(round(cfg.hold_time / dt / chunk))
+        lifted = mocap.copy()
+        if cfg.hold_test == "2g":  # the object's weight once more, straight down
+            d.xfrc_applied[w.object_body, 2] = -float(m.body_subtreemass[w.object_body]) * abs(float(m.opt.gravity[2]))
+        if cfg.hold_test == "shake":  # one command per control tick
+            for k in range(n_hold * chunk):
+                if unstable:
+                    break
+                mocap[0] = lifted[0] + SHAKE_AMPLITUDE * np.sin(2 * np.pi * SHAKE_HZ * (k + 1) * dt)
+                step()
+        else:
+            for _ in range(n_hold):
+                if unstable:
+                    break
+                step(chunk)
+        d.xfrc_applied[w.object_body] = 0.0
         if on_moment:
             on_moment("lifted", w)
 

@@ -38,6 +38,7 @@ bench: $(STAMP)
 	$(BIN)/python benchmarks/bench_plan.py --out benchmarks/results/bench_plan.json
 	$(BIN)/python benchmarks/bench_active.py --out benchmarks/results/bench_active.json
 	$(BIN)/python benchmarks/bench_backends.py --out benchmarks/results/bench_backends.json
+	$(BIN)/python benchmarks/label_trust.py --out benchmarks/results/label_trust.json
 	$(BIN)/python benchmarks/readme_table.py
 
 clean:

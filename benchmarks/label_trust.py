@@ -14,7 +14,7 @@ import numpy as np
 
 from _common import write
 from activegrasp.collect import CollectConfig, CollectWorker
-from activegrasp.pipeline.scene import SceneJob, scene_jobs
+from activegrasp.pipeline.scene import scene_jobs
 from activegrasp.sim.objects import ObjectRegistry
 from activegrasp.sim.trial import GraspTrial, TrialConfig
 
@@ -28,8 +28,8 @@ def main() -> None:
     w = CollectWorker(CollectConfig(objects=names[:1], scenes_per_object=1, grasps_per_scene=1))
     rows = []
     for job in scene_jobs(names, args.scenes, seed=77):
-        o = w.scenes.observe(SceneJob(job.index, job.object_name, job.pose_index, job.scene_seed))
-        for p in w.planner.plan(o.obs, 6, seed=int(job.scene_seed % 2**31)):
+        o = w.scenes.observe(job)
+        for p in w.planner.plan(o.obs, 6, o.streams.planner):
             base = w.scenes.execute(o, p)
             if not base.feasible:
                 continue

@@ -53,13 +53,18 @@ ROWS = [
      [("backends.local.1.trials_per_s_warm", "", 1, 1), ("backends.local.2.trials_per_s_warm", "", 1, 1)], ""),
     ("`collect` trials / s, Ray actors, 1 / 2 workers (warm)", "bench_backends",
      [("backends.ray.1.trials_per_s_warm", "", 1, 1), ("backends.ray.2.trials_per_s_warm", "", 1, 1)], ""),
+    ("label trust: agreement on repeat / with the timestep halved", "label_trust",
+     [("repeat.agreement", " %", 100, 1), ("half_dt.agreement", " %", 100, 1)], "100 % / ≥ 90 %"),
+    ("label trust: successes that survive the shake / 2g hold tests", "label_trust",
+     [("shake.successes_kept", " %", 100, 1), ("2g.successes_kept", " %", 100, 1)], ""),
     ("Ray's time over the local pool's at 2 workers: warm / cold", "bench_backends",
      [("ray_over_local_time_2_workers_warm", "×", 1, 3), ("ray_over_local_time_2_workers_cold", "×", 1, 3)], "≤ 1.10× (warm)"),
 ]
 
 
 def table(results: Path) -> str:
-    data = {p.stem: json.loads(p.read_text()) for p in sorted(results.glob("bench_*.json"))}
+    data = {p.stem: json.loads(p.read_text()) for p in sorted([*results.glob("bench_*.json"), results / "label_trust.json"])
+            if p.is_file()}
     lines = ["| figure | measured | target | script |", "|---|---|---|---|"]
     for figure, script, cells, target in ROWS:
         d = data.get(script)

@@ -158,3 +158,33 @@ def test_version_1_datasets_are_read_in_todays_conventions(one_worker, tmp_path)
     assert list(got["arm"]) == [""] * len(got["arm"]) and np.all(got["round"] == -1)
     with pytest.raises(DatasetError, match="version 1"):
         GraspStore.open(old, json.loads(h5py.File(ref, "r").attrs["config"]))
+
+
+@pytest.mark.parametrize("workers", [1, 2])
+def test_ctrl_c_stops_cleanly_says_how_to_resume_and_resumes(one_worker, tmp_path, workers):
+    """SIGINT (Ctrl-C) mid collection: exit 130, one line saying how to resume, every committed scene
+    readable; the same command again ends with the uninterrupted run's data."""
+    ref, _ = one_worker
+    out = tmp_path / "interrupted.h5"
+    args = [sys.executable, "-m", "activegrasp", "collect", "--objects", ",".join(SMALL["objects"]),
+            "--scenes-per-object", "2", "--grasps-per-scene", "2", "--seed", "7", "--out", str(out), "--quiet",
+            "--workers", str(workers)]
+    proc = subprocess.Popen(args, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    deadline = time.time() + 60
+    while time.time() < deadline and proc.poll() is None:
+        try:
+            with h5py.File(out, "r", libver="latest", swmr=True) as f:
+                if int(f["commit"][0]) >= 1:
+                    break
+        except (OSError, KeyError):
+            pass
+        time.sleep(0.05)
+    assert proc.poll() is None, "the collection finished before it could be interrupted"
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 130, err
+    assert err.strip().splitlines()[-1].endswith("run the same command again to resume (exit 130)")
+    assert dataset_info(out)["n_scenes"] >= 1  # what was committed is readable
+    rc = subprocess.run(args, capture_output=True, text=True)
+    assert rc.returncode == 0, rc.stderr
+    _same_data(ref, out)

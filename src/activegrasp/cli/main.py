@@ -65,6 +65,9 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
     mod = _module(args.command)
     debug = bool(os.environ.get("ACTIVEGRASP_DEBUG"))
+    from activegrasp.pipeline.executor import install_sigint_handler
+
+    install_sigint_handler()
     cmd = f"activegrasp {args.command}"
     # library warnings (trimesh, torch, numpy) are held back: an error is one line, and a success
     # ends with each distinct warning once

@@ -51,6 +51,27 @@ class Backend:
         return backend if isinstance(backend, Backend) else cls(backend or "local")
 
 
+_INTERRUPTED = threading.Event()
+
+
+def install_sigint_handler() -> None:
+    """Ctrl-C raises KeyboardInterrupt as usual, and is also remembered: an interrupt that Python
+    delivers inside a finaliser is swallowed there ("Exception ignored in ..."), so every executor
+    checks the flag between results and stops at that clean point instead of running on."""
+    import signal
+
+    def handler(signum, frame):
+        _INTERRUPTED.set()
+        raise KeyboardInterrupt
+
+    signal.signal(signal.SIGINT, handler)
+
+
+def check_interrupt() -> None:
+    if _INTERRUPTED.is_set():
+        raise KeyboardInterrupt
+
+
 class Runner(Protocol):
     def run(self, job: Any) -> Any: ...
 
@@ -179,6 +200,7 @@ class LocalExecutor:
         jobs = list(jobs)
         if self.workers == 1:
             for job in jobs:
+                check_interrupt()
                 yield self._runner.run(job)
             return
         done = 0
@@ -187,6 +209,7 @@ class LocalExecutor:
             try:
                 for f in futures:
                     result = f.result()
+                    check_interrupt()
                     done += 1
                     yield result
             except BrokenProcessPool:

@@ -20,6 +20,7 @@ from collections.abc import Callable, Iterable, Iterator
 from typing import Any
 
 from activegrasp.errors import InputError, ParameterError
+from activegrasp.pipeline.executor import check_interrupt
 
 MAX_BATCH = 16
 IN_FLIGHT_PER_ACTOR = 2
@@ -179,6 +180,7 @@ class RayExecutor:
                 self._replace(slot, running, todo, load)
                 todo.appendleft(b)
             while next_out in results:
+                check_interrupt()
                 yield from results.pop(next_out)
                 next_out += 1
 

@@ -95,6 +95,6 @@ def test_more_seeds_add_their_stages_to_a_finished_experiment(tiny_experiment):
     assert "### Which differences survive (builtin, 2 learning seed(s))" in md
     row = next(line for line in md.splitlines() if line.startswith("| active − passive |"))
     assert len(row.split("|")[2].split(",")) == 2  # one difference per seed
-    assert row.split("|")[-2].strip() in ("survives", "does not survive")
+    assert row.split("|")[-2].strip().startswith(("survives", "does not survive"))
     fewer = last_json(run("experiment", "--scale", "tiny", "--out", str(out), "--quiet", "--json"))
     assert fewer["stages"] == stages  # a smaller --seeds keeps the experiment's seeds and redoes nothing

@@ -53,7 +53,10 @@ def _paired_comparison(runs_a: list[dict], runs_b: list[dict]) -> dict:
     if len(diffs) == 1:
         verdict = "one seed only" + (f" (p = {test['p_value']:.3f})" if test["p_value"] < ALPHA else ", not separated")
     else:
-        verdict = "survives" if same_sign and test["p_value"] < ALPHA else "does not survive"
+        if test["p_value"] >= ALPHA:
+            verdict = "does not survive (not separated, p >= 0.05)"
+        else:
+            verdict = "survives" if same_sign else "does not survive (the sign flips in a seed)"
     return {"diffs": diffs, "n_pairs": len(xa), **test, "verdict": verdict}
 
 

@@ -26,8 +26,8 @@ from multiprocessing import get_context
 from typing import Any, Protocol
 
 from activegrasp.errors import ParameterError
+from activegrasp.threads import THREAD_VARS, blas_single_thread, single_thread_env
 
-THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
 BACKENDS = ("local", "ray")
 
 
@@ -104,8 +104,9 @@ _RUNNERS: OrderedDict[str, Runner] = OrderedDict()
 
 
 def _init(parent: int) -> None:
-    # one BLAS/OpenMP thread per worker (torch reads OMP_NUM_THREADS when it is first imported, after
-    # this): the workers already fill the cores, and spinning threads of several processes cost more
+    # one BLAS/OpenMP thread per worker: the workers already fill the cores. The variables are also
+    # set when the process is spawned (single_thread_env), since a spawned worker may import numpy
+    # before this runs (it re-imports the driver's main module)
     os.environ.update({k: "1" for k in THREAD_VARS if k not in os.environ})
     threading.Thread(target=_exit_with_parent, args=(parent,), daemon=True).start()
 
@@ -198,14 +199,17 @@ class LocalExecutor:
         if not self._entered:
             raise RuntimeError("use the executor inside a with block")
         jobs = list(jobs)
-        if self.workers == 1:
+        if self.workers == 1:  # here, one job at a time, with BLAS on one thread (measured faster)
             for job in jobs:
                 check_interrupt()
-                yield self._runner.run(job)
+                with blas_single_thread():
+                    result = self._runner.run(job)
+                yield result
             return
         done = 0
         while done < len(jobs):
-            futures = [_pool(self.workers).submit(_run, self._key, self._blob, job) for job in jobs[done:]]
+            with single_thread_env():  # the pool spawns its processes inside submit: they inherit this
+                futures = [_pool(self.workers).submit(_run, self._key, self._blob, job) for job in jobs[done:]]
             try:
                 for f in futures:
                     result = f.result()

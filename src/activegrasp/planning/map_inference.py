@@ -32,6 +32,7 @@ from scipy.optimize import minimize
 from activegrasp.errors import ParameterError
 from activegrasp.geometry.grasp import CONFIG_DIM, config_bounds
 from activegrasp.models.grasp_model import GraspModel
+from activegrasp.threads import blas_single_thread
 
 
 @dataclass(frozen=True)
@@ -69,17 +70,6 @@ class Objective(Protocol):
         ...
 
 
-_BLAS = None
-
-
-def _blas():
-    """threadpoolctl's controller of the loaded BLAS libraries (made once: it scans the process)."""
-    global _BLAS
-    if _BLAS is None:
-        from threadpoolctl import ThreadpoolController
-
-        _BLAS = ThreadpoolController()
-    return _BLAS
 
 
 @contextmanager
@@ -91,7 +81,7 @@ def one_thread() -> Iterator[None]:
     n = torch.get_num_threads()
     torch.set_num_threads(1)
     try:
-        with _blas().limit(limits=1, user_api="blas"):
+        with blas_single_thread():
             yield
     finally:
         torch.set_num_threads(n)

@@ -58,6 +58,7 @@ def test_the_report_has_every_section_with_numbers(tiny_experiment):
         assert method in md
     html = (out / "report.html").read_text()
     assert html.startswith("<!DOCTYPE html>") and "<table>" in html and "http" not in html  # offline
+    assert "<h3>Which differences survive" in html and "###" not in html  # every heading level rendered
     for name in r["report"]["figures"]:
         assert (out / "figures" / name).stat().st_size > 2000
         assert f'src="figures/{name}"' in html

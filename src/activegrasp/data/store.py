@@ -267,6 +267,9 @@ class GraspStore:
     def __init__(self, f: h5py.File, path: Path) -> None:
         self._f = f
         self.path = path
+        # the column datasets, looked up once (two h5py lookups per column and scene were a third of
+        # the driver's time per scene in a parallel collection)
+        self._cols = {g: {c.name: f[g][c.name] for c in cols} for g, cols in (("grasps", GRASP_COLUMNS), ("scenes", SCENE_COLUMNS))}
 
     @classmethod
     def open(cls, path: str | os.PathLike, config: dict) -> GraspStore:
@@ -338,13 +341,15 @@ class GraspStore:
         n_s, n_g = self.n_scenes, self.n_grasps
         k = len(grasps)
         if k:
+            cols = self._cols["grasps"]
             for c in GRASP_COLUMNS:
-                ds = f["grasps"][c.name]
+                ds = cols[c.name]
                 ds.resize(n_g + k, axis=0)
                 ds[n_g:] = np.asarray([_enc(g[c.name], c) for g in grasps], dtype=c.dtype).reshape(k, *c.shape)
         scene = {**scene, "grasp_start": n_g, "grasp_count": k}
+        cols = self._cols["scenes"]
         for c in SCENE_COLUMNS:
-            ds = f["scenes"][c.name]
+            ds = cols[c.name]
             ds.resize(n_s + 1, axis=0)
             ds[n_s] = _enc(scene[c.name], c)
         f.flush()

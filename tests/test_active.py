@@ -166,6 +166,7 @@ class FakeOutcome:
     max_penetration: float = 0.0
     sim_time: float = 0.0
     unstable: bool = False
+    fault: str = ""
     grasp_type: str = "side"
     physics_time: float = 0.0
     wall_time: float = 0.0
@@ -191,7 +192,7 @@ class FakeOracle:
             row = {"scene_index": job.index, "object": job.object_name, "object_set": "train", "seed": job.seed,
                    "placed_xy_yaw": np.zeros(3), "world_T_object_true": T, "world_T_object": T, "world_T_camera": np.eye(4),
                    "size": size, "voxel_edge": obs.voxel_edge, "voxel": vox.astype(np.uint8), "full_voxel": vox.astype(np.uint8),
-                   "n_object_points": 1, "settled": 1, "settle_time": 0.0, "perception_time": 0.0}
+                   "n_object_points": 1, "settled": 1, "settle_time": 0.0, "perception_time": 0.0, "fault": ""}
             out.append((row, obs))
         self.observed += len(jobs)
         return out
@@ -222,7 +223,7 @@ def test_algorithm_1_with_a_fake_oracle(tiny_model, tiny_dataset, tmp_path):
     assert [x["arm"] for x in log[:3]] == list(ARMS)  # UCB plays each arm once first
     with h5py.File(run_dir / "active.h5", "r") as f:
         g = f["grasps"]
-        assert f.attrs["format_version"] == 2
+        assert f.attrs["format_version"] == 3
         assert [a.decode() for a in g["arm"][:]] == [x["arm"] for x in log]
         assert list(g["round"][:]) == [0] * 4 + [1] * 4 + [2] * 4 and list(g["query"][:]) == list(range(12))
         hashes = [h.decode() for h in g["model_hash"][:]]

@@ -47,7 +47,7 @@ def test_dataset_schema_and_summary(one_worker):
         assert summary["n_infeasible"] == int((f["grasps"]["feasible"][:] == 0).sum())
     assert set(summary["objects"]) == set(SMALL["objects"])
     with h5py.File(out, "r") as f:
-        assert f.attrs["format"] == "activegrasp.grasps" and f.attrs["format_version"] == 2
+        assert f.attrs["format"] == "activegrasp.grasps" and f.attrs["format_version"] == 3
         cfg = json.loads(f.attrs["config"])
         assert cfg["seed"] == 7 and cfg["objects_resolved"] == list(SMALL["objects"])
         s, g = f["scenes"], f["grasps"]
@@ -144,8 +144,9 @@ def test_version_1_datasets_are_read_in_todays_conventions(one_worker, tmp_path)
         f.attrs["format_version"] = 1
         wto = f["scenes"]["world_T_object"][:]
         g = f["grasps"]
-        for k in ("arm", "round", "query", "reward", "objective", "log_p_success", "log_prior", "p_success", "model_hash"):
+        for k in ("arm", "round", "query", "reward", "objective", "log_p_success", "log_prior", "p_success", "model_hash", "fault"):
             del g[k]
+        del f["scenes"]["fault"]
         obj_T = [invert_transform(wto[s]) @ T for s, T in zip(g["scene_row"][:], g["world_T_palm"][:], strict=True)]
         cfg = g["config"][:]
         cfg[:, 3:6] = [matrix_to_euler_xyz(T[:3, :3]) for T in obj_T]  # the old convention

@@ -41,6 +41,21 @@ def _make_slow_runner():
     return SlowRunner(7)
 
 
+class DyingRunner(FakeRunner):
+    """A fake runner whose process dies (as in a native crash) on the jobs in ``KILLERS``."""
+
+    KILLERS = (5,)
+
+    def run(self, job: int) -> tuple[int, int, int]:
+        if job in self.KILLERS or (job >= 100 and job < 103):
+            os._exit(3)
+        return super().run(job)
+
+
+def _make_dying_runner():
+    return DyingRunner(7)
+
+
 @pytest.mark.parametrize("workers", [1, 2])
 def test_results_come_in_job_order(workers):
     jobs = list(range(25))[::-1]
@@ -72,6 +87,17 @@ def test_a_worker_that_dies_is_replaced_and_its_jobs_run_again():
                 os.kill(r[1], 9)
         assert ex.restarts == 1
     assert [r[0] for r in out] == [j * j + 7 for j in range(30)]
+
+
+def test_a_job_that_kills_its_worker_is_yielded_as_worker_died_and_the_rest_run():
+    from activegrasp.pipeline.executor import TooManyDeaths, WorkerDied
+
+    with LocalExecutor(_make_dying_runner, 2) as ex:
+        out = list(ex.map(range(12)))
+        assert isinstance(out[5], WorkerDied) and out[5].job == 5
+        assert [r[0] for i, r in enumerate(out) if i != 5] == [j * j + 7 for j in range(12) if j != 5]
+        with pytest.raises(TooManyDeaths, match="3 jobs in a row"):  # 100, 101, 102: the machine, not a job
+            list(ex.map(range(98, 110)))
 
 
 def test_one_worker_runs_here_on_the_given_runner():

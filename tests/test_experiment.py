@@ -1,39 +1,9 @@
 """The experiment end to end at ``tiny`` scale: killed once, resumed, and its report complete."""
 
 import json
-import os
-import signal
-import subprocess
-import sys
-import time
-
-import pytest
 
 from conftest import last_json
 from conftest import run_cli as run
-
-
-@pytest.fixture(scope="module")
-def tiny_experiment(tmp_path_factory):
-    out = tmp_path_factory.mktemp("exp") / "tiny"
-    args = [sys.executable, "-m", "activegrasp", "experiment", "--scale", "tiny", "--out", str(out), "--quiet"]
-    proc = subprocess.Popen(args, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    deadline = time.time() + 120
-    n_done = 0
-    while time.time() < deadline and proc.poll() is None:
-        try:
-            n_done = len(json.loads((out / "stages.json").read_text()))
-        except (OSError, ValueError):
-            n_done = 0
-        if n_done >= 3:  # in the middle of the heuristic sets
-            break
-        time.sleep(0.1)
-    assert proc.poll() is None, "the experiment finished before it could be killed"
-    os.kill(proc.pid, signal.SIGKILL)
-    proc.wait()
-    killed_at = json.loads((out / "stages.json").read_text())
-    r = last_json(run("experiment", "--scale", "tiny", "--out", str(out), "--quiet", "--json"))
-    return out, killed_at, r
 
 
 def test_the_resumed_experiment_finishes_every_stage_once(tiny_experiment):

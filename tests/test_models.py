@@ -135,8 +135,8 @@ def test_empty_and_foreign_datasets_are_refused(tmp_path, tiny_dataset):
     v2 = tmp_path / "v2.h5"
     v2.write_bytes(tiny_dataset.read_bytes())
     with h5py.File(v2, "a") as f:
-        f.attrs["format_version"] = 3
-    with pytest.raises(DatasetError, match="version 3"):
+        f.attrs["format_version"] = 4
+    with pytest.raises(DatasetError, match="version 4"):
         load_grasp_data([tiny_dataset, v2])
 
 

@@ -18,7 +18,7 @@ from activegrasp.pipeline.ray_executor import RayExecutor, batch_size_for  # noq
 from conftest import last_json  # noqa: E402
 from conftest import run_cli as run  # noqa: E402
 from test_collect import _same_data  # noqa: E402
-from test_executor import SlowRunner, _make_runner, _make_slow_runner  # noqa: E402
+from test_executor import SlowRunner, _make_dying_runner, _make_runner, _make_slow_runner  # noqa: E402
 
 TESTS = str(Path(__file__).parent)
 
@@ -62,6 +62,17 @@ def test_a_killed_actor_has_its_batch_run_again(ray_session):
                 os.kill(victim, signal.SIGKILL)
         assert ex.restarts >= 1
     assert [r[0] for r in out] == [j * j + 7 for j in jobs]
+
+
+def test_a_job_that_kills_its_actor_is_yielded_as_worker_died(ray_session):
+    from activegrasp.pipeline.executor import TooManyDeaths, WorkerDied
+
+    with RayExecutor(_make_dying_runner, 2, batch_size=3) as ex:
+        out = list(ex.map(range(12)))
+        assert isinstance(out[5], WorkerDied) and out[5].job == 5
+        assert [r[0] for i, r in enumerate(out) if i != 5] == [j * j + 7 for j in range(12) if j != 5]
+        with pytest.raises(TooManyDeaths):
+            list(ex.map(range(98, 110)))
 
 
 def test_batches_and_backend_arguments():

@@ -155,6 +155,23 @@ def test_unstable_physics_is_recorded_and_never_a_success(can_world):
     T, j = power_grasp(world.obj.extents)
     out = GraspTrial(world, TrialConfig(unstable_penetration=1e-9)).run(scene, T, j)
     assert out.feasible and out.unstable and not out.label and out.lift_height == 0.0
+    assert out.fault == "unstable"
+
+
+def test_a_trial_over_its_simulated_time_budget_is_stopped_and_never_a_success(can_world):
+    """The same power grasp lifts the can; with a budget shorter than its phases it is stopped at the
+    budget and recorded as over budget, a failure."""
+    world, scene = can_world
+    T, j = power_grasp(world.obj.extents)
+    ok = GraspTrial(world).run(scene, T, j)
+    assert ok.label and ok.fault == "" and ok.sim_time < TrialConfig().sim_time_budget
+    out = GraspTrial(world, TrialConfig(sim_time_budget=1.0)).run(scene, T, j)
+    assert out.feasible and out.fault == "over_budget" and not out.label and not out.unstable
+    assert 0.9 < out.sim_time <= 1.0 + 1e-9
+    from activegrasp.errors import InputError
+
+    with pytest.raises(InputError, match="sim_time_budget"):
+        TrialConfig(sim_time_budget=0)
 
 
 @pytest.mark.parametrize("hold_test", ["shake", "2g"])

@@ -18,8 +18,8 @@ from pathlib import Path
 from activegrasp.data.store import GraspStore, dataset_info
 from activegrasp.errors import ParameterError
 from activegrasp.perception.observation import PerceptionConfig
-from activegrasp.pipeline.executor import Backend, make_executor
-from activegrasp.pipeline.rows import grasp_row, scene_row
+from activegrasp.pipeline.executor import Backend, WorkerDied, make_executor
+from activegrasp.pipeline.rows import grasp_row, lost_scene_row, scene_row
 from activegrasp.pipeline.scene import SceneJob, SceneRunner, SceneSetup, scene_jobs
 from activegrasp.planning.heuristic import HeuristicConfig, HeuristicPlanner
 from activegrasp.sim.camera import CameraConfig
@@ -114,10 +114,15 @@ def collect(config: CollectConfig, out: str | Path, workers: int = 1, quiet: boo
         todo = jobs[done:]
         bar = tqdm(total=len(jobs), initial=done, unit="scene", file=sys.stderr,
                    disable=quiet or not sys.stderr.isatty(), desc="collect")
-        n_trials = 0
+        n_trials = n_lost = 0
         factory = functools.partial(CollectWorker, config, cache_dir)
         with make_executor(factory, workers, backend, runner=worker) as ex:
-            for row, grasps in ex.map(todo):
+            for job, item in zip(todo, ex.map(todo), strict=True):
+                if isinstance(item, WorkerDied):  # recorded, never retried, never a grasp
+                    row, grasps = lost_scene_row(job, worker.scenes.registry.get(job.object_name).set), []
+                    n_lost += 1
+                else:
+                    row, grasps = item
                 for g in grasps:
                     g["scene_row"] = store.n_scenes
                 store.append_scene(row, grasps)
@@ -129,6 +134,7 @@ def collect(config: CollectConfig, out: str | Path, workers: int = 1, quiet: boo
     info.update({
         "resumed_from_scene": done,
         "scenes_this_run": len(todo),
+        "scenes_lost_this_run": n_lost,
         "trials_this_run": n_trials,
         "wall_time_s": round(wall, 3),
         "trials_per_s": round(n_trials / wall, 3) if wall > 0 else None,

@@ -40,11 +40,13 @@ from activegrasp.data.store import GraspStore, open_for_reading, read_table
 from activegrasp.errors import ParameterError
 from activegrasp.geometry.grasp import grasp_type, pose_from_config
 from activegrasp.models.grasp_model import GraspModel, load_model, resolve_device, save_model
+from activegrasp.pipeline.executor import WorkerDied
 from activegrasp.pipeline.jobs import SceneJob
-from activegrasp.pipeline.rows import grasp_row
+from activegrasp.pipeline.rows import grasp_row, lost_grasp_row, lost_scene_row
 from activegrasp.planning.map_inference import MapConfig, one_thread
 from activegrasp.planning.model_planner import ObjectFeatures
 from activegrasp.rng import child_seed
+from activegrasp.sim.trial import TrialOutcome
 from activegrasp.training.data import file_sha256, load_grasp_data
 from activegrasp.training.heads import HeadData, HeadUpdateConfig, update_heads
 from activegrasp.types import Preshape
@@ -165,6 +167,8 @@ def run_active(config: ActiveConfig, model_path: str | Path, data_paths: list[st
         log_lines = []
         for t in range(n_done):
             row = {c: rows[c][t] for c in ("round", "object", "arm", "reward", "objective", "p_success", "log_prior")}
+            if row["arm"] == "":  # a query whose scene was lost with its worker: no arm was pulled
+                continue
             if bandit.select() != row["arm"]:
                 raise RunFolderError(f"{run.path}: stored query {t} does not replay (arm {row['arm']}); the folder was damaged")
             log_lines.append(_log_line(t, row, bandit.scores(), bandit.counts, config.strategy, rows["label"][t], rows["feasible"][t]))
@@ -172,8 +176,9 @@ def run_active(config: ActiveConfig, model_path: str | Path, data_paths: list[st
         _rewrite_jsonl(run.file("bandit.jsonl"), log_lines)
         scene_obj = {}  # active scene row -> object input, for the updates
         if n_done:
-            scene_obj_all = feats.of(rows["scene_voxel"], rows["scene_size"])
-            scene_obj = {i: scene_obj_all[i : i + 1] for i in range(n_done)}
+            kept = np.flatnonzero(rows["fault"] != "worker_died")
+            scene_obj_all = feats.of(rows["scene_voxel"][kept], rows["scene_size"][kept])
+            scene_obj = {int(i): scene_obj_all[j : j + 1] for j, i in enumerate(kept)}
 
         for r in range(k, N):
             # ---- the round's queries: observe, choose an arm, plan (driver), label (workers)
@@ -183,8 +188,12 @@ def run_active(config: ActiveConfig, model_path: str | Path, data_paths: list[st
             todo = list(range(max(n_done, r * M), (r + 1) * M))
             jobs = [config.job(t) for t in todo]
             seen = oracle.observe(jobs) if jobs else []
-            planned = []
-            for t, job, (srow, obs) in zip(todo, jobs, seen, strict=True):
+            planned, lost = [], {}
+            for t, job, seen_t in zip(todo, jobs, seen, strict=True):
+                if isinstance(seen_t, WorkerDied):  # its scene killed the worker twice: recorded, no arm pulled
+                    lost[t] = job
+                    continue
+                srow, obs = seen_t
                 arm = bandit.select()
                 scores, counts = bandit.scores(), dict(bandit.counts)
                 query = arms.query(arm, features(obs), obs.size, job.streams.planner % (2**31))
@@ -193,16 +202,27 @@ def run_active(config: ActiveConfig, model_path: str | Path, data_paths: list[st
                 world_T_palm = obs.world_T_object @ object_T_palm
                 p = Preshape(world_T_palm, joints, query.q, arm, grasp_type(world_T_palm))
                 planned.append((t, job, srow, obs, query, p, scores, counts))
-            outcomes = oracle.label(jobs, [(p.world_T_palm, p.joints) for *_, p, _, _ in planned]) if jobs else []
+            outcomes = oracle.label([job for _, job, *_ in planned], [(p.world_T_palm, p.joints) for *_, p, _, _ in planned]) if planned else []
+            by_query = {item[0]: (item, out_) for item, out_ in zip(planned, outcomes, strict=True)}
             with open(run.file("bandit.jsonl"), "a") as log:
-                for (t, job, srow, obs, query, p, scores, counts), out_ in zip(planned, outcomes, strict=True):
+                for t in todo:  # in query order, so the store and the log are the same for any worker count
+                    if t in lost:
+                        active = {"round": r, "query": t, "model_hash": mhash}
+                        row = lost_grasp_row(t, 0, active=active)
+                        row["scene_row"] = store.n_scenes
+                        store.append_scene(lost_scene_row(lost[t], object_set=""), [row])
+                        continue
+                    (t, job, srow, obs, query, p, scores, counts), out_ = by_query[t]
+                    if isinstance(out_, WorkerDied):  # the trial killed its worker twice: a recorded loss
+                        out_ = TrialOutcome(label=False, feasible=False, fault="worker_died", grasp_type=p.grasp_type)
                     active = {"arm": query.arm, "round": r, "query": t, "reward": query.reward, "objective": query.objective,
                               "log_p_success": query.log_p_success, "log_prior": query.log_prior,
                               "p_success": query.p_success, "model_hash": mhash}
                     row = grasp_row(t, 0, p, out_, query.time_s, active)
                     row["scene_row"] = store.n_scenes
                     store.append_scene(srow, [row])
-                    scene_obj[t] = features(obs)
+                    if out_.fault != "worker_died":
+                        scene_obj[t] = features(obs)
                     log.write(json.dumps(_log_line(t, {**active, "object": job.object_name}, scores, counts, config.strategy,
                                                    row["label"], row["feasible"])) + "\n")
                     log.flush()
@@ -212,6 +232,7 @@ def run_active(config: ActiveConfig, model_path: str | Path, data_paths: list[st
             rows = _stored_rows(run.file("active.h5"))
             full = (r + 1) % K == 0
             sel = np.arange(n_done) if full else np.arange(r * M, n_done)
+            sel = sel[rows["fault"][sel] != "worker_died"]  # a lost trial has no label to learn from
             obj = torch.cat([scene_obj[int(i)] for i in sel])
             q, y = rows["config"][sel], rows["label"][sel]
             if full:

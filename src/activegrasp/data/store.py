@@ -1,8 +1,9 @@
 """Versioned HDF5 grasp datasets (h5py), written append-only in SWMR mode.
 
-Layout (format ``activegrasp.grasps`` version 2). Version 1 differs in two ways, both handled by the
-readers: the angles of ``config`` were Euler angles of the palm frame itself (they are recomputed
-from ``world_T_palm``), and it has no active-learning columns (they read as "no arm", -1 and NaN)::
+Layout (format ``activegrasp.grasps`` version 3). Older versions are read in today's conventions:
+version 2 has no ``fault`` columns (a grasp's reads "unstable" where ``unstable`` is set, else "");
+version 1 also has Euler angles of the palm frame itself in ``config`` (recomputed from
+``world_T_palm``) and no active-learning columns (they read as "no arm", -1 and NaN)::
 
     /            attrs: format, format_version, created_by, config (JSON of the collection request)
     /scenes/*    one row per scene: object, seed, poses, size vector, voxel grids, timings, and
@@ -31,8 +32,8 @@ import numpy as np
 from activegrasp.errors import DatasetError
 
 FORMAT_NAME = "activegrasp.grasps"
-FORMAT_VERSION = 2
-READABLE_VERSIONS = (1, 2)
+FORMAT_VERSION = 3
+READABLE_VERSIONS = (1, 2, 3)
 GRID = (32, 32, 32)
 
 
@@ -63,6 +64,7 @@ SCENE_COLUMNS = (
     Column("perception_time", "f8"),
     Column("grasp_start", "i8"),
     Column("grasp_count", "i8"),
+    Column("fault", "S16"),  # "worker_died": the scene's process died twice, the scene has no grasps
 )
 GRASP_COLUMNS = (
     Column("scene_row", "i8"),
@@ -83,6 +85,7 @@ GRASP_COLUMNS = (
     Column("max_penetration", "f8"),
     Column("sim_time", "f8"),
     Column("unstable", "u1"),
+    Column("fault", "S16"),  # "", unstable, over_budget or worker_died (sim.trial.FAULTS): never a success
     Column("grasp_type", "S8"),
     Column("planner", "S16"),
     Column("face", "S8"),
@@ -391,7 +394,10 @@ def _read_table(f: h5py.File, group: str) -> dict[str, np.ndarray]:
         if a.dtype.kind == "S":
             a = a.astype(str)
         out[name] = a
-    if group == "grasps" and int(f.attrs["format_version"]) == 1:
+    version = int(f.attrs["format_version"])
+    if version < 3:
+        out["fault"] = np.where(out["unstable"].astype(bool), "unstable", "") if group == "grasps" else np.full(n, "")
+    if group == "grasps" and version == 1:
         if n:
             out["config"] = _configs_from_poses(f, out)
         for k, v in ACTIVE_DEFAULTS.items():
@@ -450,6 +456,8 @@ def dataset_info(path: str | os.PathLike) -> dict:
         "n_side": int((grasps["grasp_type"] == "side").sum()),
         "n_overhead": int((grasps["grasp_type"] == "overhead").sum()),
         "planners": sorted(set(grasps["planner"].tolist())),
+        "faults": {k: int((grasps["fault"] == k).sum()) for k in sorted(set(grasps["fault"].tolist()) - {""})},
+        "n_scene_faults": int((scenes["fault"] != "").sum()),
         "seed": config.get("seed"),
         "objects": objects,
     }

@@ -48,7 +48,8 @@ def marginal_entropies(x: np.ndarray) -> dict[str, float]:
 def read_configs(path: str | Path) -> np.ndarray:
     """(N, 14) configurations of a dataset (any readable version)."""
     with open_for_reading(path) as f:
-        q = read_table(f, "grasps")["config"]
+        g = read_table(f, "grasps")
+    q = g["config"][g["fault"] != "worker_died"]  # a trial lost with its process has no configuration
     if len(q) == 0:
         raise DatasetError(f"{path} holds no grasps")
     return np.asarray(q, dtype=np.float64)

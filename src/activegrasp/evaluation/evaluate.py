@@ -22,7 +22,7 @@ import numpy as np
 from activegrasp.errors import ParameterError
 from activegrasp.metrics import wilson_interval
 from activegrasp.outputs import check_output, write_text_atomic
-from activegrasp.pipeline.executor import Backend, make_executor
+from activegrasp.pipeline.executor import Backend, WorkerDied, make_executor
 from activegrasp.pipeline.rows import grasp_row, jsonable_row
 from activegrasp.pipeline.scene import SceneJob, SceneRunner, SceneSetup, scene_jobs
 from activegrasp.planning.heuristic import HeuristicConfig, HeuristicPlanner
@@ -30,7 +30,7 @@ from activegrasp.planning.map_inference import MapConfig
 
 PLANNERS = ("heuristic", "model")
 RECORD_FIELDS = ("config", "world_T_palm", "palm_pos", "palm_quat", "joints", "feasible", "lift_height",
-                 "n_contacts", "contact_links", "slip", "unstable", "grasp_type", "planner")
+                 "n_contacts", "contact_links", "slip", "unstable", "fault", "grasp_type", "planner")
 """The grasp-row fields kept in an evaluation record (beside its own)."""
 
 
@@ -89,7 +89,7 @@ class EvalWorker:
                "planner": self.config.planner, "n_attempts": attempts.n_attempts, "rejected": attempts.reasons,
                "plan_time_s": attempts.time_s, "planning_failure": attempts.preshape is None}
         if attempts.preshape is None:
-            rec.update({"success": False, "grasp_type": "", "p_success": None})
+            rec.update({"success": False, "grasp_type": "", "p_success": None, "fault": ""})
             return rec
         p = attempts.preshape
         row = jsonable_row(grasp_row(job.index, 0, p, self.scenes.execute(observed, p), attempts.time_s))
@@ -111,6 +111,8 @@ def summarise(records: list[dict]) -> dict:
         b["side"] = _rate([r for r in rs if r["grasp_type"] == "side"])
         b["overhead"] = _rate([r for r in rs if r["grasp_type"] == "overhead"])
         b["planning_failures"] = sum(r["planning_failure"] for r in rs)
+        faults = [r.get("fault", "") for r in rs]
+        b["faults"] = {k: faults.count(k) for k in sorted(set(faults) - {""})}
         pred = [r["p_success"] for r in rs if r.get("p_success") is not None]
         b["mean_predicted_success"] = float(np.mean(pred)) if pred else None
         b["observed_success_executed"] = (float(np.mean([r["success"] for r in rs if not r["planning_failure"]]))
@@ -159,7 +161,12 @@ def evaluate(config: EvalConfig, out: str | Path | None = None, workers: int = 1
     backend = Backend.of(backend)
     with make_executor(functools.partial(EvalWorker, config, cache_dir, device), workers, backend, runner=worker,
                        gpu=device.startswith("cuda")) as ex:
-        for rec in ex.map(jobs):
+        for job, rec in zip(jobs, ex.map(jobs), strict=True):
+            if isinstance(rec, WorkerDied):  # a failed attempt, recorded as such
+                rec = {"object": job.object_name, "pose": job.scene_in_object, "scene_seed": job.seed,
+                       "planner": config.planner, "n_attempts": 0, "rejected": [], "plan_time_s": 0.0,
+                       "planning_failure": False, "success": False, "grasp_type": "", "p_success": None,
+                       "fault": "worker_died"}
             records.append(rec)
             bar.update(1)
     bar.close()

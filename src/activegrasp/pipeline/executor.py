@@ -6,6 +6,14 @@ and every ``map(jobs)`` yields ``runner.run(job)`` for each job in the order of 
 never depend on the number of workers or the backend: every job carries its own seed. Two backends:
 the local process pool (``LocalExecutor``, the default) and Ray actors (``ray_executor.RayExecutor``,
 optional, for a cluster).
+
+A job whose process dies (a crash in native code, the OOM killer) is isolated: after a worker died,
+the first unfinished job runs again alone on fresh workers; if its process dies again, ``map``
+yields a :class:`WorkerDied` for it and goes on with the next jobs (the caller records it as such,
+never as a success). ``MAX_DEATHS_IN_A_ROW`` jobs dying in a row stop the run (something is wrong
+with the machine, not with a job); the command can then be run again and resumes. With one local
+worker the jobs run in the driver itself, so nothing survives a crash there: use two workers or Ray
+where native crashes are expected.
 """
 
 from __future__ import annotations
@@ -25,10 +33,24 @@ from dataclasses import dataclass
 from multiprocessing import get_context
 from typing import Any, Protocol
 
-from activegrasp.errors import ParameterError
+from activegrasp.errors import ParameterError, SimulationError
 from activegrasp.threads import THREAD_VARS, blas_single_thread, single_thread_env
 
 BACKENDS = ("local", "ray")
+MAX_DEATHS_IN_A_ROW = 3
+
+
+@dataclass(frozen=True)
+class WorkerDied:
+    """What ``map`` yields in place of the result of a job whose process died each time it ran (the
+    second time alone)."""
+
+    job: Any
+    message: str = "the worker process running it died twice"
+
+
+class TooManyDeaths(SimulationError):
+    """Workers died on ``MAX_DEATHS_IN_A_ROW`` jobs in a row."""
 
 
 @dataclass(frozen=True)
@@ -137,7 +159,6 @@ def pickled_factory(factory: Callable[[], Runner]) -> tuple[str, bytes]:
 
 # ---- driver side: one pool per worker count, alive for the whole process
 _POOLS: dict[int, ProcessPoolExecutor] = {}
-MAX_POOL_RESTARTS = 3
 
 
 def _pool(workers: int) -> ProcessPoolExecutor:
@@ -207,20 +228,33 @@ class LocalExecutor:
                 yield result
             return
         done = 0
+        alone = False  # after a worker died: the first unfinished job runs by itself
+        deaths = 0  # jobs in a row whose process died alone
         while done < len(jobs):
             with single_thread_env():  # the pool spawns its processes inside submit: they inherit this
-                futures = [_pool(self.workers).submit(_run, self._key, self._blob, job) for job in jobs[done:]]
+                futures = [_pool(self.workers).submit(_run, self._key, self._blob, job)
+                           for job in jobs[done:done + 1 if alone else len(jobs)]]
             try:
                 for f in futures:
                     result = f.result()
                     check_interrupt()
                     done += 1
+                    deaths = 0
                     yield result
+                alone = False
             except BrokenProcessPool:
                 _drop_pool(self.workers)
                 self.restarts += 1
-                if self.restarts > MAX_POOL_RESTARTS:
-                    raise RuntimeError(f"worker processes died {self.restarts} times; giving up") from None
+                if alone:  # it ran by itself and its process died again: that job kills its worker
+                    deaths += 1
+                    if deaths >= MAX_DEATHS_IN_A_ROW:
+                        raise TooManyDeaths(f"worker processes died on {deaths} jobs in a row; giving up "
+                                            "(run the command again to resume)") from None
+                    done += 1
+                    alone = False
+                    yield WorkerDied(jobs[done - 1])
+                else:
+                    alone = True
             finally:
                 for f in futures:
                     f.cancel()

@@ -5,7 +5,9 @@ Each actor builds its runner with the same ``factory()`` as the local pool's wor
 executor (they serve every executor of the Ray session, keeping the runners of their last few
 factories). Jobs travel in batches, at most two in flight per actor, so the round trip is hidden
 behind work. An actor that dies (its process killed, its node lost) is replaced by a fresh one and
-its batches run again there; the results do not change, since every job carries its own seed.
+the jobs of its batches run again, one at a time on an otherwise idle actor, so that a job that kills
+its actor twice is found and yielded as a ``WorkerDied`` (see ``executor``); the results do not
+change, since every job carries its own seed.
 Results are yielded in job order, as soon as the prefix is done.
 
 ``ray`` is an optional dependency (``pip install 'activegrasp[ray]'``), imported only here.
@@ -20,12 +22,15 @@ from collections.abc import Callable, Iterable, Iterator
 from typing import Any
 
 from activegrasp.errors import InputError, ParameterError
-from activegrasp.pipeline.executor import check_interrupt
+from activegrasp.pipeline.executor import (
+    MAX_DEATHS_IN_A_ROW,
+    TooManyDeaths,
+    WorkerDied,
+    check_interrupt,
+)
 
 MAX_BATCH = 16
 IN_FLIGHT_PER_ACTOR = 2
-MAX_ATTEMPTS = 4
-"""A batch whose actor died is run again on a fresh actor, at most this many times in all."""
 
 
 def _ray():
@@ -152,46 +157,69 @@ class RayExecutor:
 
         jobs = list(jobs)
         size = self.batch_size or batch_size_for(len(jobs), self.workers)
-        batches = [jobs[i:i + size] for i in range(0, len(jobs), size)]
-        todo = deque(range(len(batches)))
-        attempts = [0] * len(batches)
-        results: dict[int, list] = {}
-        running: dict[Any, tuple[int, int]] = {}  # object ref -> (batch, actor slot)
+        batches = [(lo, min(lo + size, len(jobs))) for lo in range(0, len(jobs), size)]
+        # a unit is a job range; one whose actor died is split into single jobs that run alone on an
+        # actor (so a death is that job's), and a single job that dies alone twice is a WorkerDied
+        todo = deque((lo, hi, False) for lo, hi in batches)
+        tries: dict[int, int] = {}
+        out: list = [None] * len(jobs)
+        missing = len(jobs)
+        ready_upto = 0  # jobs [0, ready_upto) have their result
+        have = [False] * len(jobs)
+        running: dict[Any, tuple[int, int, bool, int]] = {}  # object ref -> (lo, hi, alone, actor slot)
         load = [0] * len(self._actors)
-        next_out = 0
-        while next_out < len(batches):
-            while todo:  # keep every actor fed
+        died: set[int] = set()
+        while missing:
+            while todo:  # keep every actor fed; a unit to isolate goes only to an idle actor
+                lo, hi, alone = todo[0]
                 slot = min(range(len(load)), key=load.__getitem__)
-                if load[slot] >= IN_FLIGHT_PER_ACTOR:
+                if load[slot] >= (1 if alone else IN_FLIGHT_PER_ACTOR):
                     break
-                b = todo.popleft()
-                attempts[b] += 1
-                running[self._actors[slot].run_batch.remote(self._key, self._blob, batches[b])] = (b, slot)
+                todo.popleft()
+                running[self._actors[slot].run_batch.remote(self._key, self._blob, jobs[lo:hi])] = (lo, hi, alone, slot)
                 load[slot] += 1
             ready, _ = ray.wait(list(running), num_returns=1)
-            b, slot = running.pop(ready[0])
+            lo, hi, alone, slot = running.pop(ready[0])
             load[slot] -= 1
             try:
-                results[b] = ray.get(ready[0])
-            except RayActorError as exc:
-                if attempts[b] >= MAX_ATTEMPTS:
-                    raise RuntimeError(f"a batch of {len(batches[b])} jobs failed on {attempts[b]} Ray actors; giving up "
-                                       f"(last: {_first_line(exc)})") from None
+                results = ray.get(ready[0])
+            except RayActorError:
                 self._replace(slot, running, todo, load)
-                todo.appendleft(b)
-            while next_out in results:
+                if hi - lo > 1 or not alone:
+                    todo.extendleft((i, i + 1, True) for i in reversed(range(lo, hi)))
+                    continue
+                tries[lo] = tries.get(lo, 0) + 1
+                if tries[lo] < 2:
+                    todo.appendleft((lo, hi, True))
+                    continue
+                died.add(lo)
+                run_lo, run_hi = lo, lo + 1  # the run of consecutive jobs (in job order) that died
+                while run_lo - 1 in died:
+                    run_lo -= 1
+                while run_hi in died:
+                    run_hi += 1
+                if run_hi - run_lo >= MAX_DEATHS_IN_A_ROW:
+                    raise TooManyDeaths(f"Ray actors died on {run_hi - run_lo} jobs in a row; giving up "
+                                        "(run the command again to resume)") from None
+                results = [WorkerDied(jobs[lo])]
+            out[lo:hi] = results
+            for i in range(lo, hi):
+                have[i] = True
+            missing -= hi - lo
+            while ready_upto < len(jobs) and have[ready_upto]:
                 check_interrupt()
-                yield from results.pop(next_out)
-                next_out += 1
+                yield out[ready_upto]
+                out[ready_upto] = None
+                ready_upto += 1
 
     def _replace(self, slot: int, running: dict, todo: deque, load: list) -> None:
         """The actor in ``slot`` died: a fresh one takes its place; its other batches run again."""
         ray = _ray()
         dead = self._actors[slot]
-        for ref, (b, s) in list(running.items()):
-            if s == slot:
+        for ref, unit in list(running.items()):
+            if unit[3] == slot:
                 running.pop(ref)
-                todo.appendleft(b)
+                todo.appendleft(unit[:3])
         ray.kill(dead)
         self._actors[slot] = _actor_class(self.num_gpus).remote()  # self._actors is the session's list: later executors get the new one
         load[slot] = 0

@@ -26,7 +26,34 @@ def scene_row(observed: ObservedScene, full_voxel: np.ndarray) -> dict:
         "world_T_object": obs.world_T_object, "world_T_camera": img.world_T_camera, "size": obs.size,
         "voxel_edge": obs.voxel_edge, "voxel": obs.voxel.astype(np.uint8), "full_voxel": full_voxel.astype(np.uint8),
         "n_object_points": len(obs.points_object), "settled": int(settled.settled),
-        "settle_time": observed.settle_time, "perception_time": observed.perception_time,
+        "settle_time": observed.settle_time, "perception_time": observed.perception_time, "fault": "",
+    }
+
+
+def lost_scene_row(job, object_set: str, fault: str = "worker_died") -> dict:
+    """The row of a scene whose process died each time it ran: recorded (so a resumed run does not
+    try it again and the loss is visible), with no observation (NaN poses and size, empty grids)."""
+    from activegrasp.data.store import GRID
+
+    nan44 = np.full((4, 4), np.nan)
+    return {
+        "scene_index": job.index, "object": job.object_name, "object_set": object_set, "seed": job.seed,
+        "placed_xy_yaw": np.full(3, np.nan), "world_T_object_true": nan44, "world_T_object": nan44,
+        "world_T_camera": nan44, "size": np.full(3, np.nan), "voxel_edge": np.nan,
+        "voxel": np.zeros(GRID, np.uint8), "full_voxel": np.zeros(GRID, np.uint8), "n_object_points": 0,
+        "settled": 0, "settle_time": 0.0, "perception_time": 0.0, "fault": fault,
+    }
+
+
+def lost_grasp_row(scene_index: int, grasp_index: int, fault: str = "worker_died", active: dict | None = None) -> dict:
+    """The row of a grasp trial that could not run (its process died): a failure with NaN pose."""
+    return {**ACTIVE_DEFAULTS, **(active or {}),
+        "scene_row": -1, "scene_index": scene_index, "grasp_index": grasp_index,
+        "config": np.full(14, np.nan), "world_T_palm": np.full((4, 4), np.nan), "palm_pos": np.full(3, np.nan),
+        "palm_quat": np.full(4, np.nan), "joints": np.full(16, np.nan), "label": 0, "feasible": 0,
+        "infeasible_reason": "", "lift_height": 0.0, "n_contacts": 0, "contact_links": 0, "slip": 0.0,
+        "max_penetration": 0.0, "sim_time": 0.0, "unstable": 0, "fault": fault, "grasp_type": "", "planner": "",
+        "face": "", "plan_time": 0.0, "trial_time": 0.0, "physics_time": 0.0,
     }
 
 
@@ -42,7 +69,7 @@ def grasp_row(scene_index: int, grasp_index: int, preshape: Preshape, outcome: T
         "label": int(out.label), "feasible": int(out.feasible), "infeasible_reason": out.infeasible_reason,
         "lift_height": out.lift_height, "n_contacts": out.n_contacts, "contact_links": out.contact_links,
         "slip": out.slip, "max_penetration": out.max_penetration, "sim_time": out.sim_time,
-        "unstable": int(out.unstable), "grasp_type": out.grasp_type, "planner": p.planner,
+        "unstable": int(out.unstable), "fault": out.fault, "grasp_type": out.grasp_type, "planner": p.planner,
         "face": p.meta.get("face", ""), "plan_time": plan_time, "trial_time": out.wall_time,
         "physics_time": out.physics_time,
     }

@@ -17,7 +17,10 @@ A trial starts from a settled scene and a preshape (palm pose in the world + 16 
 ``success_lift`` (0.10 m) above where it was before the trial, *and* at least one hand link still
 touches it, *and* the physics stayed stable. An object that stays put, is pushed up a little or is
 thrown is never a success. Unstable physics (non-finite state, penetration beyond
-``unstable_penetration``, solver blow-up) is reported as ``unstable`` and labelled failure.
+``unstable_penetration``, solver blow-up) is reported as ``unstable``, a trial whose simulated time
+would pass ``sim_time_budget`` is stopped there and reported as ``over_budget``: both are labelled
+failure and named in ``TrialOutcome.fault`` (the executors add ``worker_died`` for a trial whose
+process died).
 """
 
 from __future__ import annotations
@@ -64,6 +67,9 @@ class TrialConfig:
     control_dt: float = 0.01
     unstable_penetration: float = 0.02
     collision_tolerance: float = 0.0005
+    sim_time_budget: float = 4.0
+    """Simulated seconds a trial may take (close, squeeze, lift and hold take at most 2.3 s with the
+    defaults); a trial that would run past it is stopped and recorded as ``over_budget``."""
     hold_test: str = "static"
     """How the lifted object is held before the success test: ``static`` (the paper's), ``shake``
     (the palm oscillates 2 cm at 2 Hz sideways for the hold time) or ``2g`` (the object's weight is
@@ -75,6 +81,8 @@ class TrialConfig:
                 raise InputError(f"trial config {k} must be >= 0, got {v}")
         if self.success_lift > self.lift_height:
             raise InputError("success_lift cannot exceed lift_height")
+        if not self.sim_time_budget > 0:
+            raise InputError(f"trial config sim_time_budget must be > 0, got {self.sim_time_budget}")
         if self.hold_test not in HOLD_TESTS:
             raise InputError(f"trial config hold_test must be one of {', '.join(HOLD_TESTS)}, got {self.hold_test!r}")
 
@@ -93,6 +101,7 @@ class TrialOutcome:
     max_penetration: float = 0.0  # deepest contact over the trial [m]
     sim_time: float = 0.0  # simulated [s]
     unstable: bool = False
+    fault: str = ""  # "", or why the trial could not be judged: see FAULTS
     grasp_type: str = ""
     physics_time: float = 0.0  # wall [s] inside mj_step
     wall_time: float = 0.0  # wall [s] for the whole trial
@@ -102,6 +111,11 @@ class TrialOutcome:
         d = asdict(self)
         d.pop("extras")
         return d
+
+
+FAULTS = ("unstable", "over_budget", "worker_died")
+"""Why a trial was stopped or lost (``TrialOutcome.fault``): its physics became unstable, it would have
+run past its simulated-time budget, or the process running it died. A faulted trial is never a success."""
 
 
 MomentHook = Callable[[str, SimWorld], None]
@@ -252,11 +266,18 @@ class GraspTrial:
         sim_t = 0.0
         max_pen = 0.0
         unstable = False
+        over_budget = False
+        budget = cfg.sim_time_budget + 0.5 * dt  # the last tick may end a rounding error past it
 
         badqacc = d.warning[mujoco.mjtWarning.mjWARN_BADQACC]  # reset by mj_resetData in restore
 
         def step(n_ticks: int = 1) -> None:
-            nonlocal phys, sim_t, max_pen, unstable
+            nonlocal phys, sim_t, max_pen, unstable, over_budget
+            if unstable or over_budget:
+                return
+            if sim_t + dt * n_ticks > budget:
+                over_budget = True
+                return
             t0 = time.perf_counter()
             mujoco.mj_step(m, d, n_sub * n_ticks)
             phys += time.perf_counter() - t0
@@ -282,7 +303,7 @@ class GraspTrial:
         upper = self._upper[ci]
         stall_ticks = max(1, int(round(cfg.stall_time / dt)))
         t = 0.0
-        while moving.any() and t < cfg.close_max_time and not unstable:
+        while moving.any() and t < cfg.close_max_time and not (unstable or over_budget):
             cur = np.where(moving, np.minimum(cur + speed, upper), cur)
             target[ci] = cur
             d.ctrl[:] = target
@@ -314,7 +335,7 @@ class GraspTrial:
         for k in range(n_lift):
             mocap[2] = lift_z[k]
             step()
-            if unstable:
+            if unstable or over_budget:
                 break
         n_hold = int(round(cfg.hold_time / dt / chunk))
         lifted = mocap.copy()
@@ -322,13 +343,13 @@ class GraspTrial:
             d.xfrc_applied[w.object_body, 2] = -float(m.body_subtreemass[w.object_body]) * abs(float(m.opt.gravity[2]))
         if cfg.hold_test == "shake":  # one command per control tick
             for k in range(n_hold * chunk):
-                if unstable:
+                if unstable or over_budget:
                     break
                 mocap[0] = lifted[0] + SHAKE_AMPLITUDE * np.sin(2 * np.pi * SHAKE_HZ * (k + 1) * dt)
                 step()
         else:
             for _ in range(n_hold):
-                if unstable:
+                if unstable or over_budget:
                     break
                 step(chunk)
         d.xfrc_applied[w.object_body] = 0.0
@@ -339,9 +360,10 @@ class GraspTrial:
         links = 0
         for b in np.unique(bodies):
             links |= 1 << int(np.flatnonzero(self._link_body == b)[0]) if b in self._link_body else 0
+        fault = "unstable" if unstable else "over_budget" if over_budget else ""
         rise = float(d.xipos[w.object_body][2]) - obj_z0 if not unstable else 0.0
         slip = float(np.linalg.norm(self._palm_T_object()[:3, 3] - palm_T_obj_closed[:3, 3])) if not unstable else 0.0
-        label = (not unstable) and rise >= cfg.success_lift and bodies.size > 0
+        label = not fault and rise >= cfg.success_lift and bodies.size > 0
         return TrialOutcome(
             label=bool(label),
             feasible=True,
@@ -352,6 +374,7 @@ class GraspTrial:
             max_penetration=max_pen,
             sim_time=sim_t,
             unstable=unstable,
+            fault=fault,
             grasp_type=gtype,
             physics_time=phys,
             wall_time=time.perf_counter() - t_start,

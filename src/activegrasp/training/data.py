@@ -43,6 +43,20 @@ def file_sha256(path: Path) -> str:
     return h.hexdigest()
 
 
+def _without_lost(scenes: dict, grasps: dict) -> tuple[dict, dict]:
+    """The rows that hold data: a scene or trial lost with its worker process (fault ``worker_died``)
+    has nothing to learn from (unstable and over-budget trials stay: the hand failed there)."""
+    keep_s = scenes["fault"] == ""
+    keep_g = (grasps["fault"] != "worker_died") & keep_s[grasps["scene_row"].astype(np.int64)]
+    if keep_s.all() and keep_g.all():
+        return scenes, grasps
+    new_index = np.cumsum(keep_s) - 1
+    scenes = {k: v[keep_s] for k, v in scenes.items()}
+    grasps = {k: v[keep_g] for k, v in grasps.items()}
+    grasps["scene_row"] = new_index[grasps["scene_row"]]
+    return scenes, grasps
+
+
 def load_grasp_data(paths: list[str | Path], require_both_labels: bool = True) -> GraspData:
     if not paths:
         raise DatasetError("no dataset given (--data FILE)")
@@ -50,8 +64,7 @@ def load_grasp_data(paths: list[str | Path], require_both_labels: bool = True) -
     offset = 0
     for p in map(Path, paths):
         with open_for_reading(p) as f:
-            s = read_table(f, "scenes")
-            g = read_table(f, "grasps")
+            s, g = _without_lost(read_table(f, "scenes"), read_table(f, "grasps"))
         if len(g["label"]) == 0:
             raise DatasetError(f"{p} holds no grasps")
         parts.append((p, s, g, offset))

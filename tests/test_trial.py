@@ -211,3 +211,30 @@ def test_labels_need_hand_contact_and_repeat(registry):
             assert (a.label, a.lift_height, a.n_contacts) == (b.label, b.lift_height, b.n_contacts)
             assert not a.label or a.n_contacts > 0
 
+
+
+@pytest.mark.slow
+def test_labels_with_the_timestep_halved_agree_within_the_stated_band(registry):
+    """Label trust: halving the physics timestep changes few labels (band: >= 90 % agreement on
+    feasible heuristic grasps; measured 95.8 % of 455 by benchmarks/label_trust.py)."""
+    from activegrasp.collect import CollectConfig, CollectWorker
+    from activegrasp.pipeline.scene import scene_jobs
+
+    names = tuple(registry.names("train"))[:8]
+    w = CollectWorker(CollectConfig(objects=names[:1], scenes_per_object=1, grasps_per_scene=1))
+    same = []
+    for job in scene_jobs(names, 1, seed=91):
+        o = w.scenes.observe(job)
+        for p in w.planner.plan(o.obs, 6, o.streams.planner):
+            base = w.scenes.execute(o, p)
+            if not base.feasible:
+                continue
+            m = o.world.model
+            dt = m.opt.timestep
+            m.opt.timestep = dt / 2
+            try:
+                same.append(w.scenes.execute(o, p).label == base.label)
+            finally:
+                m.opt.timestep = dt
+    assert len(same) >= 15
+    assert np.mean(same) >= 0.90, f"{np.mean(same):.3f} of {len(same)}"

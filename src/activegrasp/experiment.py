@@ -106,10 +106,12 @@ class ExperimentConfig:
 
 
 class _Folder:
-    """The experiment folder and its record of finished stages."""
+    """The experiment folder and its record of finished stages. Checked at construction, written only
+    by ``open()`` (once every other input was checked too)."""
 
     def __init__(self, path: Path, config: ExperimentConfig) -> None:
         self.path = path
+        self._write_meta: dict | None = None
         meta = path / "experiment.json"
         want = json.loads(json.dumps(config.resolved()))
         if path.exists() and not path.is_dir():
@@ -128,17 +130,27 @@ class _Folder:
                 want["seeds"] = have["seeds"]  # a smaller --seeds than before: the experiment keeps its seeds
             if have != want and {**have, "seeds": want["seeds"]} == want:
                 have = want  # more seeds than before: the new seeds' stages are added
-                _write_json(meta, {"format": EXPERIMENT_FORMAT, "format_version": 1, "config": want})
+                self._write_meta = want
             if have != want:
                 diff = sorted(k for k in set(have) | set(want) if have.get(k) != want.get(k))
                 raise InputError(f"{path} holds an experiment made with other settings (differs in: {', '.join(diff)}); "
                                  "use another --out")
         else:
-            path.mkdir(parents=True, exist_ok=True)
-            _write_json(meta, {"format": EXPERIMENT_FORMAT, "format_version": 1, "config": want})
+            for parent in path.parents:  # a folder that can be made: not under a file
+                if parent.exists():
+                    if not parent.is_dir():
+                        raise InputError(f"--out {path}: {parent} is a file, not a folder")
+                    break
+            self._write_meta = want
         self.seeds = int(want["seeds"])
         self.stages_file = path / "stages.json"
-        self.stages = json.loads(self.stages_file.read_text()) if self.stages_file.is_file() else {}
+        self.stages = _read_stages(self.stages_file)
+
+    def open(self) -> None:
+        if self._write_meta is not None:
+            self.path.mkdir(parents=True, exist_ok=True)
+            _write_json(self.path / "experiment.json", {"format": EXPERIMENT_FORMAT, "format_version": 1, "config": self._write_meta})
+            self._write_meta = None
 
     def done(self, stage: str) -> bool:
         return stage in self.stages
@@ -146,6 +158,19 @@ class _Folder:
     def finish(self, stage: str, record: dict) -> None:
         self.stages[stage] = record
         _write_json(self.stages_file, self.stages)
+
+
+def _read_stages(path: Path) -> dict:
+    """The finished stages (name -> record), or a one-line error naming a damaged file."""
+    if not path.is_file():
+        return {}
+    try:
+        stages = json.loads(path.read_text())
+    except (OSError, ValueError, UnicodeDecodeError):
+        raise InputError(f"{path} is damaged (not JSON); remove it to redo every stage, or restore it") from None
+    if not isinstance(stages, dict) or not all(isinstance(v, dict) for v in stages.values()):
+        raise InputError(f"{path} is damaged (not a mapping of stage records); remove it to redo every stage, or restore it")
+    return stages
 
 
 def _write_json(path: Path, obj) -> None:
@@ -173,6 +198,7 @@ def _run_experiment(config: ExperimentConfig, out: str | Path, workers: int, qui
     from activegrasp.evaluation.entropy import entropy_table, read_configs
     from activegrasp.evaluation.evaluate import EvalConfig, evaluate
     from activegrasp.evaluation.report import write_report
+    from activegrasp.models.grasp_model import resolve_device
     from activegrasp.pipeline.scene import SceneSetup
     from activegrasp.planning.map_inference import MapConfig
     from activegrasp.rng import child_seed
@@ -180,6 +206,7 @@ def _run_experiment(config: ExperimentConfig, out: str | Path, workers: int, qui
     from activegrasp.training import TrainConfig, train_model
 
     out = Path(out)
+    device = str(resolve_device(device))  # a device that is not here is refused before any work
     folder = _Folder(out, config)
     sz = config.sizes
     registry = ObjectRegistry.default(config.objects_dir, cache_dir=cache_dir)
@@ -192,6 +219,7 @@ def _run_experiment(config: ExperimentConfig, out: str | Path, workers: int, qui
         test_sets["meshes"] = (config.ycb_test_objects, config.objects_dir)
     for name in (o for objs, _ in test_sets.values() for o in objs):
         registry.get(name)  # unknown names fail before any work
+    folder.open()
 
     def say(msg: str) -> None:
         if not quiet:

@@ -5,9 +5,10 @@ output is ever half-written and no user file is ever replaced."""
 from __future__ import annotations
 
 import contextlib
+import glob
 import os
 import tempfile
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterable, Iterator
 from pathlib import Path
 
 from activegrasp.errors import InputError
@@ -34,12 +35,38 @@ def check_output(path: str | os.PathLike, flag: str, what: str, ours: Callable[[
     return p
 
 
+PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
+
+
+def is_png(path: Path) -> bool:
+    """A PNG picture (a picture an earlier run wrote may be replaced; anything else may not)."""
+    try:
+        with open(path, "rb") as f:
+            return f.read(8) == PNG_SIGNATURE
+    except OSError:
+        return False
+
+
+def check_output_dir(path: str | os.PathLike, flag: str, names: Iterable[str], ours: Callable[[Path], bool]) -> Path:
+    """``path`` as a folder to write the files ``names`` in: refused when it is a file, lies under a
+    file or cannot be written, or when one of those files exists and ``ours`` says it is not ours."""
+    p = Path(path)
+    if p.exists() and not p.is_dir():
+        raise InputError(f"{flag} {p} is a file; give a folder")
+    for name in names:
+        check_output(p / name, flag, f"a file of {p}", ours)
+    return p
+
+
 @contextlib.contextmanager
 def atomic_path(path: str | os.PathLike) -> Iterator[Path]:
     """A temporary path beside ``path``: write it inside the block; at the end it replaces ``path``,
     or it is removed when the block fails (an interrupted write leaves nothing behind)."""
     p = Path(path)
     p.parent.mkdir(parents=True, exist_ok=True)
+    for stale in p.parent.glob(f".{glob.escape(p.name)}.*.tmp"):  # left by a writer that was killed
+        with contextlib.suppress(OSError):
+            stale.unlink()
     fd, tmp = tempfile.mkstemp(prefix=f".{p.name}.", suffix=".tmp", dir=p.parent)
     os.close(fd)
     umask = os.umask(0)

@@ -11,6 +11,7 @@ from pathlib import Path
 import numpy as np
 
 from activegrasp.collect import CollectConfig, CollectWorker
+from activegrasp.outputs import atomic_path, check_output_dir, is_png
 from activegrasp.pipeline.scene import SceneJob
 from activegrasp.sim.trial import HAND_LINKS
 
@@ -18,7 +19,8 @@ from activegrasp.sim.trial import HAND_LINKS
 def _save_png(path: Path, image: np.ndarray) -> None:
     from PIL import Image
 
-    Image.fromarray(image).save(path)
+    with atomic_path(path) as tmp:
+        Image.fromarray(image).save(tmp, format="PNG")
 
 
 def _label(image: np.ndarray, text: str) -> np.ndarray:
@@ -74,7 +76,8 @@ def cloud_figure(path: Path, cloud_world: np.ndarray, obs, title: str) -> None:
     _grid_axes(ax2)
     ax2.set_title(f"partial-view voxel grid 32^3 ({int(obs.voxel.sum())} occupied)", fontsize=8)
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, dpi=110, format="png")
     plt.close(fig)
 
 
@@ -91,7 +94,8 @@ def voxel_figure(path: Path, partial: np.ndarray, full: np.ndarray) -> None:
         _grid_axes(ax)
         ax.set_title(f"{name}: {int(g.sum())} voxels", fontsize=9)
     fig.tight_layout()
-    fig.savefig(path, dpi=100)
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, dpi=100, format="png")
     plt.close(fig)
 
 
@@ -101,12 +105,14 @@ def render_scene(object_name: str, scene_seed: int, out_dir: str | Path, n_grasp
     heuristic grasp trials (preshape, closed, lifted). Returns what was written and what was skipped."""
     from activegrasp.sim.render import SceneRenderer, gl_available
 
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
     config = CollectConfig(objects=(object_name,), scenes_per_object=1, grasps_per_scene=n_grasps,
                            seed=scene_seed, objects_dir=objects_dir)
     runner = CollectWorker(config, cache_dir)
     runner.scenes.registry.get(object_name)
+    # before anything is written: a folder (not a file) whose pictures of these names are pictures
+    names = ["scene_cloud.png", "scene_voxels.png", "scene_camera.png", *(f"grasp_{k}.png" for k in range(n_grasps))]
+    out = check_output_dir(out_dir, "--out", names, is_png)
+    out.mkdir(parents=True, exist_ok=True)
     gl_problem = gl_available()
     written: list[str] = []
     frames: dict[int, list[np.ndarray]] = {}

@@ -15,6 +15,7 @@ import trimesh
 from activegrasp.errors import InputError
 from activegrasp.geometry.transforms import make_transform, matrix_to_quat_wxyz
 from activegrasp.hand_spec import JOINT_NAMES
+from activegrasp.outputs import check_output, is_png
 from activegrasp.perception.cloud_io import cloud_to_world, load_cloud, parse_camera_pose
 from activegrasp.perception.observation import ObjectObservation, perceive
 from activegrasp.pipeline.scene import SceneJob, SceneRunner, SceneSetup
@@ -71,6 +72,10 @@ def plan_grasp(model_path: str, object_name: str | None = None, scene_seed: int 
         raise InputError("give either --object NAME (a simulated scene) or --cloud FILE (a sensor's point cloud)")
     if execute and cloud is not None:
         raise InputError("--execute needs a simulated scene (--object NAME), not a cloud")
+    if camera_pose is not None and cloud is None:
+        raise InputError("--camera-pose is the pose of a --cloud's camera; a simulated scene (--object) has its own")
+    if render is not None:
+        render = check_output(render, "--render", "a PNG picture", is_png)
     map_config = map_config or MapConfig()
     model, _ = load_model(model_path, device)
     planner = ModelPlanner(model, map_config)

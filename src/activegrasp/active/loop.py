@@ -148,11 +148,11 @@ def run_active(config: ActiveConfig, model_path: str | Path, data_paths: list[st
     identity = {"config": json.loads(json.dumps(dataclasses.asdict(config))),
                 "initial_model_weights": model_hash(init_model),  # the weights, not the file's timings
                 "heuristic_data_sha256": [file_sha256(Path(p)) for p in data_paths]}
+    heur = load_grasp_data(data_paths)  # a damaged dataset is refused before the run folder is made
     run = RunFolder(out)
     run.open(identity)
     prior_data = info["config"].get("prior_data", "success")
     feats = _Features(init_model)  # the encoder is frozen: the same for every checkpoint
-    heur = load_grasp_data(data_paths)
     heur_obj = feats.of(heur.voxels, heur.sizes)[torch.from_numpy(heur.grasp_scene)]
 
     with GraspStore.open(run.file("active.h5"), identity) as store:

@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import re
 
 
 def _checked(parse, ok, problem: str, expected: str):
@@ -62,8 +63,14 @@ def common(p: argparse.ArgumentParser, with_seed: bool = True, workers: bool = F
                        help="with --backend ray: auto or host:port joins a running cluster (default: a private one here)")
 
 
+def _device_name(text: str) -> str:
+    if not re.fullmatch(r"cpu|auto|cuda(:\d+)?", text):
+        raise argparse.ArgumentTypeError(f"{text!r} is not a device (expected cpu, cuda, cuda:N or auto)")
+    return text
+
+
 def device(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--device", default="cpu", help="torch device for the networks: cpu, cuda, cuda:N or auto (default cpu)")
+    p.add_argument("--device", type=_device_name, default="cpu", help="torch device for the networks: cpu, cuda, cuda:N or auto (default cpu)")
 
 
 def backend(args):

@@ -136,6 +136,16 @@ DAMAGE = (OSError, RuntimeError, KeyError, ValueError, TypeError, IndexError, At
 
 def check_format(f: h5py.File, path: Path, versions: tuple[int, ...] = READABLE_VERSIONS) -> int:
     """The file's format version, if it is one of ``versions``; else a :class:`DatasetError`."""
+    try:
+        return _check_format(f, path, versions)
+    except DatasetError:
+        raise
+    except DAMAGE as exc:
+        raise DatasetError(f"{path} is damaged: its attributes cannot be read ({type(exc).__name__}: "
+                           f"{str(exc).splitlines()[0] if str(exc) else ''})") from None
+
+
+def _check_format(f: h5py.File, path: Path, versions: tuple[int, ...]) -> int:
     fmt = f.attrs.get("format")
     if isinstance(fmt, bytes):
         fmt = fmt.decode(errors="replace")
@@ -172,6 +182,17 @@ def check_structure(f: h5py.File, path: Path) -> None:
         raise
     except DAMAGE as exc:
         raise DatasetError(f"{path} is damaged or truncated ({type(exc).__name__}: {str(exc).splitlines()[0] if str(exc) else ''})") from None
+
+
+def _config_attr(f: h5py.File, path: Path) -> dict:
+    """The collection request stored in the root attribute ``config`` (a JSON object)."""
+    try:
+        config = json.loads(f.attrs.get("config", "{}"))
+    except DAMAGE:
+        raise DatasetError(f"{path} is damaged: its config attribute is not JSON; nothing was changed") from None
+    if not isinstance(config, dict):
+        raise DatasetError(f"{path} is damaged: its config attribute is not a JSON object; nothing was changed")
+    return config
 
 
 def _is_hdf5(path: Path) -> bool:
@@ -285,10 +306,7 @@ class GraspStore:
                 raise DatasetError(f"{p} exists and is not an HDF5 file; refusing to overwrite it")
             with open_for_reading(p) as f:
                 version = check_format(f, p)
-                try:
-                    stored = json.loads(f.attrs.get("config", "{}"))
-                except (TypeError, ValueError):
-                    raise DatasetError(f"{p} is damaged: its config attribute is not JSON; refusing to touch it") from None
+                stored = _config_attr(f, p)
             if version != FORMAT_VERSION:
                 raise DatasetError(f"{p} has format version {version}: it can be read but not extended (this "
                                    f"activegrasp writes version {FORMAT_VERSION}); use another --out")
@@ -421,10 +439,7 @@ def dataset_info(path: str | os.PathLike) -> dict:
     with open_for_reading(path) as f:
         scenes = read_table(f, "scenes")
         grasps = read_table(f, "grasps")
-        try:
-            config = json.loads(f.attrs.get("config", "{}"))
-        except (TypeError, ValueError):
-            raise DatasetError(f"{path} is damaged: its config attribute is not JSON") from None
+        config = _config_attr(f, Path(path))
         version = check_format(f, Path(path))
     obj_of_grasp = scenes["object"][grasps["scene_row"]] if len(grasps["scene_row"]) else np.array([], dtype=str)
     objects = {}

@@ -13,6 +13,7 @@ import numpy as np
 from activegrasp.errors import InputError
 from activegrasp.geometry.grasp import CONFIG_NAMES
 from activegrasp.metrics import mcnemar_exact, wilson_interval
+from activegrasp.outputs import atomic_path, check_output, is_png, write_text_atomic
 
 PAPER = {
     "success": {"heuristic": None, "initial": 0.325, "passive": 0.525, "active": 0.50},
@@ -60,8 +61,47 @@ def _paired_comparison(runs_a: list[dict], runs_b: list[dict]) -> dict:
     return {"diffs": diffs, "n_pairs": len(xa), **test, "verdict": verdict}
 
 
-def _load(path: Path):
-    return json.loads(path.read_text())
+_LOADED: list[Path] = []  # the files this report read, the last one named when its content is wrong
+
+
+def _load(path: Path, kind: type = dict):
+    """A JSON file of the experiment, of top-level type ``kind``; a damaged one is a one-line error."""
+    _LOADED.append(path)
+    try:
+        value = json.loads(path.read_text())
+    except (OSError, ValueError, UnicodeDecodeError):
+        raise InputError(f"{path} is damaged (not JSON); rerun activegrasp experiment on the folder to redo it") from None
+    if not isinstance(value, kind):
+        raise InputError(f"{path} is damaged (a JSON {type(value).__name__}, expected a {kind.__name__})")
+    return value
+
+
+def _load_lines(path: Path) -> list[dict]:
+    """A JSON-lines log (the bandit's decisions)."""
+    _LOADED.append(path)
+    try:
+        lines = [json.loads(x) for x in path.read_text().splitlines() if x.strip()]
+    except (OSError, ValueError, UnicodeDecodeError):
+        raise InputError(f"{path} is damaged (a line is not JSON); rerun activegrasp experiment on the folder") from None
+    if not all(isinstance(x, dict) for x in lines):
+        raise InputError(f"{path} is damaged (a line is not a JSON object)")
+    return lines
+
+
+def _is_report_md(p: Path) -> bool:
+    try:
+        with open(p, "rb") as f:
+            return f.read(64).startswith(b"# activegrasp experiment")
+    except OSError:
+        return False
+
+
+def _is_report_html(p: Path) -> bool:
+    try:
+        with open(p, "rb") as f:
+            return b"<title>activegrasp report</title>" in f.read(400)
+    except OSError:
+        return False
 
 
 def _pct(x) -> str:
@@ -103,28 +143,52 @@ def _sweep_results(out: Path, main: dict[str, list[dict]]) -> dict[str, dict[flo
 
 
 def write_report(out: str | Path) -> dict:
-    """Write ``report.md`` and ``report.html`` (and ``figures/*.png``) for the experiment in ``out``."""
+    """Write ``report.md`` and ``report.html`` (and ``figures/*.png``) for the experiment in ``out``.
+    A folder whose files are damaged or were not written by ``activegrasp experiment`` is refused in
+    one line naming the file; a report or figure there that this command did not write is never replaced."""
+    out = Path(out)
+    if out.exists() and not out.is_dir():
+        raise InputError(f"{out} is a file, not an experiment folder")
+    if not (out / "experiment.json").is_file():
+        raise InputError(f"{out} is not an experiment folder (no experiment.json)")
+    check_output(out / "report.md", "report", "a report", _is_report_md)
+    check_output(out / "report.html", "report", "a report", _is_report_html)
+    _LOADED.clear()
+    try:
+        return _write_report(out)
+    except (KeyError, TypeError, IndexError, AttributeError, ValueError) as exc:  # valid JSON, not what we wrote
+        where = _LOADED[-1] if _LOADED else out
+        raise InputError(f"{where} does not hold what activegrasp experiment writes ({type(exc).__name__}: "
+                         f"{str(exc).splitlines()[0] if str(exc) else ''}); rerun activegrasp experiment on {out}") from None
+
+
+def _write_report(out: Path) -> dict:
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    out = Path(out)
-    if not (out / "experiment.json").is_file():
-        raise InputError(f"{out} is not an experiment folder (no experiment.json)")
     exp = _load(out / "experiment.json")["config"]
     stages = _load(out / "stages.json") if (out / "stages.json").is_file() else {}
-    figs = out / "figures"
-    figs.mkdir(exist_ok=True)
     evals = _eval_results(out)
+    figs = out / "figures"
+    if figs.exists() and not figs.is_dir():
+        raise InputError(f"{figs} is a file; the report writes its figures in that folder")
+    for f in figs.glob("*.png") if figs.is_dir() else []:
+        check_output(f, "report", "a figure", is_png)
     md: list[str] = [f"# activegrasp experiment: scale `{exp['scale']}`, seed {exp['seed']}, {exp['seeds']} learning seed(s)", ""]
     md += ["Simulated reproduction of Lu, Van der Merwe and Hermans (IROS 2020). The paper's numbers are from a real "
            "robot (40 attempts per method); ours are simulated, with 95 % Wilson intervals.", ""]
     images: list[tuple[str, str]] = []
+    pngs: dict[str, bytes] = {}  # written at the end, once every file read was good
 
     def save(fig, name: str, caption: str) -> None:
+        import io
+
         fig.tight_layout()
-        fig.savefig(figs / name, dpi=100)
+        buf = io.BytesIO()
+        fig.savefig(buf, dpi=100, format="png")
+        pngs[name] = buf.getvalue()
         plt.close(fig)
         images.append((name, caption))
         md.extend([f"![{caption}](figures/{name})", ""])
@@ -326,7 +390,7 @@ def write_report(out: str | Path) -> dict:
             md.append(f"| {a} | {s['pulls']} | {_num(s['mean_reward'])} | {_num(s['mean_query_time_s'])} | "
                       f"{_pct(s['query_success_rate'])} | {pr[0]} / {pr[1]} / {pr[2]} |")
         md.append("")
-        log = [json.loads(x) for x in (run / "bandit.jsonl").read_text().splitlines()]
+        log = _load_lines(run / "bandit.jsonl")
         if log:
             fig, axes = plt.subplots(1, 2, figsize=(9, 3.2))
             for a in arms:
@@ -357,7 +421,7 @@ def write_report(out: str | Path) -> dict:
     # ---- training curves
     for curves in sorted((out / "models").glob("*.curves.png")):
         name = f"training_{curves.stem.replace('.curves', '')}.png"
-        (figs / name).write_bytes(curves.read_bytes())
+        pngs[name] = curves.read_bytes()
         images.append((name, f"Training curves, {curves.stem.replace('.curves', '')}"))
         md += [f"![training curves](figures/{name})", ""]
 
@@ -365,8 +429,12 @@ def write_report(out: str | Path) -> dict:
     md += ["## Stages", "", "| stage | wall time [s] |", "|---|---|"]
     md += [f"| {k} | {v.get('wall_time_s', '-')} |" for k, v in stages.items()]
     md.append("")
-    (out / "report.md").write_text("\n".join(md))
-    (out / "report.html").write_text(_html("\n".join(md)))
+    figs.mkdir(exist_ok=True)
+    for name, data in pngs.items():
+        with atomic_path(figs / name) as tmp:
+            tmp.write_bytes(data)
+    write_text_atomic(out / "report.md", "\n".join(md))
+    write_text_atomic(out / "report.html", _html("\n".join(md)))
     return {"report_md": str(out / "report.md"), "report_html": str(out / "report.html"),
             "figures": [n for n, _ in images]}
 

@@ -21,6 +21,7 @@ from __future__ import annotations
 import json
 import math
 import os
+import re
 from pathlib import Path
 
 import torch
@@ -197,8 +198,10 @@ def resolve_device(name: str | torch.device) -> torch.device:
         return torch.device("cuda" if torch.cuda.is_available() else "cpu")
     if name.startswith("cuda") and not torch.cuda.is_available():
         raise ParameterError("device", f"{name!r}: CUDA is not available here; use cpu or auto")
-    if name != "cpu" and not name.startswith("cuda"):
+    if not re.fullmatch(r"cpu|cuda(:\d+)?", name):
         raise ParameterError("device", f"must be cpu, cuda, cuda:N or auto, got {name!r}")
+    if name.startswith("cuda:") and int(name[5:]) >= torch.cuda.device_count():
+        raise ParameterError("device", f"{name!r}: this machine has {torch.cuda.device_count()} CUDA device(s)")
     return torch.device(name)
 
 

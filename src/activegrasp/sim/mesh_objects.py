@@ -100,9 +100,15 @@ def _check_entry(f: Path, name: str, entry) -> None:
 
 def _urdf_mass(folder: Path) -> float | None:
     for urdf in sorted(folder.glob("*.urdf")):
-        m = re.search(r"<mass\s+value\s*=\s*\"([0-9.eE+-]+)\"", urdf.read_text(errors="ignore"))
+        m = re.search(r"<mass\s+value\s*=\s*\"([^\"]*)\"", urdf.read_text(errors="ignore"))
         if m:
-            return float(m.group(1))
+            try:
+                mass = float(m.group(1))
+            except ValueError:
+                mass = float("nan")
+            if not 1e-4 <= mass <= 1000.0:  # the range of the manifest's mass_kg
+                raise MeshError(f"{urdf}: <mass value={m.group(1)!r}> is not a mass from 0.0001 to 1000 kg")
+            return mass
     return None
 
 

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 from functools import cached_property
+from pathlib import Path
 
 import numpy as np
 import trimesh
@@ -381,6 +382,8 @@ class ObjectRegistry:
     @classmethod
     def default(cls, objects_dir: str | None = None, cache_dir: str | None = None) -> ObjectRegistry:
         objs = builtin_train_objects() + builtin_test_objects()
+        if cache_dir is not None and Path(cache_dir).exists() and not Path(cache_dir).is_dir():
+            raise InputError(f"--cache-dir {cache_dir} is a file, not a folder")
         if objects_dir is not None:
             from activegrasp.sim.mesh_objects import load_objects_dir
 
@@ -409,9 +412,14 @@ class ObjectRegistry:
             return found
         if sel == "all":
             return list(self._objects.values())
-        names = [s.strip() for s in sel.split(",") if s.strip()]
-        if not names:
+        names = [s.strip() for s in sel.split(",")]
+        if not any(names):
             raise InputError("no objects selected; give train, test, dir, all or a comma-separated list of names")
+        if not all(names):
+            raise InputError(f"--objects {selection!r} has an empty name; give names separated by single commas")
+        dup = sorted({n for n in names if names.count(n) > 1})
+        if dup:
+            raise InputError(f"--objects names {', '.join(dup)} more than once; give each object once")
         return [self.get(n) for n in names]
 
     def __len__(self) -> int:

@@ -37,7 +37,7 @@ from activegrasp.models.grasp_model import (
     resolve_device,
     save_model,
 )
-from activegrasp.outputs import check_output, write_text_atomic
+from activegrasp.outputs import atomic_path, check_output, write_text_atomic
 from activegrasp.training.autoencoder import train_autoencoder
 from activegrasp.training.data import GraspData, load_grasp_data
 from activegrasp.training.heads import HeadData, HeadUpdateConfig, head_metrics, update_heads
@@ -228,7 +228,7 @@ def _write_curves(path: Path, curve: list[dict], ae_curve: list[dict]) -> None:
         else:
             rows.append(dict(r))
     keys = sorted({k for r in rows for k in r}, key=lambda k: (k != "epoch", k))
-    with open(path, "w", newline="") as f:
+    with atomic_path(path) as tmp, open(tmp, "w", newline="") as f:
         w = csv.DictWriter(f, fieldnames=keys)
         w.writeheader()
         w.writerows(rows)
@@ -256,6 +256,7 @@ def _plot_curves(path: Path, curve: list[dict], ae_curve: list[dict]) -> str:
         ax.set_xlabel("epoch")
         ax.legend(fontsize=8, loc="lower left" if ax is axes[2] else "upper right")
     fig.tight_layout()
-    fig.savefig(path, dpi=100)
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, dpi=100, format="png")
     plt.close(fig)
     return str(path)

@@ -1,0 +1,178 @@
+"""Crash safety: ``collect``, ``active`` and ``experiment`` SIGKILLed at random moments (the moment drawn
+from a seeded generator, several kills in a row), every file readable after each kill, then run again
+to the end: the same records as an uninterrupted run, none lost, none duplicated, no temporary file
+left. The default run takes one seed per command; ``make test-all`` the rest."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+from activegrasp.data.store import open_for_reading, read_table
+from activegrasp.models.grasp_model import load_model
+from conftest import last_json
+from conftest import run_cli as run
+from test_active import ACTIVE_ARGS, _same_run
+from test_collect import SMALL, _same_data
+
+KILLS = 3
+TEMPORARY = (".tmp", ".creating", ".recovering")
+
+
+def _seeds(n: int):
+    return [pytest.param(s, marks=() if s == 0 else pytest.mark.slow) for s in range(n)]
+
+
+def _readable(folder: Path) -> int:
+    """Open every file a run keeps (datasets, models, JSON, logs); returns how many. Temporary files
+    of an atomic write are not a run's files. A JSON-lines log may end in a partial line (the line
+    being written at the kill): it is rewritten from the dataset on resume."""
+    n = 0
+    for p in sorted(folder.rglob("*") if folder.is_dir() else [folder]):
+        if not p.is_file() or p.name.endswith(TEMPORARY):
+            continue
+        if p.suffix == ".h5":
+            with open_for_reading(p) as f:
+                read_table(f, "grasps")
+        elif p.suffix == ".pt":
+            load_model(p)
+        elif p.suffix == ".json":
+            json.loads(p.read_text())
+        elif p.suffix == ".jsonl":
+            lines = p.read_text().split("\n")
+            for line in lines[:-1]:
+                json.loads(line)
+        n += 1
+    return n
+
+
+def _kill_and_resume(args: list[str], out: Path, t_ref: float, seed: int) -> list[float]:
+    """Start ``args``, SIGKILL it at a random moment, check every file; ``KILLS`` times; then run it to
+    the end. Returns the kill moments [s]."""
+    rng = np.random.default_rng(seed)
+    moments = []
+    for _ in range(KILLS):
+        at = float(rng.uniform(0.1, 0.9) * t_ref)
+        proc = subprocess.Popen([sys.executable, "-m", "activegrasp", *args], stdout=subprocess.DEVNULL,
+                                stderr=subprocess.DEVNULL, start_new_session=True)
+        try:
+            proc.wait(timeout=at)
+            break  # it finished before the moment came: nothing more to kill
+        except subprocess.TimeoutExpired:
+            os.killpg(proc.pid, signal.SIGKILL)  # the driver and its workers at once, as a lost machine
+            proc.wait()
+        moments.append(round(at, 2))
+        if out.exists():
+            _readable(out)
+    p = run(*args, check=False)
+    assert p.returncode == 0, (moments, p.stderr[-3000:])
+    assert not [q for q in (out.rglob("*") if out.is_dir() else []) if q.name.endswith(TEMPORARY)], moments
+    return moments
+
+
+def _timed(*args) -> float:
+    t0 = time.perf_counter()
+    run(*args)
+    return time.perf_counter() - t0
+
+
+# ---------------------------------------------------------------------------------------------- collect
+
+COLLECT = ["collect", "--objects", ",".join(SMALL["objects"]), "--scenes-per-object", str(SMALL["scenes_per_object"]),
+           "--grasps-per-scene", str(SMALL["grasps_per_scene"]), "--seed", str(SMALL["seed"]), "--quiet"]
+
+
+@pytest.fixture(scope="module")
+def collect_ref(tmp_path_factory):
+    out = tmp_path_factory.mktemp("ref") / "ref.h5"
+    return out, _timed(*COLLECT, "--out", str(out), "--workers", "2")
+
+
+@pytest.mark.parametrize("seed", _seeds(4))
+def test_collect_killed_at_random_moments(collect_ref, tmp_path, seed):
+    ref, t_ref = collect_ref
+    out = tmp_path / "killed.h5"
+    _kill_and_resume([*COLLECT, "--out", str(out), "--workers", "2"], out, t_ref, seed)
+    _same_data(ref, out)
+
+
+# ----------------------------------------------------------------------------------------------- active
+
+@pytest.fixture(scope="module")
+def active_ref(tiny_model, tiny_dataset, tmp_path_factory):
+    out = tmp_path_factory.mktemp("ref") / "run"
+    base = ["active", "--model", str(tiny_model[0]), "--data", str(tiny_dataset), *ACTIVE_ARGS]
+    return base, out, _timed(*base, "--out", str(out))
+
+
+@pytest.mark.parametrize("seed", _seeds(4))
+def test_active_killed_at_random_moments(active_ref, tmp_path, seed):
+    base, ref, t_ref = active_ref
+    out = tmp_path / "killed"
+    _kill_and_resume([*base, "--out", str(out), "--workers", str(1 + seed % 2)], out, t_ref, 100 + seed)
+    _same_run(ref, out)
+
+
+# ------------------------------------------------------------------------------------------- experiment
+
+def _strip_times(x):
+    """A JSON value without its wall-clock entries (keys naming a time or a speed) and file paths."""
+    if isinstance(x, dict):
+        return {k: _strip_times(v) for k, v in x.items()
+                if not ("time" in k or k.endswith("_s") or "path" in k or "file" in k or k in ("out", "final_model", "dir"))}
+    if isinstance(x, list):
+        return [_strip_times(v) for v in x]
+    return x
+
+
+def _same_experiment(a: Path, b: Path) -> int:
+    """Every dataset, model, result and log of experiment ``a`` equals ``b``'s (timings aside)."""
+    n = 0
+    for p in sorted(a.rglob("*")):
+        rel = p.relative_to(a)
+        if not p.is_file() or rel.parts[0] == "figures" or p.suffix in (".png", ".md", ".html", ".csv") or rel.name == "stages.json":
+            continue
+        q = b / rel
+        assert q.is_file(), f"{rel} is missing"
+        if p.suffix == ".h5":
+            _same_data(p, q)
+        elif p.suffix == ".pt":
+            sa = torch.load(p, weights_only=True)["state_dict"]
+            sb = torch.load(q, weights_only=True)["state_dict"]
+            assert sa.keys() == sb.keys() and all(torch.equal(sa[k], sb[k]) for k in sa), f"{rel}: weights differ"
+        elif p.suffix == ".json":
+            assert _strip_times(json.loads(p.read_text())) == _strip_times(json.loads(q.read_text())), f"{rel} differs"
+        elif p.suffix == ".jsonl":
+            la = [_strip_times(json.loads(x)) for x in p.read_text().splitlines()]
+            lb = [_strip_times(json.loads(x)) for x in q.read_text().splitlines()]
+            assert la == lb, f"{rel} differs"
+        n += 1
+    return n
+
+
+EXPERIMENT = ["experiment", "--scale", "tiny", "--quiet"]
+
+
+@pytest.fixture(scope="module")
+def experiment_ref(tmp_path_factory):
+    out = tmp_path_factory.mktemp("ref") / "exp"
+    return out, _timed(*EXPERIMENT, "--out", str(out))
+
+
+@pytest.mark.parametrize("seed", _seeds(3))
+def test_experiment_killed_at_random_moments(experiment_ref, tmp_path, seed):
+    ref, t_ref = experiment_ref
+    out = tmp_path / "killed"
+    moments = _kill_and_resume([*EXPERIMENT, "--out", str(out)], out, t_ref, 200 + seed)
+    assert _same_experiment(ref, out) > 30, moments
+    r = last_json(run(*EXPERIMENT, "--out", str(out), "--json"))  # finished: nothing is redone
+    assert set(r["stages"]) == set(json.loads((ref / "stages.json").read_text()))

@@ -3,8 +3,6 @@
 from __future__ import annotations
 
 import json
-import os
-import signal
 import subprocess
 import sys
 import time
@@ -73,27 +71,12 @@ def tiny_model(tiny_dataset, tmp_path_factory):
 
 @pytest.fixture(scope="session")
 def tiny_experiment(tmp_path_factory):
-    """The tiny experiment, SIGKILLed in the middle of its heuristic sets and resumed: (folder, the stages
-    finished when it was killed, the summary of the resumed run)."""
+    """The tiny experiment, run once without interruption: (folder, the summary, wall time [s]). Tests
+    that change it work on a copy; the crash tests compare killed runs with it."""
     out = tmp_path_factory.mktemp("exp") / "tiny"
-    args = [sys.executable, "-m", "activegrasp", "experiment", "--scale", "tiny", "--out", str(out), "--quiet"]
-    proc = subprocess.Popen(args, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    deadline = time.time() + 120
-    n_done = 0
-    while time.time() < deadline and proc.poll() is None:
-        try:
-            n_done = len(json.loads((out / "stages.json").read_text()))
-        except (OSError, ValueError):
-            n_done = 0
-        if n_done >= 3:  # in the middle of the heuristic sets
-            break
-        time.sleep(0.1)
-    assert proc.poll() is None, "the experiment finished before it could be killed"
-    os.kill(proc.pid, signal.SIGKILL)
-    proc.wait()
-    killed_at = json.loads((out / "stages.json").read_text())
+    t0 = time.perf_counter()
     r = last_json(run_cli("experiment", "--scale", "tiny", "--out", str(out), "--quiet", "--json"))
-    return out, killed_at, r
+    return out, r, time.perf_counter() - t0
 
 
 @pytest.fixture(scope="session")

@@ -55,9 +55,9 @@ def _readable(folder: Path) -> int:
     return n
 
 
-def _kill_and_resume(args: list[str], out: Path, t_ref: float, seed: int) -> list[float]:
+def _kill_and_resume(args: list[str], out: Path, t_ref: float, seed: int, finished: dict | None = None) -> list[float]:
     """Start ``args``, SIGKILL it at a random moment, check every file; ``KILLS`` times; then run it to
-    the end. Returns the kill moments [s]."""
+    the end. Returns the kill moments [s]; ``finished`` collects the experiment stages done at a kill."""
     rng = np.random.default_rng(seed)
     moments = []
     for _ in range(KILLS):
@@ -73,6 +73,8 @@ def _kill_and_resume(args: list[str], out: Path, t_ref: float, seed: int) -> lis
         moments.append(round(at, 2))
         if out.exists():
             _readable(out)
+        if finished is not None and (out / "stages.json").is_file():
+            finished.update(json.loads((out / "stages.json").read_text()))
     p = run(*args, check=False)
     assert p.returncode == 0, (moments, p.stderr[-3000:])
     assert not [q for q in (out.rglob("*") if out.is_dir() else []) if q.name.endswith(TEMPORARY)], moments
@@ -124,13 +126,21 @@ def test_active_killed_at_random_moments(active_ref, tmp_path, seed):
 
 # ------------------------------------------------------------------------------------------- experiment
 
-def _strip_times(x):
-    """A JSON value without its wall-clock entries (keys naming a time or a speed) and file paths."""
+def _relative(text: str, root: Path) -> str:
+    return text.replace(str(root), "<experiment>")
+
+
+def _strip_times(x, root: Path | None = None):
+    """A JSON value without its wall-clock entries (keys naming a time or a speed), file paths and file
+    digests (an HDF5 file's bytes hold its wall-clock columns)."""
     if isinstance(x, dict):
-        return {k: _strip_times(v) for k, v in x.items()
-                if not ("time" in k or k.endswith("_s") or "path" in k or "file" in k or k in ("out", "final_model", "dir"))}
+        return {k: _strip_times(v, root) for k, v in x.items()
+                if not ("time" in k or k.endswith("_s") or "path" in k or "file" in k or "sha256" in k
+                        or k in ("out", "final_model", "dir"))}
     if isinstance(x, list):
-        return [_strip_times(v) for v in x]
+        return [_strip_times(v, root) for v in x]
+    if isinstance(x, str) and root is not None:
+        return _relative(x, root)
     return x
 
 
@@ -144,35 +154,50 @@ def _same_experiment(a: Path, b: Path) -> int:
         q = b / rel
         assert q.is_file(), f"{rel} is missing"
         if p.suffix == ".h5":
-            _same_data(p, q)
+            _same_records(p, q, a, b)
         elif p.suffix == ".pt":
             sa = torch.load(p, weights_only=True)["state_dict"]
             sb = torch.load(q, weights_only=True)["state_dict"]
             assert sa.keys() == sb.keys() and all(torch.equal(sa[k], sb[k]) for k in sa), f"{rel}: weights differ"
         elif p.suffix == ".json":
-            assert _strip_times(json.loads(p.read_text())) == _strip_times(json.loads(q.read_text())), f"{rel} differs"
+            assert _strip_times(json.loads(p.read_text()), a) == _strip_times(json.loads(q.read_text()), b), f"{rel} differs"
         elif p.suffix == ".jsonl":
-            la = [_strip_times(json.loads(x)) for x in p.read_text().splitlines()]
-            lb = [_strip_times(json.loads(x)) for x in q.read_text().splitlines()]
+            la = [_strip_times(json.loads(x), a) for x in p.read_text().splitlines()]
+            lb = [_strip_times(json.loads(x), b) for x in q.read_text().splitlines()]
             assert la == lb, f"{rel} differs"
         n += 1
     return n
 
 
+def _same_records(a: Path, b: Path, root_a: Path, root_b: Path) -> None:
+    """Two datasets hold the same records and request (an active run's request names the SHA-256 of
+    its heuristic files, which differ where their wall-clock columns do)."""
+    import h5py
+
+    from activegrasp.data.store import GRASP_COLUMNS, SCENE_COLUMNS, TIMING_COLUMNS
+
+    with h5py.File(a, "r") as fa, h5py.File(b, "r") as fb:
+        ca, cb = (_strip_times(json.loads(f.attrs["config"]), r) for f, r in ((fa, root_a), (fb, root_b)))
+        assert ca == cb, f"{a.name}: the requests differ"
+        for group, cols in (("scenes", SCENE_COLUMNS), ("grasps", GRASP_COLUMNS)):
+            for c in cols:
+                if c.name not in TIMING_COLUMNS:
+                    x, y = fa[group][c.name][:], fb[group][c.name][:]
+                    assert np.array_equal(x, y, equal_nan=x.dtype.kind == "f"), f"{a.name}: {group}/{c.name} differs"
+
+
 EXPERIMENT = ["experiment", "--scale", "tiny", "--quiet"]
 
 
-@pytest.fixture(scope="module")
-def experiment_ref(tmp_path_factory):
-    out = tmp_path_factory.mktemp("ref") / "exp"
-    return out, _timed(*EXPERIMENT, "--out", str(out))
-
-
 @pytest.mark.parametrize("seed", _seeds(3))
-def test_experiment_killed_at_random_moments(experiment_ref, tmp_path, seed):
-    ref, t_ref = experiment_ref
+def test_experiment_killed_at_random_moments(tiny_experiment, tmp_path, seed):
+    """Against the uninterrupted tiny experiment; the stages finished at a kill are never redone."""
+    ref, _, t_ref = tiny_experiment
     out = tmp_path / "killed"
-    moments = _kill_and_resume([*EXPERIMENT, "--out", str(out)], out, t_ref, 200 + seed)
+    finished: dict = {}
+    moments = _kill_and_resume([*EXPERIMENT, "--out", str(out)], out, t_ref, 200 + seed, finished)
     assert _same_experiment(ref, out) > 30, moments
+    stages = json.loads((out / "stages.json").read_text())
+    assert finished and all(stages[k] == v for k, v in finished.items()), moments
     r = last_json(run(*EXPERIMENT, "--out", str(out), "--json"))  # finished: nothing is redone
     assert set(r["stages"]) == set(json.loads((ref / "stages.json").read_text()))

@@ -1,25 +1,25 @@
-"""The experiment end to end at ``tiny`` scale: killed once, resumed, and its report complete."""
+"""The experiment end to end at ``tiny`` scale: every stage, the report complete, more seeds added later
+(killed and resumed: ``test_crash_safety``)."""
 
 import json
+import shutil
 
 from conftest import last_json
 from conftest import run_cli as run
 
 
-def test_the_resumed_experiment_finishes_every_stage_once(tiny_experiment):
-    out, killed_at, r = tiny_experiment
+def test_the_experiment_finishes_every_stage(tiny_experiment):
+    out, r, _ = tiny_experiment
     stages = r["stages"]
     for name in ("heuristic_set_00", "heuristic_set_03", "initial_s0", "passive_s0", "active_s0", "eval_builtin_heuristic",
                  "eval_builtin_initial_s0", "eval_builtin_passive_s0", "eval_builtin_active_s0", "ablation_round-robin",
                  "entropy"):
         assert name in stages, name
-    for name, rec in killed_at.items():  # what had finished was not redone
-        assert stages[name] == rec
     assert json.loads((out / "experiment.json").read_text())["config"]["scale"] == "tiny"
 
 
 def test_the_report_has_every_section_with_numbers(tiny_experiment):
-    out, _, r = tiny_experiment
+    out, r, _ = tiny_experiment
     md = (out / "report.md").read_text()
     for section in ("## Success on the test objects (builtin)", "### Which differences survive (builtin, 1 learning seed(s))",
                     "## Diversity", "## Bandit ablations", "| round-robin |", "## Bandit statistics", "## Stages"):
@@ -35,7 +35,7 @@ def test_the_report_has_every_section_with_numbers(tiny_experiment):
 
 
 def test_a_finished_experiment_is_not_redone_and_other_settings_are_refused(tiny_experiment, tmp_path):
-    out, _, r = tiny_experiment
+    out, r, _ = tiny_experiment
     work = {p: p.stat().st_mtime_ns for p in out.rglob("*") if p.is_file() and p.suffix in (".h5", ".pt", ".json")
             and p.parent.name != "figures"}
     again = last_json(run("experiment", "--scale", "tiny", "--out", str(out), "--quiet", "--json"))
@@ -50,9 +50,11 @@ def test_a_finished_experiment_is_not_redone_and_other_settings_are_refused(tiny
     assert p.returncode == 2 and "did not write" in p.stderr and (mine / "thesis.tex").read_text() == "precious"
 
 
-def test_more_seeds_add_their_stages_to_a_finished_experiment(tiny_experiment):
-    """Run last: it extends the module's experiment with a second learning seed."""
-    out, _, r = tiny_experiment
+def test_more_seeds_add_their_stages_to_a_finished_experiment(tiny_experiment, tmp_path):
+    """On a copy of the finished experiment: a second learning seed is added."""
+    src, r, _ = tiny_experiment
+    out = tmp_path / "tiny"
+    shutil.copytree(src, out)
     again = last_json(run("experiment", "--scale", "tiny", "--seeds", "2", "--out", str(out), "--quiet", "--json"))
     stages = again["stages"]
     for name, rec in r["stages"].items():

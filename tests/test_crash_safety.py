@@ -75,6 +75,7 @@ def _kill_and_resume(args: list[str], out: Path, t_ref: float, seed: int, finish
             _readable(out)
         if finished is not None and (out / "stages.json").is_file():
             finished.update(json.loads((out / "stages.json").read_text()))
+    assert moments, "the run finished before the first kill: nothing was tested"
     p = run(*args, check=False)
     assert p.returncode == 0, (moments, p.stderr[-3000:])
     assert not [q for q in (out.rglob("*") if out.is_dir() else []) if q.name.endswith(TEMPORARY)], moments
@@ -198,6 +199,6 @@ def test_experiment_killed_at_random_moments(tiny_experiment, tmp_path, seed):
     moments = _kill_and_resume([*EXPERIMENT, "--out", str(out)], out, t_ref, 200 + seed, finished)
     assert _same_experiment(ref, out) > 30, moments
     stages = json.loads((out / "stages.json").read_text())
-    assert finished and all(stages[k] == v for k, v in finished.items()), moments
+    assert all(stages[k] == v for k, v in finished.items()), (moments, sorted(finished))
     r = last_json(run(*EXPERIMENT, "--out", str(out), "--json"))  # finished: nothing is redone
     assert set(r["stages"]) == set(json.loads((ref / "stages.json").read_text()))

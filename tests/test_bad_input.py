@@ -307,7 +307,7 @@ def _cases() -> list[tuple[str, str, list[str]]]:
     # experiment
     add("experiment", "--scale", ["huge", ""])
     add("experiment", "--out", _paths(["exp_foreign", "words.txt", "exp_badstages", "exp_badconfig", "exp_badjson",
-                                       "exp_stagelist", "good.h5"] + OUT_FILES_BAD[1:]))
+                                       "exp_stagelist", "exp_myreport", "good.h5"] + OUT_FILES_BAD[1:]))
     add("experiment", "--seeds", COUNT_BAD[:5] + ["1000"])
     # report
     add("report", "", _paths(["missing", "words.txt", "somedir", "exp_foreign", "exp_badstages", "exp_badconfig", "exp_badjson",

@@ -219,6 +219,9 @@ def _run_experiment(config: ExperimentConfig, out: str | Path, workers: int, qui
         test_sets["meshes"] = (config.ycb_test_objects, config.objects_dir)
     for name in (o for objs, _ in test_sets.values() for o in objs):
         registry.get(name)  # unknown names fail before any work
+    from activegrasp.evaluation.report import check_report_outputs
+
+    check_report_outputs(out)  # the report written at the end would be refused: say so before the work
     folder.open()
 
     def say(msg: str) -> None:

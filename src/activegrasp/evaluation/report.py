@@ -142,6 +142,14 @@ def _sweep_results(out: Path, main: dict[str, list[dict]]) -> dict[str, dict[flo
     return res
 
 
+def check_report_outputs(out: Path) -> None:
+    """The report's files in ``out`` are absent or were written by this command."""
+    check_output(out / "report.md", "report", "a report", _is_report_md)
+    check_output(out / "report.html", "report", "a report", _is_report_html)
+    for f in (out / "figures").glob("*.png") if (out / "figures").is_dir() else []:
+        check_output(f, "report", "a figure", is_png)
+
+
 def write_report(out: str | Path) -> dict:
     """Write ``report.md`` and ``report.html`` (and ``figures/*.png``) for the experiment in ``out``.
     A folder whose files are damaged or were not written by ``activegrasp experiment`` is refused in
@@ -151,8 +159,7 @@ def write_report(out: str | Path) -> dict:
         raise InputError(f"{out} is a file, not an experiment folder")
     if not (out / "experiment.json").is_file():
         raise InputError(f"{out} is not an experiment folder (no experiment.json)")
-    check_output(out / "report.md", "report", "a report", _is_report_md)
-    check_output(out / "report.html", "report", "a report", _is_report_html)
+    check_report_outputs(out)
     _LOADED.clear()
     try:
         return _write_report(out)
@@ -174,8 +181,6 @@ def _write_report(out: Path) -> dict:
     figs = out / "figures"
     if figs.exists() and not figs.is_dir():
         raise InputError(f"{figs} is a file; the report writes its figures in that folder")
-    for f in figs.glob("*.png") if figs.is_dir() else []:
-        check_output(f, "report", "a figure", is_png)
     md: list[str] = [f"# activegrasp experiment: scale `{exp['scale']}`, seed {exp['seed']}, {exp['seeds']} learning seed(s)", ""]
     md += ["Simulated reproduction of Lu, Van der Merwe and Hermans (IROS 2020). The paper's numbers are from a real "
            "robot (40 attempts per method); ours are simulated, with 95 % Wilson intervals.", ""]

@@ -28,13 +28,13 @@ from __future__ import annotations
 
 import dataclasses
 import json
-import os
 import sys
 import time
 from dataclasses import dataclass
 from pathlib import Path
 
 from activegrasp.errors import DatasetError, InputError, ParameterError
+from activegrasp.outputs import write_text_atomic
 
 SCALES = ("tiny", "small", "paper")
 PRIOR_WEIGHTS = (0.0, 0.1, 0.5, 1.0, 2.0)
@@ -174,9 +174,7 @@ def _read_stages(path: Path) -> dict:
 
 
 def _write_json(path: Path, obj) -> None:
-    tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(json.dumps(obj, indent=1, default=str))  # insertion order: stages in the order they ran
-    os.replace(tmp, path)
+    write_text_atomic(path, json.dumps(obj, indent=1, default=str))  # insertion order: stages in the order they ran
 
 
 def run_experiment(config: ExperimentConfig, out: str | Path, workers: int = 1, quiet: bool = False,

@@ -14,6 +14,7 @@ import os
 from pathlib import Path
 
 from activegrasp.errors import InputError
+from activegrasp.outputs import write_text_atomic
 
 RUN_FORMAT = "activegrasp.active_run"
 RUN_FORMAT_VERSION = 1
@@ -66,13 +67,9 @@ class RunFolder:
                                      "use another --out")
             return False
         (p / "checkpoints").mkdir(parents=True, exist_ok=True)
-        tmp = p / "run.json.tmp"
-        tmp.write_text(json.dumps({"format": RUN_FORMAT, "format_version": RUN_FORMAT_VERSION, "run": identity},
-                                  indent=1, sort_keys=True))
-        os.replace(tmp, meta)
+        write_text_atomic(meta, json.dumps({"format": RUN_FORMAT, "format_version": RUN_FORMAT_VERSION, "run": identity},
+                                           indent=1, sort_keys=True))
         return True
 
     def write_json(self, name: str, obj) -> None:
-        tmp = self.path / (name + ".tmp")
-        tmp.write_text(json.dumps(obj, indent=1, sort_keys=True))
-        os.replace(tmp, self.path / name)
+        write_text_atomic(self.path / name, json.dumps(obj, indent=1, sort_keys=True))

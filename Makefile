@@ -22,11 +22,12 @@ demo: $(STAMP)
 	$(BIN)/activegrasp render --object can_00 --scene-seed 0 --grasps 3 --out demo/pictures
 	@echo "report: demo/experiment/report.html (and report.md); pictures: demo/pictures"
 
+# two pytest-xdist workers on the 2 cores; the tests of the shared tiny experiment stay on one of them
 test: $(STAMP)
-	$(BIN)/python -m pytest -q
+	$(BIN)/python -m pytest -q -n 2 --dist loadgroup
 
 test-all: $(STAMP)
-	$(BIN)/python -m pytest -q -m ''
+	$(BIN)/python -m pytest -q -m '' -n 2 --dist loadgroup
 
 lint: $(STAMP)
 	$(BIN)/ruff check src tests benchmarks

@@ -40,7 +40,9 @@ def machine() -> dict:
 
 
 def write(out: str | Path, result: dict) -> None:
-    result = {"machine": machine(), **result}
+    from activegrasp.provenance import provenance
+
+    result = {"machine": machine(), "provenance": provenance(), **result}
     p = Path(out)
     p.parent.mkdir(parents=True, exist_ok=True)
     tmp = p.with_name(p.name + ".tmp")

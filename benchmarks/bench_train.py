@@ -1,5 +1,7 @@
 """Training speed figures (measured, not asserted): encoder time per scene, head training time per
-epoch per 1,000 grasps (cached codes), inference time per batch of 64 configurations.
+epoch per 1,000 grasps (cached codes), inference time per batch of 64 configurations, and one
+autoencoder training step on a batch of 64 (the decoder's output convolution in channels-last, as the
+package runs it, against the default layout, in the same run).
 
     python benchmarks/bench_train.py [--out benchmarks/results/bench_train.json] [--device cpu]
 """
@@ -59,8 +61,12 @@ def main() -> None:
     for _ in range(reps):
         (model.log_p_success(q64, o1) + 0.5 * model.log_prior(q64, o1)).sum().backward()
     infer = (time.perf_counter() - t0) / reps
+    ae_step, ae_step_default = _autoencoder_steps(dev)
     res = {
         "device": str(dev), "threads": torch.get_num_threads(),
+        "autoencoder_step_batch_64_s": round(ae_step, 3),
+        "autoencoder_step_batch_64_default_layout_s": round(ae_step_default, 3),
+        "autoencoder_speedup_channels_last": round(ae_step_default / ae_step, 2),
         "encoder_time_per_scene_s": round(enc, 5),
         "classifier_epoch_per_1000_grasps_s": round(min(times["classifier"]) / n * 1000, 4),
         "prior_epoch_per_1000_grasps_s": round(min(times["prior"]) / n * 1000, 4),
@@ -68,6 +74,34 @@ def main() -> None:
         "objective_and_gradient_batch_64_s": round(infer, 6),
     }
     write(args.out, res)
+
+
+def _autoencoder_steps(dev: torch.device, reps: int = 3) -> tuple[float, float]:
+    """Best-of-``reps`` time of one autoencoder step (forward, BCE, backward, Adam) on 64 grids: as the
+    package runs it, and with the decoder's output convolution fed in the default memory layout."""
+    from activegrasp.models.networks import ShapeCompletionAE
+
+    x = (torch.rand(64, 32, 32, 32) < 0.05).float().to(dev)
+    y = (torch.rand(64, 32, 32, 32) < 0.1).float().to(dev)
+    ae = ShapeCompletionAE().to(dev)
+    opt = torch.optim.Adam(ae.parameters(), lr=1e-3)
+
+    def default_layout(inp):
+        d = ae.decoder
+        return d.out(d.net(d.fc(ae.encoder(inp)).view(-1, 1, 7, 7, 7)).contiguous()).squeeze(1)
+
+    out = []
+    for forward in (ae, default_layout):
+        best = float("inf")
+        for _ in range(reps):
+            t0 = time.perf_counter()
+            loss = nn.functional.binary_cross_entropy_with_logits(forward(x), y)
+            opt.zero_grad()
+            loss.backward()
+            opt.step()
+            best = min(best, time.perf_counter() - t0)
+        out.append(best)
+    return out[0], out[1]
 
 
 if __name__ == "__main__":

@@ -47,6 +47,8 @@ ROWS = [
       ("query_time_s.explore.median", " ms", 1000, 1)], "< 100 ms (paper 8.11 / 4.15 / 2.53 s)"),
     ("active update: per round (16 queries) / full on 10,000 grasps", "bench_active",
      [("round_update_16_grasps_s", " s", 1, 3), ("full_update_10000_grasps_s", " s", 1, 2)], "< 0.5 s / < 5 s"),
+    ("autoencoder step, batch of 64: channels-last output conv / default layout", "bench_train",
+     [("autoencoder_step_batch_64_s", " s", 1, 2), ("autoencoder_step_batch_64_default_layout_s", " s", 1, 2)], ""),
     ("voxel encoder per scene / heads, one epoch on 10,000 grasps", "bench_train",
      [("encoder_time_per_scene_s", " ms", 1000, 1), ("heads_epoch_10000_grasps_s", " s", 1, 2)], ""),
     ("`collect` trials / s, local pool, 1 / 2 workers (warm)", "bench_backends",

@@ -6,6 +6,7 @@ import json
 import subprocess
 import sys
 import time
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -13,6 +14,16 @@ import pytest
 
 REPO = Path(__file__).resolve().parents[1]
 YCB_DIR = REPO.parent / "shared" / "objects" / "ycb"
+
+
+SHARED_FIXTURES = ("tiny_experiment", "finished_tiny_experiment")
+"""Session fixtures too costly to build once per pytest-xdist worker: their tests run on one worker."""
+
+
+def pytest_collection_modifyitems(config, items):
+    for item in items:
+        if set(SHARED_FIXTURES) & set(getattr(item, "fixturenames", ())):
+            item.add_marker(pytest.mark.xdist_group("tiny_experiment"))
 
 
 @pytest.fixture(scope="session")
@@ -85,9 +96,58 @@ def finished_tiny_experiment(tiny_experiment):
     return tiny_experiment[0]
 
 
-def run_cli(*args, check=True):
-    """Run ``python -m activegrasp ARGS`` in a subprocess, as a user would."""
-    p = subprocess.run([sys.executable, "-m", "activegrasp", *args], capture_output=True, text=True)
+@dataclass
+class CliResult:
+    returncode: int
+    stdout: str
+    stderr: str
+    escaped: BaseException | None = None  # an exception that left main(): a traceback a user would see
+
+
+def cli_in_process(argv: list[str], cwd: str | Path | None = None) -> CliResult:
+    """Run ``activegrasp ARGV`` in this process through ``cli.main`` (what the console script calls), with
+    stdout and stderr captured and the process-wide state it touches restored: the exit code, the output
+    and the files are a user's, without the 4-5 s of a fresh interpreter's imports. An exception that
+    escapes ``main`` is returned as ``escaped`` (a user would see its traceback) with exit code 1."""
+    import contextlib
+    import io
+    import os
+    import signal
+
+    from activegrasp.cli.main import main
+
+    out, err = io.StringIO(), io.StringIO()
+    handler = signal.getsignal(signal.SIGINT)
+    old_cwd = os.getcwd()
+    escaped = None
+    try:
+        if cwd is not None:
+            os.chdir(cwd)
+        with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+            try:
+                code = main([str(a) for a in argv])
+            except SystemExit as exc:  # argparse: usage errors exit 2
+                code = exc.code if isinstance(exc.code, int) else (0 if exc.code is None else 1)
+            except Exception as exc:  # noqa: BLE001 - reported to the test as a traceback would be
+                escaped, code = exc, 1
+    finally:
+        os.chdir(old_cwd)
+        signal.signal(signal.SIGINT, handler)
+        from activegrasp.pipeline import executor
+
+        executor.clear_interrupt()
+    return CliResult(code, out.getvalue(), err.getvalue(), escaped)
+
+
+def run_cli(*args, check=True, subprocess_=False):
+    """Run ``activegrasp ARGS`` as a user would: in this process through the CLI's entry point (default),
+    or as ``python -m activegrasp`` in a subprocess (``subprocess_=True``: signals, environment, a fresh
+    interpreter)."""
+    if subprocess_:
+        p = subprocess.run([sys.executable, "-m", "activegrasp", *args], capture_output=True, text=True)
+    else:
+        p = cli_in_process(list(args))
+        assert p.escaped is None, repr(p.escaped)
     if check:
         assert p.returncode == 0, p.stderr
     return p

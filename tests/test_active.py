@@ -4,6 +4,7 @@
 import json
 import math
 import os
+import shutil
 import signal
 import subprocess
 import sys
@@ -317,7 +318,7 @@ def test_the_active_command_is_identical_with_two_workers(real_run, tiny_model, 
     _same_run(ref, out)
 
 
-@pytest.mark.parametrize("kill_after", [1, 4, 7])
+@pytest.mark.parametrize("kill_after", [pytest.param(1, marks=pytest.mark.slow), 4, pytest.param(7, marks=pytest.mark.slow)])
 def test_the_active_command_killed_and_resumed(real_run, tiny_model, tiny_dataset, tmp_path, kill_after):
     """SIGKILL once ``kill_after`` queries are committed (mid round, at a round's end, late), rerun:
     the same records, log and final model as the uninterrupted run."""
@@ -343,3 +344,46 @@ def test_the_active_command_killed_and_resumed(real_run, tiny_model, tiny_datase
     rc = subprocess.run(args, capture_output=True, text=True)
     assert rc.returncode == 0, rc.stderr
     _same_run(ref, out)
+
+
+def test_full_updates_see_only_the_initial_models_training_split(tiny_model, tiny_dataset):
+    """The tiny model holds out jar_00: the full updates' heuristic grasps are the other objects' feasible ones."""
+    from activegrasp.active.loop import _Features, _training_split
+    from activegrasp.models.grasp_model import load_model
+    from activegrasp.training.data import load_grasp_data
+
+    model, info = load_model(tiny_model[0])
+    heur = load_grasp_data([str(tiny_dataset)])
+    q, y, obj = _training_split(heur, info, _Features(model))
+    keep = (heur.grasp_object != "jar_00") & heur.feasible
+    assert len(y) == int(keep.sum()) == tiny_model[1]["n_train_grasps"] and 0 < len(y) < len(heur.labels)
+    assert np.array_equal(q, heur.configs[keep]) and np.array_equal(y, heur.labels[keep]) and obj.shape == (len(y), 103)
+
+
+def test_the_no_query_control_runs_algorithm_1s_schedule_without_queries(tiny_model, tiny_dataset, tmp_path):
+    from activegrasp.active import run_control
+    from activegrasp.active.loop import model_hash
+    from activegrasp.models.grasp_model import load_model, read_checkpoint
+
+    cfg = _fake_config()
+    out = tmp_path / "control"
+    r = run_control(cfg, tiny_model[0], [str(tiny_dataset)], out, quiet=True)
+    assert r["rounds"] == 3 and r["n_training_split_grasps"] == tiny_model[1]["n_train_grasps"]
+    hashes = [model_hash(load_model(out / "checkpoints" / f"round_{k:04d}.pt")[0]) for k in (1, 2, 3)]
+    assert len(set(hashes)) == 3 and model_hash(load_model(tiny_model[0])[0]) not in hashes  # every update moved it
+    metas = [json.loads(read_checkpoint(out / "checkpoints" / f"round_{k:04d}.pt")["metrics"]) for k in (1, 2, 3)]
+    # rounds 1 and 3: queries_per_round heuristic grasps in place of the queries; round 2 (K = 2): the split
+    assert [m["update"] for m in metas] == ["round", "full", "round"]
+    assert [m["n_update_grasps"] for m in metas] == [4, r["n_training_split_grasps"], 4]
+    assert all(m["n_active"] == 0 for m in metas)
+    # killed after round 1 (later checkpoints gone), resumed: the same weights as the uninterrupted run
+    cut = tmp_path / "cut"
+    shutil.copytree(out, cut)
+    for name in ("checkpoints/round_0002.pt", "checkpoints/round_0003.pt", "final.pt"):
+        (cut / name).unlink()
+    again = run_control(cfg, tiny_model[0], [str(tiny_dataset)], cut, quiet=True)
+    assert model_hash(load_model(again["final_model"])[0]) == hashes[-1]
+    with pytest.raises(RunFolderError, match="other settings"):  # another run's folder is refused
+        run_control(_fake_config(seed=2), tiny_model[0], [str(tiny_dataset)], cut, quiet=True)
+    with pytest.raises(RunFolderError, match="other settings"):  # a control folder is no active run's
+        run_active(cfg, tiny_model[0], [str(tiny_dataset)], out, FakeOracle(), quiet=True)

@@ -10,8 +10,6 @@ import hashlib
 import os
 import pickle
 import shutil
-import subprocess
-import sys
 from pathlib import Path
 
 import h5py
@@ -19,6 +17,7 @@ import numpy as np
 import pytest
 
 from activegrasp.collect import CollectConfig, collect
+from conftest import cli_in_process
 
 PWNED = "PWNED"  # a hostile pickle would create this file beside the fixtures
 
@@ -150,8 +149,8 @@ def files(tmp_path_factory, finished_tiny_experiment):
     shutil.copytree(finished_tiny_experiment, exp, ignore=shutil.ignore_patterns("*.h5", "*.pt", "*.png", "report.*"))
     for name, rel, text in (("exp_badstages", "stages.json", "{broken"), ("exp_badconfig", "experiment.json", "[]"),
                             ("exp_badjson", "experiment.json", "{broken"), ("exp_stagelist", "stages.json", "[1]"),
-                            ("exp_badeval", "eval/builtin_heuristic.json", "{broken"),
-                            ("exp_evalshape", "eval/builtin_heuristic.json", '{"overall": 3}'),
+                            ("exp_badeval", "eval/builtin/heuristic.json", "{broken"),
+                            ("exp_evalshape", "eval/builtin/heuristic.json", '{"overall": 3}'),
                             ("exp_badentropy", "entropy.json", "{broken"),
                             ("exp_badarms", "active_s0/arms.json", "{broken"),
                             ("exp_badbandit", "active_s0/bandit.jsonl", "{broken\n"),
@@ -309,6 +308,8 @@ def _cases() -> list[tuple[str, str, list[str]]]:
     add("experiment", "--out", _paths(["exp_foreign", "words.txt", "exp_badstages", "exp_badconfig", "exp_badjson",
                                        "exp_stagelist", "exp_myreport", "good.h5"] + OUT_FILES_BAD[1:]))
     add("experiment", "--seeds", COUNT_BAD[:5] + ["1000"])
+    add("experiment", "--poses", COUNT_BAD[:5] + ["100000"])
+    add("experiment", "--test-objects", ["novel_can_00", "a,,b", "x,x", ""])  # without --objects-dir; empty names
     # report
     add("report", "", _paths(["missing", "words.txt", "somedir", "exp_foreign", "exp_badstages", "exp_badconfig", "exp_badjson",
                               "exp_stagelist", "exp_badeval", "exp_evalshape", "exp_badentropy", "exp_badarms", "exp_badbandit",
@@ -319,7 +320,8 @@ def _cases() -> list[tuple[str, str, list[str]]]:
     add("render", "--grasps", COUNT_BAD[:5])
     add("render", "--out", _paths(["words.txt", "good.h5"] + OUT_FILES_BAD[1:]))
     # objects
-    add("objects", "--set", ["bogus"])
+    add("objects", "--set", ["bogus", "Novel"])
+    add("evaluate", "--objects", ["novel_nope"])
     return rows
 
 
@@ -340,7 +342,8 @@ def _state(d: Path) -> dict:
 def test_bad_input_exits_2_in_one_line_and_touches_nothing(files, argv):
     before = _state(files)
     args = [a.replace("{d}", str(files)) for a in argv]
-    p = subprocess.run([sys.executable, "-m", "activegrasp", *args], capture_output=True, text=True, timeout=90, cwd=files)
+    p = cli_in_process(args, cwd=files)  # the CLI's entry point in this process: the user's exit code and output
+    assert p.escaped is None, f"a traceback: {p.escaped!r}"
     lines = p.stderr.strip().splitlines()
     assert p.returncode == 2, (args, p.returncode, p.stderr[-2000:])
     assert len(lines) == 1 and "Traceback" not in p.stderr, p.stderr[-2000:]

@@ -11,10 +11,12 @@ from conftest import run_cli as run
 def test_objects_json():
     r = last_json(run("objects", "--json"))
     sets = {o["set"] for o in r["objects"]}
-    assert sets == {"train", "test"}
+    assert sets == {"train", "test", "novel"}
     for o in r["objects"]:
         assert {"name", "set", "extents_m", "mass_kg"} <= set(o)
     assert sum(o["set"] == "test" for o in r["objects"]) == 8
+    novel = last_json(run("objects", "--set", "novel", "--json"))["objects"]
+    assert len(novel) == sum(o["set"] == "novel" for o in r["objects"]) >= 40
 
 
 @pytest.mark.skipif(not YCB_DIR.is_dir(), reason="../shared/objects/ycb is not here")
@@ -100,7 +102,7 @@ def test_entropy_of_a_dataset_and_against_a_reference(tiny_dataset):
     r = last_json(run("entropy", "--data", str(tiny_dataset), "--reference", str(tiny_dataset), "--subsets", "2", "--json"))
     assert set(r["data"]) == {"config", "palm_pose", "joints"} and all(np.isfinite(v) for v in r["data"].values())
     assert len(r["data_marginal"]) == 14 and len(r["reference"]["config"]["subsets"]) == 2
-    # a subset of the whole set is the whole set: same entropy
+    # the subsets of a set as its own reference are the set (the check of the protocol; the value: below)
     assert r["reference"]["config"]["mean"] == pytest.approx(r["data"]["config"])
 
 
@@ -110,3 +112,18 @@ def test_entropy_refuses_too_few_grasps(tmp_path):
     out = tmp_path / "few.h5"
     collect(CollectConfig(objects=("can_01",), scenes_per_object=1, grasps_per_scene=4, seed=0), out, quiet=True)
     _bad(["entropy", "--data", str(out)], "too few")
+
+
+def test_gaussian_entropy_against_the_closed_form():
+    """A standard normal in 14-D has 7 log(2 pi e) nats; scaling one axis by s adds log s; halves of a
+    14-D set in the palm-pose and joint blocks add up for independent blocks."""
+    import math
+
+    from activegrasp.evaluation.entropy import gaussian_entropy
+
+    x = np.random.default_rng(0).standard_normal((200_000, 14))
+    assert gaussian_entropy(x) == pytest.approx(7 * math.log(2 * math.pi * math.e), abs=0.02)
+    y = x.copy()
+    y[:, 3] *= 0.1
+    assert gaussian_entropy(y) - gaussian_entropy(x) == pytest.approx(math.log(0.1), abs=1e-9)
+    assert gaussian_entropy(x[:, :6]) + gaussian_entropy(x[:, 6:]) == pytest.approx(gaussian_entropy(x), abs=0.02)

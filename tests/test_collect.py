@@ -189,3 +189,54 @@ def test_ctrl_c_stops_cleanly_says_how_to_resume_and_resumes(one_worker, tmp_pat
     rc = subprocess.run(args, capture_output=True, text=True)
     assert rc.returncode == 0, rc.stderr
     _same_data(ref, out)
+
+
+def test_rows_past_the_commit_are_truncated_on_resume(one_worker, tmp_path):
+    """A writer killed between writing a scene's rows and advancing /commit leaves rows past the commit:
+    the next open drops them, and the collection goes on to the dataset of an uninterrupted run."""
+    from activegrasp.collect import CollectConfig, collect
+
+    ref, _ = one_worker
+    out = tmp_path / "partial.h5"
+    # the first two scenes, committed; then a third scene's rows written but never committed
+    with h5py.File(ref, "r") as src, h5py.File(out, "w", libver="latest") as dst:
+        for k, v in src.attrs.items():
+            dst.attrs[k] = v
+        for group in ("scenes", "grasps"):
+            g = dst.create_group(group)
+            for name, ds in src[group].items():
+                n = 3 if group == "scenes" else 6  # one scene (2 grasps) past the commit
+                data = ds[:n].copy()
+                if data.dtype.kind == "f":
+                    data[-1 if group == "scenes" else slice(-2, None)] = 99.0  # garbage in the uncommitted rows
+                g.create_dataset(name, data=data, maxshape=(None, *ds.shape[1:]), chunks=ds.chunks,
+                                 **({"compression": ds.compression} if ds.compression else {}))
+        dst.create_dataset("commit", data=np.array([2, 4], dtype="i8"))
+    with h5py.File(out, "r") as f:
+        assert f["scenes"]["size"].shape[0] == 3 and int(f["commit"][0]) == 2
+    collect(CollectConfig(**SMALL), out, workers=1, quiet=True)
+    _same_data(ref, out)
+
+
+PINNED = {"objects": ("can_01", "box_02", "pringles_can"), "scenes_per_object": 1, "grasps_per_scene": 3, "seed": 11}
+"""A small fixed collection whose outcomes are pinned: a change of the world, the heuristic or the trial that
+alters data fails here, and the pinned values are updated in the same commit that says so."""
+
+
+def test_pinned_heuristic_outcomes_do_not_drift(tmp_path):
+    from pathlib import Path
+
+    out = tmp_path / "pinned.h5"
+    collect(CollectConfig(**PINNED), out, workers=1, quiet=True)
+    with h5py.File(out, "r") as f:
+        got = {"label": f["grasps"]["label"][:].astype(int).tolist(), "feasible": f["grasps"]["feasible"][:].astype(int).tolist(),
+               "grasp_type": [x.decode() for x in f["grasps"]["grasp_type"][:]],
+               "config": np.round(f["grasps"]["config"][:].astype(float), 4).tolist(),
+               "lift_height": np.round(f["grasps"]["lift_height"][:].astype(float), 3).tolist()}
+    pinned_file = Path(__file__).parent / "data" / "pinned_heuristic.json"
+    if os.environ.get("ACTIVEGRASP_REPIN"):  # after a change that alters data on purpose
+        pinned_file.write_text(json.dumps(got, indent=1))
+    pinned = json.loads(pinned_file.read_text())
+    assert got["label"] == pinned["label"] and got["feasible"] == pinned["feasible"] and got["grasp_type"] == pinned["grasp_type"]
+    assert np.allclose(got["config"], pinned["config"], atol=2e-4), "the heuristic's grasps drifted"
+    assert np.allclose(got["lift_height"], pinned["lift_height"], atol=2e-3), "the trial's lift heights drifted"

@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import json
 import os
+import shutil
 import signal
 import subprocess
 import sys
@@ -18,6 +19,7 @@ import pytest
 import torch
 
 from activegrasp.data.store import open_for_reading, read_table
+from activegrasp.errors import DatasetError
 from activegrasp.models.grasp_model import load_model
 from conftest import last_json
 from conftest import run_cli as run
@@ -55,11 +57,45 @@ def _readable(folder: Path) -> int:
     return n
 
 
-def _kill_and_resume(args: list[str], out: Path, t_ref: float, seed: int, finished: dict | None = None) -> list[float]:
+def _committed(out: Path) -> dict[Path, int]:
+    """Committed scenes of every dataset under ``out`` (or of ``out`` itself)."""
+    counts = {}
+    for p in sorted(out.rglob("*.h5") if out.is_dir() else [out] if out.is_file() else []):
+        with open_for_reading(p) as f:
+            counts[p] = int(f["commit"][0])
+    return counts
+
+
+def _kill_when_partial(args: list[str], out: Path, total: dict[str, int], timeout: float = 120.0) -> dict[Path, int]:
+    """Start ``args`` and SIGKILL it as soon as a dataset under ``out`` is partly committed (0 < committed <
+    ``total[name]``); returns the commit counts seen after the kill."""
+    proc = subprocess.Popen([sys.executable, "-m", "activegrasp", *args], stdout=subprocess.DEVNULL,
+                            stderr=subprocess.DEVNULL, start_new_session=True)
+    deadline = time.time() + timeout
+    while time.time() < deadline and proc.poll() is None:
+        try:
+            seen = _committed(out)
+        except (OSError, KeyError, DatasetError):  # a file being created or written: look again
+            seen = {}
+        if any(0 < c < total.get(p.name, 0) for p, c in seen.items()):
+            break
+        time.sleep(0.02)
+    assert proc.poll() is None, "the run finished before it was partly written"
+    os.killpg(proc.pid, signal.SIGKILL)
+    proc.wait()
+    _readable(out)
+    return _committed(out)
+
+
+def _kill_and_resume(args: list[str], out: Path, t_ref: float, seed: int, finished: dict | None = None,
+                     partial: dict[str, int] | None = None) -> list[float]:
     """Start ``args``, SIGKILL it at a random moment, check every file; ``KILLS`` times; then run it to
-    the end. Returns the kill moments [s]; ``finished`` collects the experiment stages done at a kill."""
+    the end. Returns the kill moments [s]; ``finished`` collects the experiment stages done at a kill.
+    With ``partial`` (dataset name -> its committed scenes at the end), some kill must leave a dataset
+    partly written, so that the resume starts from partial data, not from nothing or a finished file:
+    when no random moment did, one more kill is timed by the dataset's progress."""
     rng = np.random.default_rng(seed)
-    moments = []
+    moments, at_kills = [], []
     for _ in range(KILLS):
         at = float(rng.uniform(0.1, 0.9) * t_ref)
         proc = subprocess.Popen([sys.executable, "-m", "activegrasp", *args], stdout=subprocess.DEVNULL,
@@ -73,18 +109,30 @@ def _kill_and_resume(args: list[str], out: Path, t_ref: float, seed: int, finish
         moments.append(round(at, 2))
         if out.exists():
             _readable(out)
+            at_kills.append(_committed(out))
         if finished is not None and (out / "stages.json").is_file():
             finished.update(json.loads((out / "stages.json").read_text()))
     assert moments, "the run finished before the first kill: nothing was tested"
+    if partial is not None and not any(0 < c < partial.get(p.name, 0) for k in at_kills for p, c in k.items()):
+        # no random moment fell inside the writing: start again from nothing, kill once partly written
+        shutil.rmtree(out) if out.is_dir() else out.unlink(missing_ok=True)
+        at_kills.append(_kill_when_partial(args, out, partial))
+        moments.append("at partial progress")
     p = run(*args, check=False)
     assert p.returncode == 0, (moments, p.stderr[-3000:])
     assert not [q for q in (out.rglob("*") if out.is_dir() else []) if q.name.endswith(TEMPORARY)], moments
+    if partial is not None:
+        final = _committed(out)
+        assert {p.name: c for p, c in final.items()} == partial, "the resumed datasets differ in size from the reference"
+        cuts = [(p.name, c, final[p]) for k in at_kills for p, c in k.items() if 0 < c < final[p]]
+        assert cuts, ("no kill left a partly written dataset", moments, at_kills)
     return moments
 
 
 def _timed(*args) -> float:
+    """The reference run's time, as a subprocess: the killed runs are subprocesses, start-up included."""
     t0 = time.perf_counter()
-    run(*args)
+    run(*args, subprocess_=True)
     return time.perf_counter() - t0
 
 
@@ -104,7 +152,8 @@ def collect_ref(tmp_path_factory):
 def test_collect_killed_at_random_moments(collect_ref, tmp_path, seed):
     ref, t_ref = collect_ref
     out = tmp_path / "killed.h5"
-    _kill_and_resume([*COLLECT, "--out", str(out), "--workers", "2"], out, t_ref, seed)
+    _kill_and_resume([*COLLECT, "--out", str(out), "--workers", "2"], out, t_ref, seed,
+                     partial={out.name: _committed(ref)[ref]})
     _same_data(ref, out)
 
 
@@ -121,7 +170,8 @@ def active_ref(tiny_model, tiny_dataset, tmp_path_factory):
 def test_active_killed_at_random_moments(active_ref, tmp_path, seed):
     base, ref, t_ref = active_ref
     out = tmp_path / "killed"
-    _kill_and_resume([*base, "--out", str(out), "--workers", str(1 + seed % 2)], out, t_ref, 100 + seed)
+    _kill_and_resume([*base, "--out", str(out), "--workers", str(1 + seed % 2)], out, t_ref, 100 + seed,
+                     partial={"active.h5": _committed(ref / "active.h5")[ref / "active.h5"]})
     _same_run(ref, out)
 
 

@@ -11,20 +11,27 @@ from conftest import run_cli as run
 def test_the_experiment_finishes_every_stage(tiny_experiment):
     out, r, _ = tiny_experiment
     stages = r["stages"]
-    for name in ("heuristic_set_00", "heuristic_set_03", "initial_s0", "passive_s0", "active_s0", "eval_builtin_heuristic",
-                 "eval_builtin_initial_s0", "eval_builtin_passive_s0", "eval_builtin_active_s0", "ablation_round-robin",
-                 "entropy"):
+    for name in ("heuristic_set_00", "heuristic_set_03", "initial_s0", "passive_s0", "active_s0", "control_s0",
+                 "eval_builtin_heuristic", "eval_builtin_initial_s0", "eval_builtin_passive_s0", "eval_builtin_active_s0",
+                 "eval_builtin_control_s0", "eval_novel_heuristic", "eval_novel_active_s0", "eval_novel_control_s0",
+                 "label_active_s0_n6", "label_passive_s0_n18", "ablation_round-robin", "entropy"):
         assert name in stages, name
+    evals = [v for v in stages.values() if v.get("kind") == "eval"]
+    assert {(v["test_set"], v["method"]) for v in evals} == {(s, m) for s in ("builtin", "novel")
+                                                              for m in ("heuristic", "initial", "passive", "active", "control")}
+    meta = json.loads((out / "experiment.json").read_text())
+    assert meta["format_version"] == 2 and set(meta["provenance"]) == {"package_version", "git_commit", "git_dirty"}
     assert json.loads((out / "experiment.json").read_text())["config"]["scale"] == "tiny"
 
 
 def test_the_report_has_every_section_with_numbers(tiny_experiment):
     out, r, _ = tiny_experiment
     md = (out / "report.md").read_text()
-    for section in ("## Success on the test objects (builtin)", "### Which differences survive (builtin, 1 learning seed(s))",
+    for section in ("## Success on the test objects (builtin, 2 objects)", "## Success on the test objects (novel, 2 objects)",
+                    "### Which differences survive (builtin, 1 learning seed(s))", "| active − control |", "**Statistics.**",
                     "## Diversity", "## Bandit ablations", "| round-robin |", "## Bandit statistics", "## Stages"):
         assert section in md, section
-    for method in ("| heuristic |", "| initial |", "| passive |", "| active |"):
+    for method in ("| heuristic |", "| initial |", "| passive |", "| active |", "| control |"):
         assert method in md
     html = (out / "report.html").read_text()
     assert html.startswith("<!DOCTYPE html>") and "<table>" in html and "http" not in html  # offline
@@ -60,14 +67,76 @@ def test_more_seeds_add_their_stages_to_a_finished_experiment(tiny_experiment, t
     for name, rec in r["stages"].items():
         if name != "entropy":  # the entropy table is redone to cover the new seed's queries
             assert stages[name] == rec, name
-    for name in ("initial_s1", "passive_s1", "active_s1", "eval_builtin_initial_s1", "eval_builtin_active_s1"):
+    for name in ("initial_s1", "passive_s1", "active_s1", "control_s1", "eval_builtin_initial_s1", "eval_builtin_active_s1",
+                 "eval_novel_control_s1", "label_active_s1_n6", "label_passive_s1_n18", "variance_encoder_v1",
+                 "variance_heads_v1", "variance_planner_v1", "variance_scenes_v1"):
         assert name in stages, name
     assert stages["entropy"]["runs"] == ["ablation_round-robin", "active_s0", "active_s1"]
     assert json.loads((out / "experiment.json").read_text())["config"]["seeds"] == 2
     md = (out / "report.md").read_text()
     assert "### Which differences survive (builtin, 2 learning seed(s))" in md
+    assert "## Where the seed spread comes from (novel test set, passive model)" in md
+    for source in ("| all (learning seed) |", "| encoder |", "| heads |", "| planner |", "| scenes |"):
+        row = next(line for line in md.splitlines() if line.startswith(source))
+        assert len(row.split("|")[2].split(",")) == 2, row  # two variants each
     row = next(line for line in md.splitlines() if line.startswith("| active − passive |"))
     assert len(row.split("|")[2].split(",")) == 2  # one difference per seed
     assert row.split("|")[-2].strip().startswith(("survives", "does not survive"))
     fewer = last_json(run("experiment", "--scale", "tiny", "--out", str(out), "--quiet", "--json"))
     assert fewer["stages"] == stages  # a smaller --seeds keeps the experiment's seeds and redoes nothing
+
+
+def _success_rows(md: str, set_name: str) -> dict[str, list[str]]:
+    """The success table of one test set: method -> its cells."""
+    lines = md.splitlines()
+    i = next(j for j, line in enumerate(lines) if line.startswith(f"## Success on the test objects ({set_name},"))
+    rows = {}
+    for line in lines[i + 4:]:
+        if not line.startswith("|"):
+            break
+        cells = [c.strip() for c in line.strip("|").split("|")]
+        rows[cells[0]] = cells
+    return rows
+
+
+def test_the_reports_numbers_are_the_evaluations(tiny_experiment):
+    out, _, _ = tiny_experiment
+    md = (out / "report.md").read_text()
+    for set_name in ("builtin", "novel"):
+        rows = _success_rows(md, set_name)
+        for method in ("heuristic", "initial", "passive", "active", "control"):
+            name = method if method == "heuristic" else f"{method}_s0"
+            r = json.loads((out / "eval" / set_name / f"{name}.json").read_text())
+            scenes = r["scenes"]
+            k, n = sum(s["success"] for s in scenes), len(scenes)
+            cells = rows[method]
+            assert cells[1].startswith(f"{100 * k / n:.1f} %"), (set_name, method, cells)
+            assert cells[2] == f"{100 * r['overall']['success_rate']:.1f}"
+            assert cells[4].startswith(f"{n} (")
+
+
+def test_a_stage_renamed_in_the_layout_cannot_break_the_report(tiny_experiment, tmp_path, monkeypatch):
+    """The report reads the stages' records and the layout's paths, never file or key names: renaming every
+    stage key, and moving the evaluations to where a changed layout puts them, gives the same report."""
+    from activegrasp.experiment import layout as layout_module
+    from activegrasp.experiment.report import write_report
+
+    src, _, _ = tiny_experiment
+    out = tmp_path / "renamed"
+    shutil.copytree(src, out, ignore=shutil.ignore_patterns("report.*"))
+    stages = json.loads((out / "stages.json").read_text())
+    (out / "stages.json").write_text(json.dumps({f"renamed_{i}_{k[::-1]}": v for i, (k, v) in enumerate(stages.items())}))
+    original = layout_module.Layout.eval_file
+    monkeypatch.setattr(layout_module.Layout, "eval_file",
+                        lambda self, s, m, k: self.root / "moved" / f"{m}-{s}-{'x' if k is None else k}.json")
+    for rec in stages.values():
+        if rec.get("kind") == "eval":
+            new = out / "moved" / f"{rec['method']}-{rec['test_set']}-{'x' if rec['seed_index'] is None else rec['seed_index']}.json"
+            new.parent.mkdir(exist_ok=True)
+            original(layout_module.Layout(out), rec["test_set"], rec["method"], rec["seed_index"]).rename(new)
+    write_report(out)
+
+    def body(md: str) -> str:
+        return md.split("## Stages")[0]
+
+    assert body((out / "report.md").read_text()) == body((src / "report.md").read_text())

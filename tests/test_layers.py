@@ -1,4 +1,4 @@
-"""Imports point down (STYLE.md): each layer, imported alone in a fresh process, pulls in none of the
+"""Imports point down (the layers of the README's Layout section): each layer, imported alone in a fresh process, pulls in none of the
 heavy libraries of the layers it must not depend on."""
 
 import subprocess
@@ -23,6 +23,10 @@ LAYERS = [
     ("activegrasp.pipeline.scene", ("torch",)),
     ("activegrasp.pipeline.executor", ("mujoco", "torch")),
     ("activegrasp.collect", ("torch",)),
+    ("activegrasp.experiment.layout", ("mujoco", "torch", "numpy")),
+    ("activegrasp.experiment.config", ("mujoco", "torch")),
+    ("activegrasp.provenance", ("mujoco", "torch")),
+    ("activegrasp.runtime", ("mujoco", "torch")),
     ("activegrasp.cli.main", ("mujoco", "torch")),  # commands import their library only when run
 ]
 

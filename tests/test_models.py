@@ -192,3 +192,25 @@ def test_warm_start_update_keeps_encoder_and_standardisation(tiny_dataset, tiny_
     m2, _ = load_model(tiny_model[0])
     update_heads(m2, d, HeadUpdateConfig(epochs=2, lr=1e-3, prior_lr=1e-3, batch_size=16, seed=0))
     assert all(torch.equal(v, m2.state_dict()[k]) for k, v in state.items())
+
+
+def test_the_channels_last_decoder_computes_what_the_default_layout_does():
+    """The decoder's output convolution runs in channels-last (a faster backward on the CPU): the same
+    outputs and weight gradients as the default layout, to float32 rounding."""
+    from activegrasp.models.networks import ShapeCompletionAE
+
+    torch.manual_seed(0)
+    ae = ShapeCompletionAE().eval()
+    x = (torch.rand(3, 32, 32, 32) < 0.05).float()
+    y = (torch.rand(3, 32, 32, 32) < 0.1).float()
+    d = ae.decoder
+
+    def grads(out):
+        ae.zero_grad()
+        torch.nn.functional.binary_cross_entropy_with_logits(out, y).backward()
+        return out.detach(), d.out.weight.grad.clone(), d.net[0].weight.grad.clone()
+
+    fast = grads(ae(x))
+    slow = grads(d.out(d.net(d.fc(ae.encoder(x)).view(-1, 1, 7, 7, 7)).contiguous()).squeeze(1))
+    for a, b in zip(fast, slow, strict=True):
+        assert torch.allclose(a, b, rtol=1e-4, atol=1e-6)

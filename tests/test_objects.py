@@ -5,7 +5,12 @@ import pytest
 
 from activegrasp.perception.observation import full_object_grid, perceive
 from activegrasp.sim.camera import CameraConfig, DepthCamera
-from activegrasp.sim.objects import builtin_test_objects, builtin_train_objects
+from activegrasp.sim.objects import (
+    ObjectRegistry,
+    builtin_novel_objects,
+    builtin_test_objects,
+    builtin_train_objects,
+)
 from activegrasp.sim.scene import SimWorld
 
 FAMILIES = {"box", "can", "bottle", "jar", "sphere", "ellipsoid", "bowl", "mug", "convex"}
@@ -43,6 +48,28 @@ def test_test_set_has_the_papers_objects_with_real_dimensions():
         o = objs[name]
         assert o.mass == pytest.approx(mass)
         assert sorted(o.extents) == pytest.approx(sorted(ext), abs=0.006), name
+
+
+NEW_KINDS = {"plate", "bar", "capsule", "prism", "frustum", "lblock", "dumbbell", "plunger"}
+
+
+def test_novel_set_is_large_not_in_training_and_has_the_kinds_training_lacks():
+    novel, train = builtin_novel_objects(), builtin_train_objects()
+    assert len(novel) >= 40 and len({o.name for o in novel}) == len(novel)
+    assert all(o.set == "novel" and o.name.startswith("novel_") for o in novel)
+    assert not {o.name for o in novel} & {o.name for o in train + builtin_test_objects()}
+    kinds = {o.category for o in novel}
+    assert kinds >= FAMILIES and kinds - FAMILIES == NEW_KINDS  # other instances of every family, and new families
+    for o in novel:  # no novel object is a copy of a training object: same family, extents within 3 mm
+        twins = [t.name for t in train if t.category == o.category and np.abs(np.sort(o.extents) - np.sort(t.extents)).max() < 0.003]
+        assert not twins, (o.name, twins)
+        assert 0.015 <= o.extents.min() and o.extents.max() <= 0.25, o.name
+        assert 0.03 <= o.mass <= 1.0 and 0.3 <= o.friction <= 1.0, o.name
+    heights = np.array([o.extents[2] for o in novel])
+    assert (heights < 0.04).sum() >= 4 and heights.min() < 0.025  # low objects, which training lacks
+    assert [tuple(o.extents) for o in novel] == [tuple(o.extents) for o in builtin_novel_objects()]
+    reg = ObjectRegistry.default()
+    assert [o.name for o in reg.select("novel")] == [o.name for o in novel]
 
 
 def _visible_extents(world, img, obs):
@@ -86,7 +113,7 @@ def check_object(obj, seed=3):
     return err, obs.size - true_ext
 
 
-@pytest.mark.parametrize("obj", builtin_train_objects() + builtin_test_objects(), ids=lambda o: o.name)
+@pytest.mark.parametrize("obj", builtin_train_objects() + builtin_test_objects() + builtin_novel_objects(), ids=lambda o: o.name)
 def test_builtin_object_settles_and_is_perceived(obj):
     err_visible, _ = check_object(obj)
     assert np.all(np.abs(err_visible) < 0.01), f"{obj.name}: size error vs visible extents {err_visible}"

@@ -251,6 +251,18 @@ def test_evaluate_compares_planners_on_identical_scenes(tiny_model, tmp_path):
     hs = json.loads((tmp_path / "h.json").read_text())["scenes"]
     ms = json.loads((tmp_path / "m.json").read_text())["scenes"]
     assert [s["scene_seed"] for s in hs] == [s["scene_seed"] for s in ms]
+    for r, scenes in ((h, hs), (m, ms)):  # the summary is the per-scene records' counts
+        o = r["overall"]
+        assert o["successes"] == sum(s["success"] for s in scenes)
+        assert o["planning_failures"] == sum(s["planning_failure"] for s in scenes)
+        assert o["side"]["n"] + o["overhead"]["n"] == sum(s["grasp_type"] != "" for s in scenes)
+        for name, b in r["objects"].items():
+            mine = [s for s in scenes if s["object"] == name]
+            assert (b["n"], b["successes"]) == (len(mine), sum(s["success"] for s in mine))
+        # over objects: an interval that resamples the 2 objects, the effective attempts at most the attempts
+        assert o["n_objects"] == 2 and 0 <= o["ci95_objects"][0] <= o["success_rate"] <= o["ci95_objects"][1] <= 1
+        assert 0 < o["effective_n"] <= o["n"]
+        assert r["provenance"]["package_version"] and len(r["provenance"]["git_commit"] or "x" * 40) == 40
     assert m["overall"]["mean_predicted_success"] is not None
 
 

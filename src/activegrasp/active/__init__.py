@@ -2,7 +2,7 @@
 
 from activegrasp.active.arms import ARMS, ArmConfig, Query, QueryArms, UncertaintyObjective, squash
 from activegrasp.active.bandit import STRATEGIES, Bandit
-from activegrasp.active.loop import ActiveConfig, run_active, summarise_run
+from activegrasp.active.loop import ActiveConfig, run_active, run_control, summarise_run
 from activegrasp.active.oracle import ActiveWorker, Oracle, SimOracle
 
 __all__ = [
@@ -18,6 +18,7 @@ __all__ = [
     "SimOracle",
     "UncertaintyObjective",
     "run_active",
+    "run_control",
     "squash",
     "summarise_run",
 ]

@@ -5,8 +5,9 @@
             a fresh scene of the object is placed, settled and seen   (the oracle, in workers)
             the bandit picks an arm; the arm plans the query; the bandit gets the arm's reward
         the simulated trials label the round's queries                (the oracle, in workers)
-        update the classifier and the prior: E epochs on this round's queries, or on all heuristic
-        and active data every K-th round (encoder and standardisation frozen)
+        update the classifier and the prior: E epochs on this round's queries, or on the initial
+        model's heuristic training split and all active data every K-th round (encoder and
+        standardisation frozen; the initial model's held-out grasps never enter)
         checkpoint
 
 Colliding queries are stored and count as failures (no re-planning), as in the authors' pipeline.
@@ -87,6 +88,13 @@ class ActiveConfig:
         if not self.objects:
             raise ParameterError("objects", "selects no object")
 
+    @property
+    def setup(self):
+        """The world the queries are made in (the oracle's): the objects of ``objects_dir`` besides the built-in ones."""
+        from activegrasp.pipeline.scene import SceneSetup
+
+        return SceneSetup(self.objects_dir)
+
     def job(self, t: int) -> SceneJob:
         """The scene of query ``t``: object block ``t // object_every`` picks a random object."""
         block = t // self.object_every
@@ -153,7 +161,7 @@ def run_active(config: ActiveConfig, model_path: str | Path, data_paths: list[st
     run.open(identity)
     prior_data = info["config"].get("prior_data", "success")
     feats = _Features(init_model)  # the encoder is frozen: the same for every checkpoint
-    heur_obj = feats.of(heur.voxels, heur.sizes)[torch.from_numpy(heur.grasp_scene)]
+    heur_q, heur_y, heur_obj = _training_split(heur, info, feats)
 
     with GraspStore.open(run.file("active.h5"), identity) as store:
         n_done = store.n_grasps
@@ -236,13 +244,9 @@ def run_active(config: ActiveConfig, model_path: str | Path, data_paths: list[st
             obj = torch.cat([scene_obj[int(i)] for i in sel])
             q, y = rows["config"][sel], rows["label"][sel]
             if full:
-                q, y = np.concatenate([heur.configs, q]), np.concatenate([heur.labels, y])
+                q, y = np.concatenate([heur_q, q]), np.concatenate([heur_y, y])
                 obj = torch.cat([heur_obj, obj])
-            upd = HeadUpdateConfig(epochs=config.epochs, lr=config.lr, prior_lr=config.lr, batch_size=config.batch_size,
-                                   prior_batch_size=config.batch_size, schedule="constant",
-                                   seed=child_seed(config.seed, KEY_UPDATE, r) % (2**63))
-            with one_thread():
-                update_heads(model, _head_data(q, obj, y, prior_data, device), upd)
+            _update(model, q, obj, y, r, config, prior_data, device)
             save_model(run.checkpoint(r + 1), model, {**info["config"], "active": identity["config"]},
                        info["datasets"], {"round": r + 1, "n_active": n_done, "update": "full" if full else "round",
                                           "n_update_grasps": int(len(y))})
@@ -258,6 +262,78 @@ def run_active(config: ActiveConfig, model_path: str | Path, data_paths: list[st
     run.write_json("rounds.json", summary["per_round"])
     summary.update({"out": str(run.path), "final_model": str(run.file("final.pt")), "wall_time_s": time.perf_counter() - t_start})
     return summary
+
+
+def _training_split(heur, info: dict, feats: _Features) -> tuple[np.ndarray, np.ndarray, torch.Tensor]:
+    """The heuristic grasps the initial model trained on (its training objects; feasible ones unless it
+    trained on infeasible grasps too): the full updates see no held-out grasp. Returns the grasps'
+    configurations, labels and object inputs. A checkpoint that does not name its training objects
+    (not made by ``activegrasp train``) has all the grasps used."""
+    cfg = info.get("config", {})
+    keep = np.ones(len(heur.labels), dtype=bool)
+    if cfg.get("train_objects"):
+        keep &= np.isin(heur.grasp_object, list(cfg["train_objects"]))
+    if not cfg.get("include_infeasible", False):
+        keep &= heur.feasible
+    idx = np.flatnonzero(keep)
+    obj = feats.of(heur.voxels, heur.sizes)[torch.from_numpy(heur.grasp_scene[idx])]
+    return heur.configs[idx], heur.labels[idx], obj
+
+
+def _update(model: GraspModel, q: np.ndarray, obj: torch.Tensor, y: np.ndarray, r: int, config: ActiveConfig,
+            prior_data: str, device: torch.device) -> None:
+    """Round ``r``'s update of the heads (Algorithm 1's schedule: E epochs at the constant rate)."""
+    upd = HeadUpdateConfig(epochs=config.epochs, lr=config.lr, prior_lr=config.lr, batch_size=config.batch_size,
+                           prior_batch_size=config.batch_size, schedule="constant",
+                           seed=child_seed(config.seed, KEY_UPDATE, r) % (2**63))
+    with one_thread():
+        update_heads(model, _head_data(q, obj, y, prior_data, device), upd)
+
+
+KEY_CONTROL = 0xC0A7
+
+
+def run_control(config: ActiveConfig, model_path: str | Path, data_paths: list[str], out: str | Path,
+                quiet: bool = False, device: str | torch.device = "cpu") -> dict:
+    """The no-query control of Algorithm 1: its exact update schedule from the same initial model, with
+    the queries removed. Round ``r``'s update sees ``queries_per_round`` heuristic grasps of the initial
+    model's training split (drawn without replacement, seeded) in place of the round's queries; every
+    ``full_update_every``-th round sees the training split alone. Same epochs, rates, batch sizes and
+    update seeds as ``run_active``, so active - control is what the queries add. Resumes at the last
+    round checkpoint; no simulation."""
+    t_start = time.perf_counter()
+    device = resolve_device(device)
+    N, M, K = config.rounds, config.queries_per_round, config.full_update_every
+    init_model, info = load_model(model_path, device)
+    identity = {"control": True, "config": json.loads(json.dumps(dataclasses.asdict(config))),
+                "initial_model_weights": model_hash(init_model),
+                "heuristic_data_sha256": [file_sha256(Path(p)) for p in data_paths]}
+    heur = load_grasp_data(data_paths)
+    run = RunFolder(out)
+    run.open(identity)
+    prior_data = info["config"].get("prior_data", "success")
+    heur_q, heur_y, heur_obj = _training_split(heur, info, _Features(init_model))
+    k = run.completed_checkpoints()
+    model = load_model(run.checkpoint(k), device)[0] if k else init_model
+    log = []
+    for r in range(k, N):
+        full = (r + 1) % K == 0
+        if full:
+            sel = np.arange(len(heur_y))
+        else:
+            rng = np.random.default_rng(child_seed(config.seed, KEY_CONTROL, r))
+            sel = np.sort(rng.choice(len(heur_y), size=min(M, len(heur_y)), replace=False))
+        _update(model, heur_q[sel], heur_obj[torch.from_numpy(sel)], heur_y[sel], r, config, prior_data, device)
+        save_model(run.checkpoint(r + 1), model, {**info["config"], "control": identity["config"]}, info["datasets"],
+                   {"round": r + 1, "n_active": 0, "update": "full" if full else "round", "n_update_grasps": int(len(sel))})
+        log.append({"round": r + 1, "update": "full" if full else "round", "n_update_grasps": int(len(sel))})
+        if not quiet:
+            print(f"control round {r + 1}/{N}: {'full' if full else 'round'} update on {len(sel)} grasps", file=sys.stderr, flush=True)
+    if k < N or not run.file("final.pt").is_file():
+        save_model(run.file("final.pt"), model, {**info["config"], "control": identity["config"]}, info["datasets"],
+                   {"rounds": N, "n_active": 0})
+    return {"out": str(run.path), "final_model": str(run.file("final.pt")), "rounds": N,
+            "n_training_split_grasps": int(len(heur_y)), "wall_time_s": time.perf_counter() - t_start}
 
 
 def _stored_rows(path: Path, with_voxels: bool = False) -> dict[str, np.ndarray]:

@@ -14,7 +14,7 @@ import os
 from pathlib import Path
 
 from activegrasp.errors import InputError
-from activegrasp.outputs import write_text_atomic
+from activegrasp.outputs import OwnedFolder, write_text_atomic
 
 RUN_FORMAT = "activegrasp.active_run"
 RUN_FORMAT_VERSION = 1
@@ -44,32 +44,13 @@ class RunFolder:
     def open(self, identity: dict) -> bool:
         """Create the folder for ``identity``, or check that it holds this same run. Returns True
         when the run is new."""
-        p = self.path
-        if p.exists() and not p.is_dir():
-            raise RunFolderError(f"{p} is a file, not a run folder; give a new or an existing run folder")
-        meta = p / "run.json"
-        if p.is_dir() and any(p.iterdir()):
-            if not meta.is_file():
-                raise RunFolderError(f"{p} holds files that activegrasp active did not write; give an empty or new folder")
-            try:
-                stored = json.loads(meta.read_text())
-            except (OSError, ValueError):
-                raise RunFolderError(f"{meta} is not a readable run description") from None
-            if not isinstance(stored, dict) or stored.get("format") != RUN_FORMAT:
-                raise RunFolderError(f"{meta} is not an activegrasp active run ({RUN_FORMAT!r})")
-            if stored.get("format_version") != RUN_FORMAT_VERSION:
-                raise RunFolderError(f"{meta} has run format version {stored.get('format_version')!r}; this reads {RUN_FORMAT_VERSION}")
-            want = json.loads(json.dumps(identity, sort_keys=True))
-            if stored.get("run") != want:
-                have = stored.get("run") or {}
-                diff = sorted(k for k in set(have) | set(want) if have.get(k) != want.get(k))
-                raise RunFolderError(f"{p} holds a run made with other settings (differs in: {', '.join(diff)}); "
-                                     "use another --out")
-            return False
-        (p / "checkpoints").mkdir(parents=True, exist_ok=True)
-        write_text_atomic(meta, json.dumps({"format": RUN_FORMAT, "format_version": RUN_FORMAT_VERSION, "run": identity},
-                                           indent=1, sort_keys=True))
-        return True
+        owned = OwnedFolder(self.path, "run.json", RUN_FORMAT, RUN_FORMAT_VERSION, "activegrasp active", key="run",
+                            error=RunFolderError)
+        new = owned.check(identity)
+        owned.open()
+        if new:
+            (self.path / "checkpoints").mkdir(parents=True, exist_ok=True)
+        return new
 
     def write_json(self, name: str, obj) -> None:
         write_text_atomic(self.path / name, json.dumps(obj, indent=1, sort_keys=True))

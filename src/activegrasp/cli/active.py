@@ -37,7 +37,6 @@ def add_arguments(p) -> None:
 
 def run(args) -> dict:
     from activegrasp.active import ActiveConfig, ArmConfig, SimOracle, run_active
-    from activegrasp.pipeline.scene import SceneSetup
 
     arms = ArmConfig(**({"squash_base": args.squash_base} if args.squash_base else {}), success_offset=args.success_offset,
                      uncertainty_offset=args.uncertainty_offset, explore_offset=args.explore_offset)
@@ -46,7 +45,7 @@ def run(args) -> dict:
                           full_update_every=args.full_update_every, epochs=args.epochs, lr=args.lr, batch_size=args.batch_size,
                           strategy=args.strategy, ucb_c=args.ucb_c, object_every=args.object_every, seed=args.seed,
                           objects_dir=objects_dir, arms=arms, map=_args.map_config(args))
-    with SimOracle(SceneSetup(objects_dir), workers=args.workers, cache_dir=args.cache_dir, backend=_args.backend(args)) as oracle:
+    with SimOracle(config.setup, workers=args.workers, cache_dir=args.cache_dir, backend=_args.backend(args)) as oracle:
         return run_active(config, args.model, args.data, args.out, oracle, quiet=args.quiet, device=args.device)
 
 

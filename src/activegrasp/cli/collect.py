@@ -12,7 +12,7 @@ HELP = "collect grasp trials with a planner into an HDF5 dataset (resumable)"
 
 
 def add_arguments(p) -> None:
-    p.add_argument("--objects", default="train", help="train, test, dir, all or a comma-separated list of names")
+    p.add_argument("--objects", default="train", help="train, test, novel, dir, all or a comma-separated list of names")
     p.add_argument("--scenes-per-object", type=_args.count(100_000), default=2)
     p.add_argument("--grasps-per-scene", type=_args.count(1000), default=3)
     p.add_argument("--planner", default="heuristic", help="grasp planner (heuristic)")

@@ -13,7 +13,7 @@ def add_arguments(p) -> None:
     g = p.add_mutually_exclusive_group(required=True)
     g.add_argument("--model", default=None, help="model file (.pt)")
     g.add_argument("--planner", default=None, choices=["heuristic"], help="evaluate the heuristic planner instead")
-    p.add_argument("--objects", default="test", help="test, train, dir, all or a comma-separated list (default test)")
+    p.add_argument("--objects", default="test", help="test, novel, train, dir, all or a comma-separated list (default test)")
     p.add_argument("--poses-per-object", type=_args.count(10_000), default=5)
     p.add_argument("--out", default=None, help="write the full results (every scene) to this JSON file")
     _args.objects_dir(p)
@@ -43,6 +43,12 @@ def human(r: dict) -> str:
     lines = [f"{'object':24s} {'success':>24s}   {'side':>24s}   {'overhead':>24s}  plan fails"]
     for name, b in [*r["objects"].items(), ("ALL", r["overall"])]:
         lines.append(f"{name:24s} {fmt(b):>24s}   {fmt(b['side']):>24s}   {fmt(b['overhead']):>24s}  {b['planning_failures']}")
+    o = r["overall"]
+    if o["n"]:
+        deff = "-" if o["design_effect"] is None else f"{o['design_effect']:.1f}"
+        lines.append(f"over objects: {o['success_rate']:.1%} [{o['ci95_objects'][0]:.0%}, {o['ci95_objects'][1]:.0%}] "
+                     f"(resampling {o['n_objects']} objects); design effect {deff}, "
+                     f"{o['effective_n']:.0f} effective of {o['n']} attempts")
     t = r["plan_time_s"]
     lines.append(f"planning time per grasp: median {t['p50']:.3f} s, 90th percentile {t['p90']:.3f} s")
     if r["overall"]["mean_predicted_success"] is not None:

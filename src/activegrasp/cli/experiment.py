@@ -6,32 +6,47 @@ from pathlib import Path
 
 from activegrasp.cli import _args
 
-HELP = "the paper's experiment: heuristic data, initial / passive / active models, evaluation, entropy, report"
+HELP = "the paper's experiment: heuristic data, initial / passive / active / control models, evaluation, entropy, report"
 
 
 def add_arguments(p) -> None:
     p.add_argument("--scale", default="small", choices=["tiny", "small", "paper"], help="sizes of every stage (default small)")
     p.add_argument("--out", required=True, help="experiment folder (created; an existing one of the same settings is resumed)")
-    p.add_argument("--seeds", type=_args.count(10), default=1, help="independent seeds of the learning stages (default 1)")
-    p.add_argument("--objects-dir", default=None, help="mesh objects holding the paper's 8 test objects (e.g. the YCB meshes): a second test set")
+    p.add_argument("--seeds", type=_args.count(10), default=None,
+                   help="independent seeds of the learning stages (default: 5 at paper scale, else 1)")
+    p.add_argument("--objects-dir", default=None,
+                   help="mesh objects (e.g. the YCB meshes): a third test set of every object in the folder")
+    p.add_argument("--test-objects", default=None, help="with --objects-dir: a comma-separated subset of its objects as that test set")
+    p.add_argument("--poses", type=_args.count(1000), default=None,
+                   help="poses per object of every test set (default: the scale's; paper 25 for the paper's 8, 5 for the others)")
     p.add_argument("--cache-dir", default=None, help="where convex decompositions are cached")
     _args.device(p)
     _args.common(p, workers=True)
 
 
 def run(args) -> dict:
+    from activegrasp.errors import InputError
     from activegrasp.experiment import ExperimentConfig, run_experiment
+    from activegrasp.runtime import Runtime
 
+    test_objects = None
+    if args.test_objects is not None:
+        names = [s.strip() for s in args.test_objects.split(",")]
+        if not all(names) or len(set(names)) != len(names):
+            raise InputError(f"--test-objects {args.test_objects!r}: give distinct names separated by single commas")
+        test_objects = tuple(names)
     config = ExperimentConfig(scale=args.scale, seed=args.seed, seeds=args.seeds,
-                              objects_dir=str(Path(args.objects_dir).resolve()) if args.objects_dir else None)
-    return run_experiment(config, args.out, workers=args.workers, quiet=args.quiet, cache_dir=args.cache_dir,
-                          backend=_args.backend(args), device=args.device)
+                              objects_dir=str(Path(args.objects_dir).resolve()) if args.objects_dir else None,
+                              test_objects=test_objects, poses=args.poses)
+    runtime = Runtime(args.workers, _args.backend(args), args.device, args.cache_dir, args.quiet)
+    return run_experiment(config, args.out, runtime=runtime)
 
 
 def human(r: dict) -> str:
     lines = [f"experiment in {r['out']}: report {r['report']['report_html']} ({r['report']['report_md']})"]
     for k, v in r["stages"].items():
-        if k.startswith("eval_"):
-            lines.append(f"  {k[5:]:32s} {100 * v['success_rate']:5.1f} % [{100 * v['ci95'][0]:.0f}, {100 * v['ci95'][1]:.0f}] "
-                         f"({v['successes']}/{v['n']})")
+        if v.get("kind") == "eval":
+            lo, hi = v["ci95_objects"]
+            lines.append(f"  {k[5:]:32s} {100 * v['success_rate']:5.1f} % [{100 * lo:.0f}, {100 * hi:.0f}] over "
+                         f"{v['n_objects']} objects ({v['successes']}/{v['n']}, {v['effective_n']:.0f} effective)")
     return "\n".join(lines)

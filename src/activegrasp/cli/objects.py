@@ -8,7 +8,7 @@ HELP = "list the objects (built-in train/test sets and --objects-dir)"
 
 
 def add_arguments(p) -> None:
-    p.add_argument("--set", default="all", choices=["all", "train", "test", "dir"], help="which set (default all)")
+    p.add_argument("--set", default="all", choices=["all", "train", "test", "novel", "dir"], help="which set (default all)")
     _args.objects_dir(p)
     _args.common(p, with_seed=False)
 

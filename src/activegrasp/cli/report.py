@@ -13,7 +13,7 @@ def add_arguments(p) -> None:
 
 
 def run(args) -> dict:
-    from activegrasp.evaluation.report import write_report
+    from activegrasp.experiment.report import write_report
 
     return write_report(args.folder)
 

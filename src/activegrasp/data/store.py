@@ -5,7 +5,8 @@ version 2 has no ``fault`` columns (a grasp's reads "unstable" where ``unstable`
 version 1 also has Euler angles of the palm frame itself in ``config`` (recomputed from
 ``world_T_palm``) and no active-learning columns (they read as "no arm", -1 and NaN)::
 
-    /            attrs: format, format_version, created_by, config (JSON of the collection request)
+    /            attrs: format, format_version, created_by, provenance (package version, git commit, dirty),
+                 config (JSON of the collection request)
     /scenes/*    one row per scene: object, seed, poses, size vector, voxel grids, timings, and
                  grasp_start / grasp_count into /grasps
     /grasps/*    one row per grasp trial: 14-D object-frame configuration, world palm pose, all 16
@@ -116,8 +117,10 @@ def _create(path: Path, config: dict) -> None:
         f.attrs["format"] = FORMAT_NAME
         f.attrs["format_version"] = FORMAT_VERSION
         from activegrasp import __version__
+        from activegrasp.provenance import provenance
 
         f.attrs["created_by"] = f"activegrasp {__version__}"
+        f.attrs["provenance"] = json.dumps(provenance(), sort_keys=True)  # the code that made the data (not compared on resume)
         f.attrs["config"] = json.dumps(config, sort_keys=True)
         for group, cols in (("scenes", SCENE_COLUMNS), ("grasps", GRASP_COLUMNS)):
             g = f.create_group(group)

@@ -20,7 +20,7 @@ from pathlib import Path
 import numpy as np
 
 from activegrasp.errors import ParameterError
-from activegrasp.metrics import wilson_interval
+from activegrasp.metrics import cluster_rate, wilson_interval
 from activegrasp.outputs import check_output, write_text_atomic
 from activegrasp.pipeline.executor import Backend, WorkerDied, make_executor
 from activegrasp.pipeline.rows import grasp_row, jsonable_row
@@ -43,6 +43,7 @@ class EvalConfig:
     seed: int = 0
     objects_dir: str | None = None
     map: MapConfig = field(default_factory=MapConfig)
+    planner_seed: int = 0  # 0: the scene's own planner stream; else mixed into it (the same scenes, other starts)
 
     def __post_init__(self) -> None:
         if self.poses_per_object < 1:
@@ -82,9 +83,14 @@ class EvalWorker:
         from activegrasp.planning.model_planner import plan_feasible
 
         observed = self.scenes.observe(job)
+        stream = observed.streams.planner
+        if self.config.planner_seed:
+            from activegrasp.rng import child_seed
+
+            stream = child_seed(stream, self.config.planner_seed)
         attempts = plan_feasible(lambda s: self.planner.plan_one(observed.obs, s),
                                  lambda p: self.scenes.check(observed, p),
-                                 observed.streams.planner % (2**31), self.config.map.max_replans)
+                                 stream % (2**31), self.config.map.max_replans)
         rec = {"object": job.object_name, "pose": job.scene_in_object, "scene_seed": job.seed,
                "planner": self.config.planner, "n_attempts": attempts.n_attempts, "rejected": attempts.reasons,
                "plan_time_s": attempts.time_s, "planning_failure": attempts.preshape is None}
@@ -120,10 +126,14 @@ def summarise(records: list[dict]) -> dict:
         return b
 
     times = np.array([r["plan_time_s"] for r in records])
+    overall = block(records)
+    # the poses of one object are not independent trials: the overall rate's interval resamples objects
+    clustered = cluster_rate([r["success"] for r in records], [r["object"] for r in records])
+    overall.update({k: clustered[k] for k in ("ci95_objects", "design_effect", "effective_n", "n_objects")})
     per_object = {o: block([r for r in records if r["object"] == o]) for o in dict.fromkeys(r["object"] for r in records)}
     thumb = np.array([r["config"][12] for r in records if r.get("config") is not None])
     return {
-        "overall": block(records),
+        "overall": overall,
         "objects": per_object,
         "plan_time_s": {"p50": float(np.percentile(times, 50)), "p90": float(np.percentile(times, 90)),
                         "max": float(times.max()), "mean": float(times.mean())},
@@ -171,7 +181,9 @@ def evaluate(config: EvalConfig, out: str | Path | None = None, workers: int = 1
             bar.update(1)
     bar.close()
     summary = summarise(records)
-    result = {"config": dataclasses.asdict(config), **summary, "wall_time_s": time.perf_counter() - t0, "workers": workers,
+    from activegrasp.provenance import provenance
+
+    result = {"config": dataclasses.asdict(config), "provenance": provenance(), **summary, "wall_time_s": time.perf_counter() - t0, "workers": workers,
               "backend": backend.name}
     if out is not None:
         write_text_atomic(out, json.dumps({**result, "scenes": records}, indent=1))

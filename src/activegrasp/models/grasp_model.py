@@ -143,7 +143,9 @@ class ObjectHeads:
 
 
 def save_model(path: str | os.PathLike, model: GraspModel, config: dict, datasets: list[dict], metrics: dict) -> None:
-    """Write a checkpoint atomically (weights, resolved config, training data hashes, metrics)."""
+    """Write a checkpoint atomically (weights, resolved config, training data hashes, metrics, the code's provenance)."""
+    from activegrasp.provenance import provenance
+
     p = Path(path)
     p.parent.mkdir(parents=True, exist_ok=True)
     blob = {
@@ -152,6 +154,7 @@ def save_model(path: str | os.PathLike, model: GraspModel, config: dict, dataset
         "config": json.dumps(config, sort_keys=True),
         "datasets": json.dumps(datasets),
         "metrics": json.dumps(metrics, sort_keys=True),
+        "provenance": json.dumps(provenance(), sort_keys=True),
         "state_dict": {k: v.detach().cpu() for k, v in model.state_dict().items()},
     }
     with atomic_path(p) as tmp:  # removed if interrupted: never a half-written model

@@ -60,7 +60,10 @@ class VoxelDecoder(nn.Module):
 
     def forward(self, code: torch.Tensor) -> torch.Tensor:
         x = self.fc(code).view(-1, 1, 7, 7, 7)
-        return self.out(self.net(x)).squeeze(1)
+        # channels-last before the 8 -> 1 output convolution: its backward in the default layout is a slow
+        # CPU kernel (batch of 64 on 2 cores: 1.6 s -> 0.4 s quiet, 13 s -> 0.6 s with the cores shared), same maths
+        h = self.net(x).contiguous(memory_format=torch.channels_last_3d)
+        return self.out(h).squeeze(1)
 
 
 class ShapeCompletionAE(nn.Module):

@@ -89,6 +89,11 @@ def install_sigint_handler() -> None:
     signal.signal(signal.SIGINT, handler)
 
 
+def clear_interrupt() -> None:
+    """Forget a remembered Ctrl-C (a caller that runs several commands in one process)."""
+    _INTERRUPTED.clear()
+
+
 def check_interrupt() -> None:
     if _INTERRUPTED.is_set():
         raise KeyboardInterrupt

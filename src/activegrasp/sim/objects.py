@@ -18,7 +18,7 @@ import trimesh
 from activegrasp.errors import InputError, UnknownObjectError
 from activegrasp.geometry.transforms import quat_wxyz_to_matrix
 
-OBJECT_SETS = ("train", "test", "dir")
+OBJECT_SETS = ("train", "test", "novel", "dir")
 
 
 @dataclass(frozen=True)
@@ -64,7 +64,7 @@ class Part:
 @dataclass(frozen=True)
 class ObjectSpec:
     """A graspable object. ``mass`` [kg], ``friction`` = sliding coefficient, ``set`` one of
-    ``train``, ``test``, ``dir``; ``category`` names the shape family; ``source`` a file path for
+    ``train``, ``test``, ``novel``, ``dir``; ``category`` names the shape family; ``source`` a file path for
     mesh objects. ``surface`` is the true surface (mesh objects) or None (the union of the parts)."""
 
     name: str
@@ -311,26 +311,37 @@ def builtin_train_objects(seed: int = TRAIN_SEED) -> list[ObjectSpec]:
         w = u(0.05, 0.10)
         sx, sy, sz = w * a[0], max(0.04, w * a[1]), float(np.clip(w * a[2], 0.04, 0.25))
         add("box", box_parts(sx, sy, sz), u(200, 600))
-    for _ in range(6):
-        add("can", cylinder_parts(u(0.025, 0.045), u(0.07, 0.20)), u(400, 900))
-    for _ in range(6):
-        r = u(0.028, 0.045)
-        add("bottle", bottle_parts(r, u(0.15, 0.25), r * u(0.3, 0.5), u(0.025, 0.05)), u(250, 600))
-    for _ in range(4):
-        add("jar", jar_parts(u(0.035, 0.055), u(0.08, 0.15), u(0.01, 0.02)), u(300, 700))
-    for _ in range(3):
-        add("sphere", sphere_parts(u(0.03, 0.06)), u(150, 500))
-    for _ in range(4):
-        a, b = u(0.025, 0.06), u(0.025, 0.05)
-        add("ellipsoid", ellipsoid_parts(a, b, u(0.025, 0.08)), u(200, 600))
-    for _ in range(3):
-        add("bowl", bowl_parts(u(0.05, 0.075), u(0.045, 0.07)), u(1500, 2500))
-    for _ in range(4):
-        add("mug", mug_parts(u(0.035, 0.048), u(0.075, 0.11)), u(1500, 2500))
-    for _ in range(4):
-        pts = rng.normal(size=(14, 3))
-        add("convex", convex_parts(pts, np.array([u(0.05, 0.12), u(0.04, 0.09), u(0.05, 0.15)])), u(300, 800))
+    for cat, count in (("can", 6), ("bottle", 6), ("jar", 4), ("sphere", 3), ("ellipsoid", 4), ("bowl", 3), ("mug", 4),
+                       ("convex", 4)):
+        for _ in range(count):
+            add(cat, *_draw_family(cat, rng))
     return objs
+
+
+def _draw_family(cat: str, rng: np.random.Generator) -> tuple[tuple[Part, ...], float]:
+    """One random instance of a built-in family: its parts and density [kg/m^3] (the draws in a fixed
+    order, so that a set generated from a seed is the same in every version)."""
+    u = rng.uniform
+    if cat == "can":
+        return cylinder_parts(u(0.025, 0.045), u(0.07, 0.20)), u(400, 900)
+    if cat == "bottle":
+        r = u(0.028, 0.045)
+        return bottle_parts(r, u(0.15, 0.25), r * u(0.3, 0.5), u(0.025, 0.05)), u(250, 600)
+    if cat == "jar":
+        return jar_parts(u(0.035, 0.055), u(0.08, 0.15), u(0.01, 0.02)), u(300, 700)
+    if cat == "sphere":
+        return sphere_parts(u(0.03, 0.06)), u(150, 500)
+    if cat == "ellipsoid":
+        a, b = u(0.025, 0.06), u(0.025, 0.05)
+        return ellipsoid_parts(a, b, u(0.025, 0.08)), u(200, 600)
+    if cat == "bowl":
+        return bowl_parts(u(0.05, 0.075), u(0.045, 0.07)), u(1500, 2500)
+    if cat == "mug":
+        return mug_parts(u(0.035, 0.048), u(0.075, 0.11)), u(1500, 2500)
+    if cat == "convex":
+        pts = rng.normal(size=(14, 3))
+        return convex_parts(pts, np.array([u(0.05, 0.12), u(0.04, 0.09), u(0.05, 0.15)])), u(300, 800)
+    raise ValueError(f"no built-in family {cat!r}")
 
 
 def builtin_test_objects() -> list[ObjectSpec]:
@@ -369,6 +380,98 @@ def builtin_test_objects() -> list[ObjectSpec]:
     return t
 
 
+NOVEL_SEED = 2021
+"""Seed of the built-in novel test set (another draw than the training set's)."""
+
+
+def capsule_lying_parts(radius: float, length: float) -> tuple[Part, ...]:
+    """A capsule lying along x (a rolling pin, a marker): ``length`` is the straight part [m]."""
+    q = (np.cos(np.pi / 4), 0.0, np.sin(np.pi / 4), 0.0)
+    return (Part("capsule", (0, 0, radius), q, size=(radius, length / 2)),)
+
+
+def prism_parts(n_sides: int, radius: float, height: float) -> tuple[Part, ...]:
+    """A regular ``n_sides``-gon prism standing on a face (a hexagonal tin, a triangular bar)."""
+    phi = 2 * np.pi * np.arange(n_sides) / n_sides
+    ring = np.column_stack([radius * np.cos(phi), radius * np.sin(phi), np.zeros(n_sides)])
+    pts = np.concatenate([ring, ring + [0, 0, height]])
+    hull = trimesh.convex.convex_hull(pts)
+    return (Part("mesh", vertices=np.asarray(hull.vertices), faces=np.asarray(hull.faces)),)
+
+
+def frustum_parts(r_bottom: float, r_top: float, height: float) -> tuple[Part, ...]:
+    """A truncated cone (a cup, a lamp shade): one convex mesh."""
+    phi = 2 * np.pi * np.arange(32) / 32
+    lo = np.column_stack([r_bottom * np.cos(phi), r_bottom * np.sin(phi), np.zeros(32)])
+    hi = np.column_stack([r_top * np.cos(phi), r_top * np.sin(phi), np.full(32, height)])
+    hull = trimesh.convex.convex_hull(np.concatenate([lo, hi]))
+    return (Part("mesh", vertices=np.asarray(hull.vertices), faces=np.asarray(hull.faces)),)
+
+
+def l_block_parts(sx: float, sy: float, sz: float, step: float) -> tuple[Part, ...]:
+    """An L-shaped block: a slab of height ``step`` [m] with a tower of height ``sz`` on its -x half."""
+    return (Part("box", (0, 0, step / 2), size=(sx / 2, sy / 2, step / 2)),
+            Part("box", (-sx / 4, 0, sz / 2), size=(sx / 4, sy / 2, sz / 2)))
+
+
+def dumbbell_parts(radius: float, bar_radius: float, length: float) -> tuple[Part, ...]:
+    """Two spheres joined by a bar, lying along x."""
+    q = (np.cos(np.pi / 4), 0.0, np.sin(np.pi / 4), 0.0)
+    return (Part("sphere", (-length / 2, 0, radius), size=(radius,)), Part("sphere", (length / 2, 0, radius), size=(radius,)),
+            Part("cylinder", (0, 0, radius), q, size=(bar_radius, length / 2)))
+
+
+def plunger_parts(base_radius: float, base_height: float, handle_radius: float, height: float) -> tuple[Part, ...]:
+    """A flat disc with an upright handle (a plunger, a candlestick)."""
+    return (Part("cylinder", (0, 0, base_height / 2), size=(base_radius, base_height / 2)),
+            Part("cylinder", (0, 0, base_height + (height - base_height) / 2), size=(handle_radius, (height - base_height) / 2)))
+
+
+def builtin_novel_objects(seed: int = NOVEL_SEED) -> list[ObjectSpec]:
+    """The novel test set: 44 generated objects that are not in training, from ``seed``.
+
+    Other instances of the training families (24: box 4, can 3, bottle 3, jar 2, sphere 2, ellipsoid 2,
+    bowl 2, mug 2, convex 4) and 20 of kinds the training set lacks: flat plates 15-35 mm tall (4),
+    bars lying down (3), lying capsules (3), prisms (2), frustums (2), L-blocks (2), dumbbells (2) and
+    plungers (2). Named ``novel_<family>_NN``; sizes 1.5-25 cm, masses 0.03-1 kg, friction 0.3-1.0.
+    """
+    rng = np.random.default_rng(seed)
+    objs: list[ObjectSpec] = []
+    u = rng.uniform
+
+    def add(cat: str, parts: tuple[Part, ...], density: float) -> None:
+        idx = sum(o.category == cat for o in objs)
+        objs.append(ObjectSpec(name=f"novel_{cat}_{idx:02d}", set="novel", category=cat, parts=parts,
+                               mass=_mass_from_density(parts, density, lo=0.03), friction=round(float(u(0.3, 1.0)), 3)))
+
+    for _ in range(4):
+        w = u(0.05, 0.10)
+        add("box", box_parts(w, max(0.04, w * u(0.3, 1.0)), float(np.clip(w * u(0.6, 2.4), 0.045, 0.25))), u(200, 600))
+    for cat, count in (("can", 3), ("bottle", 3), ("jar", 2), ("sphere", 2), ("ellipsoid", 2), ("bowl", 2), ("mug", 2),
+                       ("convex", 4)):
+        for _ in range(count):
+            add(cat, *_draw_family(cat, rng))
+    # the kinds the training set lacks
+    for _ in range(4):
+        add("plate", box_parts(u(0.06, 0.12), u(0.04, 0.09), u(0.015, 0.035)), u(300, 800))
+    for _ in range(3):
+        add("bar", box_parts(u(0.12, 0.22), u(0.02, 0.035), u(0.02, 0.035)), u(300, 900))
+    for _ in range(3):
+        add("capsule", capsule_lying_parts(u(0.012, 0.03), u(0.06, 0.15)), u(300, 900))
+    for n in (6, 3):
+        add("prism", prism_parts(n, u(0.03, 0.05), u(0.06, 0.16)), u(300, 700))
+    for _ in range(2):
+        r = u(0.03, 0.05)
+        add("frustum", frustum_parts(r, r * u(0.5, 0.8), u(0.07, 0.14)), u(300, 700))
+    for _ in range(2):
+        add("lblock", l_block_parts(u(0.08, 0.12), u(0.04, 0.07), u(0.07, 0.14), u(0.025, 0.04)), u(300, 700))
+    for _ in range(2):
+        add("dumbbell", dumbbell_parts(u(0.018, 0.03), u(0.008, 0.012), u(0.08, 0.14)), u(1000, 3000))
+    for _ in range(2):
+        add("plunger", plunger_parts(u(0.04, 0.06), u(0.01, 0.02), u(0.012, 0.02), u(0.12, 0.22)), u(300, 900))
+    return objs
+
+
 class ObjectRegistry:
     """Name -> :class:`ObjectSpec` for the built-in sets and, optionally, a folder of meshes."""
 
@@ -381,7 +484,7 @@ class ObjectRegistry:
 
     @classmethod
     def default(cls, objects_dir: str | None = None, cache_dir: str | None = None) -> ObjectRegistry:
-        objs = builtin_train_objects() + builtin_test_objects()
+        objs = builtin_train_objects() + builtin_test_objects() + builtin_novel_objects()
         if cache_dir is not None and Path(cache_dir).exists() and not Path(cache_dir).is_dir():
             raise InputError(f"--cache-dir {cache_dir} is a file, not a folder")
         if objects_dir is not None:
@@ -403,7 +506,7 @@ class ObjectRegistry:
             ) from None
 
     def select(self, selection: str) -> list[ObjectSpec]:
-        """``train``, ``test``, ``dir``, ``all`` or a comma-separated list of names."""
+        """``train``, ``test``, ``novel``, ``dir``, ``all`` or a comma-separated list of names."""
         sel = selection.strip()
         if sel in OBJECT_SETS:
             found = [o for o in self._objects.values() if o.set == sel]
@@ -414,7 +517,7 @@ class ObjectRegistry:
             return list(self._objects.values())
         names = [s.strip() for s in sel.split(",")]
         if not any(names):
-            raise InputError("no objects selected; give train, test, dir, all or a comma-separated list of names")
+            raise InputError("no objects selected; give train, test, novel, dir, all or a comma-separated list of names")
         if not all(names):
             raise InputError(f"--objects {selection!r} has an empty name; give names separated by single commas")
         dup = sorted({n for n in names if names.count(n) > 1})

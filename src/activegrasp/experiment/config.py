@@ -1,0 +1,101 @@
+"""The experiment's settings: the sizes of every stage per scale, and the test sets."""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+
+from activegrasp.errors import ParameterError
+
+SCALES = ("tiny", "small", "paper")
+PRIOR_WEIGHTS = (0.0, 0.1, 0.5, 1.0, 2.0)
+"""The prior weights of the MAP objective swept for the passive and active models (seed 0, built-in
+test set): log p(q | z) is often +14 to +31 against log p(success) near -0.5, so the prior term can
+decide a plan on its own."""
+EXPERIMENT_FORMAT = "activegrasp.experiment"
+EXPERIMENT_FORMAT_VERSION = 2
+"""2: test sets builtin / novel / meshes (every object of --objects-dir), the no-query control, evaluations
+in eval/<set>/, stage records that say what they are. A version-1 folder is refused (rerun into a new one)."""
+TEST_OBJECTS_YCB = ("001_chips_can", "019_pitcher_base", "021_bleach_cleanser", "004_sugar_box", "006_mustard_bottle",
+                    "073-a_lego_duplo", "053_mini_soccer_ball", "025_mug")
+"""The paper's 8 test objects as named in the YCB layout."""
+ABLATIONS = ("round-robin", "random", "success", "uncertainty", "explore")
+"""The bandit ablations of the ``paper`` scale: the two baselines and each arm alone."""
+
+
+@dataclass(frozen=True)
+class ScaleConfig:
+    """Sizes of every stage."""
+
+    train_objects: tuple[str, ...] | None  # None: the whole built-in training set
+    test_objects: tuple[str, ...] | None  # None: the built-in test set (the paper's 8)
+    scenes_per_object: int
+    grasps_per_scene: int
+    n_sets: int
+    initial_sets: int
+    epochs: int
+    ae_epochs: int
+    rounds: int
+    queries_per_round: int
+    full_update_every: int
+    poses_per_object: int  # of the paper's 8 test objects
+    map_starts: int = 16
+    map_iter: int = 40
+    ablations: tuple[str, ...] = ()  # bandit strategies run in place of UCB (seed 0), evaluated on the built-in test set
+    novel_objects: tuple[str, ...] | None = None  # None: the whole built-in novel set
+    poses_large: int = 5  # poses per object of the novel and mesh sets (many objects: objects, not poses, resolve)
+    seeds: int = 1  # learning seeds when --seeds is not given
+    prior_weights: tuple[float, ...] = PRIOR_WEIGHTS  # the sweep of the MAP prior weight (seed 0)
+
+
+SCALE_PRESETS = {
+    # the test suite's: under 2 minutes on 2 cores
+    "tiny": ScaleConfig(("can_01", "bottle_02", "box_02", "jar_00"), ("pringles_can", "sugar_box"), 1, 3, 4, 2,
+                        4, 1, 3, 6, 2, 1, map_starts=4, map_iter=10, ablations=("round-robin",),
+                        novel_objects=("novel_can_00", "novel_plate_01"), poses_large=1, prior_weights=(0.0, 0.5)),
+    # make demo's: a few minutes on 2 cores
+    "small": ScaleConfig(None, None, 1, 3, 10, 5, 30, 4, 6, 8, 3, 3,
+                         novel_objects=("novel_box_00", "novel_can_01", "novel_bar_00", "novel_plate_01"), poses_large=2),
+    # the paper's sizes: 10 sets of 924 grasps (9,240; the paper 8,988), 128 x 16 queries, 25 poses per
+    # paper test object and method (200 attempts per method, the paper 40), 5 poses of every novel and
+    # mesh object, 5 learning seeds
+    "paper": ScaleConfig(None, None, 3, 7, 10, 5, 90, 30, 128, 16, 4, 25, ablations=ABLATIONS, poses_large=5, seeds=5),
+}
+
+
+@dataclass(frozen=True)
+class ExperimentConfig:
+    scale: str = "small"
+    seed: int = 0
+    seeds: int | None = None  # None: the scale's (paper 5, else 1)
+    objects_dir: str | None = None  # mesh objects: a third test set of every object in the folder
+    test_objects: tuple[str, ...] | None = None  # a subset of the folder's objects (default: every one)
+    poses: int | None = None  # poses per object of every test set (default: the scale's)
+
+    def __post_init__(self) -> None:
+        if self.scale not in SCALES:
+            raise ParameterError("scale", f"must be one of {', '.join(SCALES)}, got {self.scale!r}")
+        if self.seeds is not None and (not isinstance(self.seeds, int) or not 1 <= self.seeds <= 10):
+            raise ParameterError("seeds", f"must be an integer from 1 to 10, got {self.seeds!r}")
+        if self.poses is not None and (not isinstance(self.poses, int) or not 1 <= self.poses <= 1000):
+            raise ParameterError("poses", f"must be an integer from 1 to 1000, got {self.poses!r}")
+        if self.test_objects is not None and self.objects_dir is None:
+            raise ParameterError("test_objects", "names objects of --objects-dir; give --objects-dir too")
+
+    @property
+    def sizes(self) -> ScaleConfig:
+        return SCALE_PRESETS[self.scale]
+
+    @property
+    def n_seeds(self) -> int:
+        return self.sizes.seeds if self.seeds is None else self.seeds
+
+    def poses_of(self, test_set: str) -> int:
+        if self.poses is not None:
+            return self.poses
+        return self.sizes.poses_per_object if test_set == "builtin" else self.sizes.poses_large
+
+    def resolved(self) -> dict:
+        d = dataclasses.asdict(self)
+        d["seeds"] = self.n_seeds
+        return {**d, "sizes": dataclasses.asdict(self.sizes)}

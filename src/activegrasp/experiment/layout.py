@@ -1,0 +1,141 @@
+"""Where everything of an experiment lives: every path and every stage key, named once.
+
+The runner writes through this module and the report reads through it, so neither parses file names
+back: an evaluation stage's record holds its test set, method and seed, and the report groups the
+records by those fields. Renaming a path or a key here changes both sides at once.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+METHODS = ("heuristic", "initial", "passive", "active", "control")
+"""The methods evaluated on every test set: the heuristic planner, the initial model (heuristic sets
+0..initial-1), the passive model (all heuristic sets), the active model (Algorithm 1 from the initial
+model) and the no-query control (Algorithm 1's update schedule from the initial model, without queries)."""
+LEARNED = ("initial", "passive", "active", "control")
+TEST_SETS = ("builtin", "novel", "meshes")
+"""builtin: the paper's 8 test objects from primitives; novel: the built-in novel set (generated objects
+of families and instances not in training); meshes: every object of --objects-dir (e.g. the YCB meshes)."""
+VARIANCE_SOURCES = ("encoder", "heads", "planner", "scenes")
+"""What the seed spread of a model's success is made of, each varied alone around the seed-0 passive model:
+the autoencoder's seed (heads seed 0), the heads' seed (encoder of seed 0), the planner's start seed (the same
+model and scenes), the test scenes (the same model)."""
+SECONDARY_SET = "novel"
+"""The test set of the label-efficiency curve and the seed-0 studies (prior-weight sweep, bandit ablations): the
+novel set, whose 44 objects resolve differences that the paper's 8 cannot."""
+
+
+@dataclass(frozen=True)
+class Layout:
+    root: Path
+
+    # ---- folder-level files
+    @property
+    def meta(self) -> Path:
+        return self.root / "experiment.json"
+
+    @property
+    def stages(self) -> Path:
+        return self.root / "stages.json"
+
+    @property
+    def entropy(self) -> Path:
+        return self.root / "entropy.json"
+
+    @property
+    def figures(self) -> Path:
+        return self.root / "figures"
+
+    @property
+    def models_dir(self) -> Path:
+        return self.root / "models"
+
+    # ---- heuristic data
+    def heuristic_set(self, i: int) -> Path:
+        return self.root / "heuristic" / f"set_{i:02d}.h5"
+
+    @staticmethod
+    def heuristic_stage(i: int) -> str:
+        return f"heuristic_set_{i:02d}"
+
+    # ---- models and learning runs
+    def model(self, method: str, k: int) -> Path:
+        """The checkpoint a method's seed ``k`` is evaluated with."""
+        if method in ("active", "control"):
+            return self.run_dir(method, k) / "final.pt"
+        return self.models_dir / f"{method}_s{k}.pt"
+
+    def run_dir(self, method: str, k: int) -> Path:
+        """The run folder of an active-learning run (``active``, ``control`` or ``ablation_<strategy>``)."""
+        return self.root / f"{method}_s{k}" if not method.startswith("ablation_") else self.root / method
+
+    @staticmethod
+    def learn_stage(method: str, k: int) -> str:
+        return f"{method}_s{k}"
+
+    # ---- evaluations
+    def eval_file(self, test_set: str, method: str, k: int | None) -> Path:
+        return self.root / "eval" / test_set / (method + ("" if k is None else f"_s{k}") + ".json")
+
+    @staticmethod
+    def eval_stage(test_set: str, method: str, k: int | None) -> str:
+        return f"eval_{test_set}_{method}" + ("" if k is None else f"_s{k}")
+
+    # ---- the seed-0 studies
+    def sweep_file(self, method: str, weight: float) -> Path:
+        return self.root / "sweep" / f"{SECONDARY_SET}_{method}_s0_w{weight:g}.json"
+
+    @staticmethod
+    def sweep_stage(method: str, weight: float) -> str:
+        return f"sweep_{SECONDARY_SET}_{method}_s0_w{weight:g}"
+
+    def label_dir(self) -> Path:
+        return self.root / "label_efficiency"
+
+    def label_file(self, method: str, k: int, n_extra: int) -> Path:
+        return self.label_dir() / f"{method}_s{k}_n{n_extra}.json"
+
+    def label_extra_data(self, k: int, n_extra: int) -> Path:
+        return self.label_dir() / f"extra_s{k}_n{n_extra}.h5"
+
+    def label_model(self, k: int, n_extra: int) -> Path:
+        return self.label_dir() / f"passive_s{k}_n{n_extra}.pt"
+
+    @staticmethod
+    def label_stage(method: str, k: int, n_extra: int) -> str:
+        return f"label_{method}_s{k}_n{n_extra}"
+
+    def ablation_file(self, strategy: str) -> Path:
+        return self.root / "ablation" / f"{SECONDARY_SET}_{strategy}.json"
+
+    @staticmethod
+    def ablation_stage(strategy: str) -> str:
+        return f"ablation_{strategy}"
+
+    # ---- where the seed spread comes from: one source varied at a time (seed-0 passive model)
+    def variance_file(self, source: str, k: int) -> Path:
+        return self.root / "variance" / f"{source}_v{k}.json"
+
+    def variance_model(self, source: str, k: int) -> Path:
+        return self.root / "variance" / f"passive_{source}_v{k}.pt"
+
+    @staticmethod
+    def variance_stage(source: str, k: int) -> str:
+        return f"variance_{source}_v{k}"
+
+    # ---- the report
+    @property
+    def report_md(self) -> Path:
+        return self.root / "report.md"
+
+    @property
+    def report_html(self) -> Path:
+        return self.root / "report.html"
+
+
+def records(stages: dict, kind: str) -> list[dict]:
+    """The records of the finished stages of one kind (``eval``, ``sweep``, ``label``, ``ablation``,
+    ``learn``, ``heuristic``), in the order they ran: each record says what it is."""
+    return [v for v in stages.values() if isinstance(v, dict) and v.get("kind") == kind]

@@ -1,0 +1,591 @@
+"""The experiment's report (``activegrasp report DIR``): ``report.md`` and ``report.html`` with PNG
+figures beside them (``figures/``), offline (nothing is fetched), the paper's numbers next to ours."""
+
+from __future__ import annotations
+
+import html
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+
+from activegrasp.errors import InputError
+from activegrasp.experiment.config import EXPERIMENT_FORMAT_VERSION
+from activegrasp.experiment.layout import (
+    LEARNED,
+    METHODS,
+    SECONDARY_SET,
+    VARIANCE_SOURCES,
+    Layout,
+    records,
+)
+from activegrasp.geometry.grasp import CONFIG_NAMES
+from activegrasp.metrics import cluster_rate, paired_difference, wilson_interval
+from activegrasp.outputs import atomic_path, check_output, is_png, write_text_atomic
+
+PAPER = {
+    "success": {"heuristic": None, "initial": 0.325, "passive": 0.525, "active": 0.50},
+    "side": {"initial": 0.786, "passive": 1.0, "active": 0.933},
+    "overhead": {"initial": 0.077, "passive": 0.345, "active": 0.24},
+    "entropy_active": {"config": -6.1, "palm_pose": 0.1, "joints": -6.0},
+    "entropy_heuristic": {"config": -33.6, "palm_pose": -1.5, "joints": -32.1},
+    "arms": {"max_success": (0.965, 8.11, 933), "max_uncertainty": (0.922, 4.15, 522), "explore": (0.933, 2.53, 597)},
+}
+COMPARISONS = (("active", "passive"), ("active", "control"), ("active", "initial"), ("control", "initial"),
+               ("passive", "initial"), ("initial", "heuristic"))
+"""The paired differences the report judges: active - control is what the queries add; active -
+passive is the paper's question."""
+ALPHA = 0.05
+"""A difference survives when its 95 % interval over objects x seeds excludes 0 and the sign-flip test over
+objects gives p < ALPHA (:func:`activegrasp.metrics.paired_difference`)."""
+
+
+def _outcomes(result: dict, seed) -> dict[tuple, bool]:
+    """A result's scene outcomes keyed (seed, object, pose): the key paired_difference pairs on."""
+    return {(seed, s["object"], int(s["pose"])): bool(s["success"]) for s in result.get("scenes", [])}
+
+
+_LOADED: list[Path] = []  # the files this report read, the last one named when its content is wrong
+
+
+def _load(path: Path, kind: type = dict):
+    """A JSON file of the experiment, of top-level type ``kind``; a damaged one is a one-line error."""
+    _LOADED.append(path)
+    try:
+        value = json.loads(path.read_text())
+    except (OSError, ValueError, UnicodeDecodeError):
+        raise InputError(f"{path} is damaged (not JSON); rerun activegrasp experiment on the folder to redo it") from None
+    if not isinstance(value, kind):
+        raise InputError(f"{path} is damaged (a JSON {type(value).__name__}, expected a {kind.__name__})")
+    return value
+
+
+def _load_lines(path: Path) -> list[dict]:
+    """A JSON-lines log (the bandit's decisions)."""
+    _LOADED.append(path)
+    try:
+        lines = [json.loads(x) for x in path.read_text().splitlines() if x.strip()]
+    except (OSError, ValueError, UnicodeDecodeError):
+        raise InputError(f"{path} is damaged (a line is not JSON); rerun activegrasp experiment on the folder") from None
+    if not all(isinstance(x, dict) for x in lines):
+        raise InputError(f"{path} is damaged (a line is not a JSON object)")
+    return lines
+
+
+def _is_report_md(p: Path) -> bool:
+    try:
+        with open(p, "rb") as f:
+            return f.read(64).startswith(b"# activegrasp experiment")
+    except OSError:
+        return False
+
+
+def _is_report_html(p: Path) -> bool:
+    try:
+        with open(p, "rb") as f:
+            return b"<title>activegrasp report</title>" in f.read(400)
+    except OSError:
+        return False
+
+
+def _pct(x) -> str:
+    return "-" if x is None else f"{100 * x:.1f} %"
+
+
+def _num(x, digits: int = 3) -> str:
+    return "-" if x is None or not math.isfinite(x) else f"{x:.{digits}f}"
+
+
+def _rate_ci(k: int, n: int) -> str:
+    if not n:
+        return "-"
+    lo, hi = wilson_interval(k, n)
+    return f"{100 * k / n:.1f} % [{100 * lo:.0f}, {100 * hi:.0f}] ({k}/{n})"
+
+
+def check_report_outputs(out: Path) -> None:
+    """The report's files in ``out`` are absent or were written by this command."""
+    check_output(out / "report.md", "report", "a report", _is_report_md)
+    check_output(out / "report.html", "report", "a report", _is_report_html)
+    for f in (out / "figures").glob("*.png") if (out / "figures").is_dir() else []:
+        check_output(f, "report", "a figure", is_png)
+
+
+def write_report(out: str | Path) -> dict:
+    """Write ``report.md`` and ``report.html`` (and ``figures/*.png``) for the experiment in ``out``.
+    A folder whose files are damaged or were not written by ``activegrasp experiment`` is refused in
+    one line naming the file; a report or figure there that this command did not write is never replaced."""
+    out = Path(out)
+    if out.exists() and not out.is_dir():
+        raise InputError(f"{out} is a file, not an experiment folder")
+    if not (out / "experiment.json").is_file():
+        raise InputError(f"{out} is not an experiment folder (no experiment.json)")
+    meta = _load(out / "experiment.json")
+    if meta.get("format_version") != EXPERIMENT_FORMAT_VERSION:
+        raise InputError(f"{out} holds an experiment of format {meta.get('format_version')!r}; this report reads "
+                         f"{EXPERIMENT_FORMAT_VERSION} (rerun activegrasp experiment into a new folder)")
+    check_report_outputs(out)
+    _LOADED.clear()
+    try:
+        return _write_report(out)
+    except (KeyError, TypeError, IndexError, AttributeError, ValueError) as exc:  # valid JSON, not what we wrote
+        where = _LOADED[-1] if _LOADED else out
+        raise InputError(f"{where} does not hold what activegrasp experiment writes ({type(exc).__name__}: "
+                         f"{str(exc).splitlines()[0] if str(exc) else ''}); rerun activegrasp experiment on {out}") from None
+
+
+class _Report:
+    """What the sections share: the folder's layout and records, the markdown and the figures."""
+
+    def __init__(self, out: Path) -> None:
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+
+        self.plt = plt
+        self.layout = Layout(out)
+        self.exp = _load(self.layout.meta)["config"]
+        self.stages = _load(self.layout.stages) if self.layout.stages.is_file() else {}
+        self.md: list[str] = []
+        self.images: list[tuple[str, str]] = []
+        self.pngs: dict[str, bytes] = {}  # written at the end, once every file read was good
+        self._results: dict[Path, dict] = {}
+
+    def result(self, path: Path) -> dict:
+        if path not in self._results:
+            self._results[path] = _load(path)
+        return self._results[path]
+
+    def evals(self) -> dict[str, dict[str, list[tuple[int | None, dict]]]]:
+        """test set -> method -> [(seed index, evaluation result)], from the stage records."""
+        res: dict[str, dict[str, list]] = {}
+        for rec in records(self.stages, "eval"):
+            f = self.layout.eval_file(rec["test_set"], rec["method"], rec["seed_index"])
+            res.setdefault(rec["test_set"], {}).setdefault(rec["method"], []).append((rec["seed_index"], self.result(f)))
+        return res
+
+    def save(self, fig, name: str, caption: str) -> None:
+        import io
+
+        fig.tight_layout()
+        buf = io.BytesIO()
+        fig.savefig(buf, dpi=100, format="png")
+        self.pngs[name] = buf.getvalue()
+        self.plt.close(fig)
+        self.images.append((name, caption))
+        self.md.extend([f"![{caption}](figures/{name})", ""])
+
+
+def _pooled(runs: list[tuple[int | None, dict]]) -> dict:
+    """The object-level rate of one method over its seeds (objects x seeds resampled)."""
+    succ, obj, seed = [], [], []
+    for k, r in runs:
+        for s in r.get("scenes", []):
+            succ.append(bool(s["success"]))
+            obj.append(s["object"])
+            seed.append(-1 if k is None else k)
+    return cluster_rate(succ, obj, seed)
+
+
+def _ci(lo_hi) -> str:
+    return f"[{100 * lo_hi[0]:.0f}, {100 * lo_hi[1]:.0f}]"
+
+
+def _comparison(runs_a: list[tuple[int | None, dict]], runs_b: list[tuple[int | None, dict]]) -> dict:
+    a, b = {}, {}
+    for k, r in runs_a:
+        a.update(_outcomes(r, k))
+    for k, r in runs_b:
+        b.update(_outcomes(r, k))
+    return paired_difference(a, b, alpha=ALPHA)
+
+
+def _statistics_intro(rep: _Report) -> None:
+    exp = rep.exp
+    rep.md += [f"# activegrasp experiment: scale `{exp['scale']}`, seed {exp['seed']}, {exp['seeds']} learning seed(s)", "",
+               "Simulated reproduction of Lu, Van der Merwe and Hermans (IROS 2020). The paper's numbers are from a real "
+               "robot (40 attempts per method); ours are simulated.", "",
+               "**Statistics.** The poses of one object are not independent trials: the model sees almost the same input in "
+               "every pose and plans the same mode, so success clusters by object, and by learning seed. Rates over several "
+               "objects are given with a 95 % interval that resamples objects and seeds (the pigeonhole bootstrap), with the "
+               "design effect (variance over the binomial one) and the effective number of attempts; a difference between "
+               "methods is the paired per-object difference on the same scenes, with its interval over objects x seeds and "
+               "a sign-flip test over objects. Wilson intervals are given for one object's rate only.", ""]
+
+
+def _success_section(rep: _Report, set_name: str, by_method: dict[str, list]) -> None:
+    plt = rep.plt
+    present = [m for m in METHODS if by_method.get(m)]
+    md = rep.md
+    n_obj = len(by_method[present[0]][0][1]["objects"]) if present else 0
+    md += [f"## Success on the test objects ({set_name}, {n_obj} objects)", "",
+           "| method | success over objects x seeds [95 % CI] | per seed | mean ± std over seeds | attempts (effective) | "
+           "design effect | side / overhead (seed 0) | paper |", "|---|---|---|---|---|---|---|---|"]
+    for m in present:
+        runs = by_method[m]
+        pooled = _pooled(runs)
+        rates = [r["overall"]["success_rate"] for _, r in runs]
+        spread = f"{100 * np.mean(rates):.1f} ± {100 * np.std(rates):.1f}" if len(rates) > 1 else "-"
+        r0 = runs[0][1]["overall"]
+        deff = "-" if pooled["design_effect"] is None else f"{pooled['design_effect']:.1f}"
+        md.append(f"| {m} | {_pct(pooled['success_rate'])} {_ci(pooled['ci95_objects'])} | "
+                  f"{', '.join(f'{100 * x:.1f}' for x in rates)} | {spread} | {pooled['n']} ({pooled['effective_n']:.0f}) | "
+                  f"{deff} | {_pct(r0['side']['success_rate'])} / {_pct(r0['overhead']['success_rate'])} | "
+                  f"{_pct(PAPER['success'].get(m)) if set_name == 'builtin' else '-'} |")
+    md.append("")
+    rows = [(a, b, _comparison(by_method[a], by_method[b])) for a, b in COMPARISONS if by_method.get(a) and by_method.get(b)]
+    rows = [r for r in rows if r[2]]
+    if rows:
+        n_seeds = max(len(by_method.get(m, [])) for m in LEARNED if m in by_method) if any(m in by_method for m in LEARNED) else 1
+        md += [f"### Which differences survive ({set_name}, {n_seeds} learning seed(s))", "",
+               f"A difference survives when its 95 % interval over objects x seeds excludes 0 and the sign-flip test over "
+               f"objects gives p < {ALPHA}. The heuristic has one run, paired with each seed.", "",
+               "| comparison | difference per seed [points] | mean [95 % CI over objects x seeds] | wins / losses (scenes) | "
+               "p (sign flip) | verdict |", "|---|---|---|---|---|---|"]
+        for a, b, c in rows:
+            d = 100 * np.array(c["per_seed"])
+            ci = "-" if not np.isfinite(c["ci95"][0]) else f"[{100 * c['ci95'][0]:+.1f}, {100 * c['ci95'][1]:+.1f}]"
+            md.append(f"| {a} − {b} | {', '.join(f'{x:+.1f}' for x in d)} | {100 * c['difference']:+.1f} {ci} | "
+                      f"{c['wins']} / {c['losses']} | {c['p_value']:.3g} | {c['verdict']} |")
+        md.append("")
+    objects = list(by_method[present[0]][0][1]["objects"]) if present else []
+    md += [f"Per object, successes over all seeds ({set_name}):", "",
+           "| object | " + " | ".join(present) + " |", "|---|" + "---|" * len(present)]
+    for o in objects:
+        cells = []
+        for m in present:
+            k = sum(r["objects"][o]["successes"] for _, r in by_method[m] if o in r["objects"])
+            n = sum(r["objects"][o]["n"] for _, r in by_method[m] if o in r["objects"])
+            cells.append(f"{k}/{n}")
+        md.append(f"| {o} | " + " | ".join(cells) + " |")
+    md.append("")
+    fig, ax = plt.subplots(figsize=(min(22, max(6, 0.45 * len(objects) * max(1, len(present)) / 2 + 2)), 3.8))
+    w = 0.8 / max(1, len(present))
+    for j, m in enumerate(present):
+        vals = [np.mean([r["objects"][o]["success_rate"] or 0.0 for _, r in by_method[m]]) for o in objects]
+        pooled = _pooled(by_method[m])
+        vals.append(pooled["success_rate"] or 0.0)
+        x = np.arange(len(vals)) + (j - (len(present) - 1) / 2) * w
+        ax.bar(x, vals, w, label=m)
+        lo, hi = pooled["ci95_objects"]
+        ax.errorbar(x[-1], vals[-1], yerr=[[max(0, vals[-1] - lo)], [max(0, hi - vals[-1])]], color="k", capsize=3)
+    ax.set_xticks(np.arange(len(objects) + 1), [*objects, "ALL"], rotation=60, ha="right", fontsize=7)
+    ax.set_ylabel("success rate (mean over seeds)")
+    ax.set_ylim(0, 1)
+    ax.legend(fontsize=7, ncol=len(present))
+    ax.set_title(f"success per object, {set_name} (ALL: 95 % interval over objects x seeds)", fontsize=9)
+    rep.save(fig, f"success_{set_name}.png", f"Success per object and overall, {set_name}")
+    # calibration: predicted against observed success of executed grasps, per model (all seeds)
+    fig, ax = plt.subplots(figsize=(4.2, 3.6))
+    ax.plot([0, 1], [0, 1], "k:", lw=1)
+    for m in present:
+        recs = [s for _, r in by_method[m] for s in r.get("scenes", []) if s.get("p_success") is not None]
+        if m == "heuristic" or not recs:
+            continue
+        p = np.array([s["p_success"] for s in recs])
+        y = np.array([s["success"] for s in recs], dtype=float)
+        bins = np.clip((p * 5).astype(int), 0, 4)
+        xs = [p[bins == b].mean() for b in range(5) if (bins == b).any()]
+        ys = [y[bins == b].mean() for b in range(5) if (bins == b).any()]
+        ax.plot(xs, ys, "o-", label=f"{m} (mean {p.mean():.2f} vs {y.mean():.2f})")
+    ax.set_xlabel("predicted p(success)")
+    ax.set_ylabel("observed success")
+    ax.legend(fontsize=7)
+    ax.set_title(f"calibration, {set_name}", fontsize=9)
+    rep.save(fig, f"calibration_{set_name}.png", f"Calibration of the models, {set_name}")
+
+
+def _label_section(rep: _Report, evals: dict) -> None:
+    """Test success against training grasps, every seed, with the object-level interval."""
+    lab = records(rep.stages, "label")
+    if not lab:
+        return
+    exp, L = rep.exp, rep.layout
+    pts: dict[str, dict[int, list]] = {"active": {}, "passive": {}}
+    for rec in lab:
+        r = rep.result(L.label_file(rec["method"], rec["seed_index"], rec["extra_grasps"]))
+        pts[rec["method"]].setdefault(rec["extra_grasps"], []).append((rec["seed_index"], r))
+    main = evals.get(SECONDARY_SET, {})
+    if main.get("initial"):
+        for m in pts:
+            pts[m][0] = main["initial"]
+    if main.get("active"):
+        pts["active"][exp["sizes"]["rounds"] * exp["sizes"]["queries_per_round"]] = main["active"]
+    heur = records(rep.stages, "heuristic")
+    n0 = sum(v["n_grasps"] for v in heur) * exp["sizes"]["initial_sets"] // max(1, exp["sizes"]["n_sets"])
+    rep.md += [f"## Label efficiency ({SECONDARY_SET} test set, every seed)", "",
+               f"Test success against the training grasps beyond the initial model's {n0} heuristic grasps: the active "
+               "model's round checkpoints (its queries) against passive models given the same numbers of extra heuristic "
+               "grasps; 95 % intervals over objects x seeds.", "",
+               "| extra grasps | active | passive |", "|---|---|---|"]
+    ns = sorted({n for m in pts for n in pts[m]})
+    pooled = {m: {n: _pooled(runs) for n, runs in pts[m].items()} for m in pts}
+    for n in ns:
+        rep.md.append(f"| {n} | " + " | ".join(
+            f"{_pct(pooled[m][n]['success_rate'])} {_ci(pooled[m][n]['ci95_objects'])} ({len(pts[m][n])} seeds)"
+            if n in pooled[m] else "-" for m in pts) + " |")
+    rep.md.append("")
+    fig, ax = rep.plt.subplots(figsize=(5, 3.4))
+    for m in pts:
+        xs = sorted(pooled[m])
+        if len(xs) < 2:
+            continue
+        v = np.array([pooled[m][n]["success_rate"] for n in xs])
+        lo = np.array([pooled[m][n]["ci95_objects"][0] for n in xs])
+        hi = np.array([pooled[m][n]["ci95_objects"][1] for n in xs])
+        ax.errorbar(n0 + np.array(xs), v, yerr=[np.clip(v - lo, 0, None), np.clip(hi - v, 0, None)], marker="o", capsize=3, label=m)
+    ax.set_xlabel("training grasps (heuristic + extra)")
+    ax.set_ylabel("test success")
+    ax.set_ylim(0, 1)
+    ax.legend(fontsize=8)
+    rep.save(fig, "label_efficiency.png", "Label efficiency: test success against training grasps")
+
+
+def _variance_section(rep: _Report, evals: dict) -> None:
+    """Where the seed spread comes from: each source varied alone around the seed-0 passive model."""
+    found = records(rep.stages, "variance")
+    passive = dict(evals.get(SECONDARY_SET, {}).get("passive", []))
+    if not found or 0 not in passive:
+        return
+    rates: dict[str, list[float]] = {"all (learning seed)": [passive[k]["overall"]["success_rate"] for k in sorted(passive)]}
+    for source in VARIANCE_SOURCES:
+        rs = {0: passive[0]}
+        rs.update({rec["seed_index"]: rep.result(rep.layout.variance_file(source, rec["seed_index"]))
+                   for rec in found if rec["source"] == source})
+        rates[source] = [rs[k]["overall"]["success_rate"] for k in sorted(rs)]
+    total = np.var(rates["all (learning seed)"], ddof=1) if len(rates["all (learning seed)"]) > 1 else float("nan")
+    rep.md += [f"## Where the seed spread comes from ({SECONDARY_SET} test set, passive model)", "",
+               "Each source varied alone around the seed-0 passive model (variant 0 is that model): the autoencoder's seed "
+               "(heads of seed 0), the heads' seed (encoder of seed 0), the planner's start seed (same model and scenes), "
+               "the test scenes (same model); the first row varies all of them (the learning seeds). Share: the source's "
+               "variance over the learning seeds' (sources are not additive: each also holds the evaluation's noise).", "",
+               "| source | success per variant [%] | mean ± std [points] | share of the seeds' variance |", "|---|---|---|---|"]
+    for source, v in rates.items():
+        v = np.array(v) * 100
+        var = np.var(v / 100, ddof=1) if len(v) > 1 else float("nan")
+        share = f"{var / total:.2f}" if np.isfinite(var) and np.isfinite(total) and total > 0 else "-"
+        rep.md.append(f"| {source} | {', '.join(f'{x:.1f}' for x in v)} | {v.mean():.1f} ± {v.std(ddof=1) if len(v) > 1 else 0:.1f} | {share} |")
+    rep.md.append("")
+
+
+def _sweep_section(rep: _Report, evals: dict) -> None:
+    sweep: dict[str, dict[float, dict]] = {}
+    for rec in records(rep.stages, "sweep"):
+        sweep.setdefault(rec["method"], {})[float(rec["prior_weight"])] = rep.result(
+            rep.layout.sweep_file(rec["method"], rec["prior_weight"]))["overall"]
+    if not sweep:
+        return
+    main = evals.get(SECONDARY_SET, {})
+    for method in sweep:
+        seed0 = [r for k, r in main.get(method, []) if k == 0]
+        if seed0:
+            sweep[method][float(seed0[0]["config"]["map"]["prior_weight"])] = seed0[0]["overall"]
+    weights = sorted({w for per in sweep.values() for w in per})
+    rep.md += [f"## The prior weight of the MAP objective ({SECONDARY_SET} test set, seed 0; the paper uses 0.5)", "",
+               "| model | " + " | ".join(f"w = {w:g}" for w in weights) + " |", "|---|" + "---|" * len(weights)]
+    for m, per in sweep.items():
+        rep.md.append(f"| {m} | " + " | ".join(
+            f"{_pct(per[w]['success_rate'])} {_ci(per[w]['ci95_objects'])}, {per[w]['planning_failures']} plan fails" if w in per else "-"
+            for w in weights) + " |")
+    rep.md.append("")
+    fig, ax = rep.plt.subplots(figsize=(5, 3.4))
+    for m, per in sweep.items():
+        ws = sorted(per)
+        v = np.array([per[w]["success_rate"] for w in ws])
+        lo = np.array([per[w]["ci95_objects"][0] for w in ws])
+        hi = np.array([per[w]["ci95_objects"][1] for w in ws])
+        ax.errorbar(np.arange(len(ws)), v, yerr=[np.clip(v - lo, 0, None), np.clip(hi - v, 0, None)], marker="o", capsize=3, label=m)
+        ax.set_xticks(np.arange(len(ws)), [f"{w:g}" for w in ws])
+    ax.set_xlabel("prior weight w")
+    ax.set_ylabel("success rate")
+    ax.set_ylim(0, 1)
+    ax.legend(fontsize=8)
+    rep.save(fig, "prior_weight_sweep.png", "Success against the prior weight of the MAP objective")
+
+
+def _entropy_section(rep: _Report) -> None:
+    if not rep.layout.entropy.is_file():
+        return
+    ent = _load(rep.layout.entropy)
+    md = rep.md
+    md += ["## Diversity: differential entropy of a Gaussian fit [nats] (paper Tables II-III)", "",
+           "| set | config (14-D) | palm pose (6-D) | joints (8-D) |", "|---|---|---|---|"]
+    for key, e in ent.items():
+        if key != "heuristic_all" and "skipped" in e:
+            md.append(f"| {key} | {e['skipped']} | | |")
+        elif key != "heuristic_all":
+            md.append(f"| {key} queries (n = {e['n']}) | " + " | ".join(f"{e['data'][b]:.2f}" for b in ("config", "palm_pose", "joints")) + " |")
+            md.append(f"| heuristic, 4 subsets of {e['n']} | " + " | ".join(
+                f"{e['reference'][b]['mean']:.2f} ± {e['reference'][b]['std']:.2f}" for b in ("config", "palm_pose", "joints")) + " |")
+    md.append("| paper: active | " + " | ".join(str(PAPER["entropy_active"][b]) for b in ("config", "palm_pose", "joints")) + " |")
+    md.append("| paper: heuristic (thumb j0 constant) | " + " | ".join(str(PAPER["entropy_heuristic"][b]) for b in ("config", "palm_pose", "joints")) + " |")
+    md.append("")
+    a0 = next((e for k, e in ent.items() if k.startswith("active") and "data" in e), None)
+    if a0:
+        md += ["Marginal entropy per dimension (active queries / heuristic subsets): " + ", ".join(
+            f"{k} {a0['data_marginal'][k]:.2f} / {a0['reference_marginal'][k]:.2f}" for k in CONFIG_NAMES), ""]
+
+
+def _ablation_section(rep: _Report, evals: dict) -> None:
+    abl = records(rep.stages, "ablation")
+    if not abl:
+        return
+    L = rep.layout
+    ucb = [(k, r) for k, r in evals.get(SECONDARY_SET, {}).get("active", []) if k == 0]
+    rows = []
+    if ucb and (L.run_dir("active", 0) / "arms.json").is_file():
+        rows.append(("ucb (the active model)", _load(L.run_dir("active", 0) / "arms.json"), ucb[0][1], None))
+    for rec in abl:
+        f = L.ablation_file(rec["strategy"])
+        res = rep.result(f) if f.is_file() else None
+        test = _comparison([(0, res)], ucb) if res and ucb else None
+        rows.append((rec["strategy"], rec["arms"], res, test))
+    rep.md += [f"## Bandit ablations (seed 0, {SECONDARY_SET} test set)", "",
+               "Active learning from the same initial model with another query strategy in place of UCB; the difference "
+               "from the UCB model on the same scenes, with its interval over objects and the sign-flip test.", "",
+               "| strategy | pulls (max success / max uncertainty / explore) | query success | test success [95 % CI over objects] | "
+               "− UCB [points] | p |", "|---|---|---|---|---|---|"]
+    for name, arms, res, test in rows:
+        pulls = " / ".join(str(arms.get(a, {}).get("pulls", 0)) for a in PAPER["arms"])
+        n_q = sum(arms.get(a, {}).get("pulls", 0) for a in PAPER["arms"])
+        q_succ = sum(arms.get(a, {}).get("pulls", 0) * (arms.get(a, {}).get("query_success_rate") or 0) for a in PAPER["arms"])
+        o = res["overall"] if res else None
+        diff = (f"{100 * test['difference']:+.1f} [{100 * test['ci95'][0]:+.1f}, {100 * test['ci95'][1]:+.1f}]"
+                if test and np.isfinite(test["ci95"][0]) else "-")
+        rate = f"{_pct(o['success_rate'])} {_ci(o['ci95_objects'])}" if o else "-"
+        p_str = f"{test['p_value']:.3g}" if test else "-"
+        rep.md.append(f"| {name} | {pulls} | {_pct(q_succ / n_q) if n_q else '-'} | {rate} | {diff} | {p_str} |")
+    rep.md.append("")
+
+
+def _bandit_section(rep: _Report) -> None:
+    for rec in records(rep.stages, "learn"):
+        if rec["method"] != "active":
+            continue
+        run = rep.layout.run_dir("active", rec["seed_index"])
+        if not (run / "arms.json").is_file():
+            continue
+        arms = _load(run / "arms.json")
+        rep.md += [f"## Bandit statistics, {run.name} (paper Table I)", "",
+                   "| arm | pulls | mean reward | mean query time [s] | query success | paper: reward / time [s] / pulls |",
+                   "|---|---|---|---|---|---|"]
+        for a, s in arms.items():
+            pr = PAPER["arms"][a]
+            rep.md.append(f"| {a} | {s['pulls']} | {_num(s['mean_reward'])} | {_num(s['mean_query_time_s'])} | "
+                          f"{_pct(s['query_success_rate'])} | {pr[0]} / {pr[1]} / {pr[2]} |")
+        rep.md.append("")
+        log = _load_lines(run / "bandit.jsonl")
+        if log:
+            fig, axes = rep.plt.subplots(1, 2, figsize=(9, 3.2))
+            for a in arms:
+                axes[0].plot(np.cumsum([x["arm"] == a for x in log]), label=a)
+                rs = [(x["t"], x["reward"]) for x in log if x["arm"] == a]
+                if rs:
+                    axes[1].plot(*zip(*rs, strict=True), ".", ms=3, label=a)
+            axes[0].set_xlabel("query")
+            axes[0].set_ylabel("cumulative pulls")
+            axes[1].set_xlabel("query")
+            axes[1].set_ylabel("reward")
+            for ax in axes:
+                ax.legend(fontsize=7)
+            rep.save(fig, f"arms_{run.name}.png", f"Arm pulls and rewards over the queries, {run.name}")
+
+
+def _pictures_section(rep: _Report) -> None:
+    found = records(rep.stages, "pictures")
+    if not found:
+        return
+    pics = found[0]
+    rep.md += ["## Pictures: planned grasps of the active model, and one query of each arm (the paper's Fig. 5)", ""]
+    if "skipped" in pics:
+        rep.md += [f"Pictures were skipped: {pics['skipped']}.", ""]
+    for name in pics.get("written", []):
+        if (rep.layout.figures / name).is_file():
+            rep.images.append((name, name[:-4].replace("_", " ")))
+            rep.md += [f"![{name[:-4].replace('_', ' ')}](figures/{name})", ""]
+
+
+def _training_section(rep: _Report) -> None:
+    for curves in sorted(rep.layout.models_dir.glob("*.curves.png")):
+        name = f"training_{curves.stem.replace('.curves', '')}.png"
+        rep.pngs[name] = curves.read_bytes()
+        rep.images.append((name, f"Training curves, {curves.stem.replace('.curves', '')}"))
+        rep.md += [f"![training curves](figures/{name})", ""]
+
+
+def _stages_section(rep: _Report) -> None:
+    total = sum(v.get("wall_time_s", 0) or 0 for v in rep.stages.values())
+    by_kind: dict[str, float] = {}
+    for v in rep.stages.values():
+        by_kind[v.get("kind", "-")] = by_kind.get(v.get("kind", "-"), 0.0) + (v.get("wall_time_s", 0) or 0)
+    rep.md += ["## Stages", "", f"Total wall time {total / 3600:.2f} h: " + ", ".join(
+        f"{k} {t / 60:.1f} min" for k, t in sorted(by_kind.items(), key=lambda kv: -kv[1])) + ".", "",
+        "| stage | wall time [s] |", "|---|---|"]
+    rep.md += [f"| {k} | {v.get('wall_time_s', '-')} |" for k, v in rep.stages.items()]
+    rep.md.append("")
+
+
+def _write_report(out: Path) -> dict:
+    rep = _Report(out)
+    figs = rep.layout.figures
+    if figs.exists() and not figs.is_dir():
+        raise InputError(f"{figs} is a file; the report writes its figures in that folder")
+    evals = rep.evals()
+    _statistics_intro(rep)
+    for set_name, by_method in evals.items():
+        _success_section(rep, set_name, by_method)
+    _label_section(rep, evals)
+    _variance_section(rep, evals)
+    _sweep_section(rep, evals)
+    _entropy_section(rep)
+    _ablation_section(rep, evals)
+    _bandit_section(rep)
+    _pictures_section(rep)
+    _training_section(rep)
+    _stages_section(rep)
+    figs.mkdir(exist_ok=True)
+    for name, data in rep.pngs.items():
+        with atomic_path(figs / name) as tmp:
+            tmp.write_bytes(data)
+    write_text_atomic(rep.layout.report_md, "\n".join(rep.md))
+    write_text_atomic(rep.layout.report_html, _html("\n".join(rep.md)))
+    return {"report_md": str(rep.layout.report_md), "report_html": str(rep.layout.report_html),
+            "figures": [n for n, _ in rep.images]}
+
+
+def _html(md: str) -> str:
+    """The report's markdown as a plain offline HTML page (tables, headings, images, paragraphs)."""
+    body, table = [], []
+
+    def flush_table():
+        if table:
+            rows = [r for r in table if not set(r.replace("|", "").strip()) <= {"-"}]
+            cells = [[html.escape(c.strip()) for c in r.strip().strip("|").split("|")] for r in rows]
+            body.append("<table><thead><tr>" + "".join(f"<th>{c}</th>" for c in cells[0]) + "</tr></thead><tbody>"
+                        + "".join("<tr>" + "".join(f"<td>{c}</td>" for c in r) + "</tr>" for r in cells[1:]) + "</tbody></table>")
+            table.clear()
+
+    for line in md.splitlines():
+        if line.startswith("|"):
+            table.append(line)
+            continue
+        flush_table()
+        if line.startswith("# "):
+            body.append(f"<h1>{html.escape(line[2:])}</h1>")
+        elif line.startswith("## "):
+            body.append(f"<h2>{html.escape(line[3:])}</h2>")
+        elif line.startswith("### "):
+            body.append(f"<h3>{html.escape(line[4:])}</h3>")
+        elif line.startswith("!["):
+            alt, src = line[2:].split("](", 1)
+            body.append(f'<figure><img src="{html.escape(src.rstrip(")"))}" alt="{html.escape(alt)}"><figcaption>{html.escape(alt)}</figcaption></figure>')
+        elif line.strip():
+            body.append(f"<p>{html.escape(line)}</p>")
+    flush_table()
+    style = ("body{font-family:sans-serif;max-width:1100px;margin:2em auto;padding:0 1em;color:#222}"
+             "table{border-collapse:collapse;margin:1em 0;font-size:14px}td,th{border:1px solid #bbb;padding:4px 8px}"
+             "th{background:#eee}img{max-width:100%}figcaption{font-size:12px;color:#555}")
+    return f"<!DOCTYPE html><html><head><meta charset='utf-8'><title>activegrasp report</title><style>{style}</style></head><body>{''.join(body)}</body></html>"
+

@@ -185,9 +185,9 @@ def paired_difference(a: dict, b: dict, confidence: float = 0.95, n_boot: int = 
     seeds_a = {key[0] for key in a}
     seeds_b = {key[0] for key in b}
     if seeds_a == {None} and seeds_b != {None}:
-        a = {(s, *key[1:]): v for key in a for s in seeds_b for v in (a[key],)}
+        a = {(s, *key[1:]): a[key] for key in a for s in seeds_b}
     if seeds_b == {None} and seeds_a != {None}:
-        b = {(s, *key[1:]): v for key in b for s in seeds_a for v in (b[key],)}
+        b = {(s, *key[1:]): b[key] for key in b for s in seeds_a}
     keys = sorted(set(a) & set(b), key=repr)
     if not keys:
         return {}
@@ -201,7 +201,7 @@ def paired_difference(a: dict, b: dict, confidence: float = 0.95, n_boot: int = 
         cell = np.where(n > 0, (ka - kb) / n, np.nan)
     has = np.isfinite(cell)
     per_seed = [float(np.nanmean(cell[i])) for i in range(len(s_names))]
-    per_object = np.nanmean(np.where(has, cell, np.nan), axis=0)
+    per_object = np.nanmean(cell, axis=0)
     est = float(np.nanmean(cell))
     out = {"difference": est, "per_seed": per_seed, "per_object": {o: float(v) for o, v in zip(o_names, per_object, strict=True)},
            "n_pairs": len(keys), "n_objects": len(o_names), "n_seeds": len(s_names),

@@ -151,17 +151,8 @@ def run_active(config: ActiveConfig, model_path: str | Path, data_paths: list[st
     t_start = time.perf_counter()
     device = resolve_device(device)
     N, M, K = config.rounds, config.queries_per_round, config.full_update_every
-    # ---- what this run is; a folder of another run (or of anything else) is refused
-    init_model, info = load_model(model_path, device)
-    identity = {"config": json.loads(json.dumps(dataclasses.asdict(config))),
-                "initial_model_weights": model_hash(init_model),  # the weights, not the file's timings
-                "heuristic_data_sha256": [file_sha256(Path(p)) for p in data_paths]}
-    heur = load_grasp_data(data_paths)  # a damaged dataset is refused before the run folder is made
-    run = RunFolder(out)
-    run.open(identity)
+    init_model, info, identity, run, feats, (heur_q, heur_y, heur_obj) = _start_run(config, model_path, data_paths, out, device)
     prior_data = info["config"].get("prior_data", "success")
-    feats = _Features(init_model)  # the encoder is frozen: the same for every checkpoint
-    heur_q, heur_y, heur_obj = _training_split(heur, info, feats)
 
     with GraspStore.open(run.file("active.h5"), identity) as store:
         n_done = store.n_grasps
@@ -264,6 +255,21 @@ def run_active(config: ActiveConfig, model_path: str | Path, data_paths: list[st
     return summary
 
 
+def _start_run(config: ActiveConfig, model_path, data_paths: list[str], out, device: torch.device, **marks):
+    """What a run (active or control) is, and its folder: a folder of another run (or of anything else) is
+    refused, a damaged dataset before the folder is made. Returns the initial model, its checkpoint info,
+    the run's identity, the folder, the frozen encoder's features and the heuristic training split."""
+    init_model, info = load_model(model_path, device)
+    identity = {**marks, "config": json.loads(json.dumps(dataclasses.asdict(config))),
+                "initial_model_weights": model_hash(init_model),  # the weights, not the file's timings
+                "heuristic_data_sha256": [file_sha256(Path(p)) for p in data_paths]}
+    heur = load_grasp_data(data_paths)
+    run = RunFolder(out)
+    run.open(identity)
+    feats = _Features(init_model)  # the encoder is frozen: the same for every checkpoint
+    return init_model, info, identity, run, feats, _training_split(heur, info, feats)
+
+
 def _training_split(heur, info: dict, feats: _Features) -> tuple[np.ndarray, np.ndarray, torch.Tensor]:
     """The heuristic grasps the initial model trained on (its training objects; feasible ones unless it
     trained on infeasible grasps too): the full updates see no held-out grasp. Returns the grasps'
@@ -304,18 +310,11 @@ def run_control(config: ActiveConfig, model_path: str | Path, data_paths: list[s
     t_start = time.perf_counter()
     device = resolve_device(device)
     N, M, K = config.rounds, config.queries_per_round, config.full_update_every
-    init_model, info = load_model(model_path, device)
-    identity = {"control": True, "config": json.loads(json.dumps(dataclasses.asdict(config))),
-                "initial_model_weights": model_hash(init_model),
-                "heuristic_data_sha256": [file_sha256(Path(p)) for p in data_paths]}
-    heur = load_grasp_data(data_paths)
-    run = RunFolder(out)
-    run.open(identity)
+    init_model, info, identity, run, _, (heur_q, heur_y, heur_obj) = _start_run(config, model_path, data_paths, out, device,
+                                                                               control=True)
     prior_data = info["config"].get("prior_data", "success")
-    heur_q, heur_y, heur_obj = _training_split(heur, info, _Features(init_model))
     k = run.completed_checkpoints()
     model = load_model(run.checkpoint(k), device)[0] if k else init_model
-    log = []
     for r in range(k, N):
         full = (r + 1) % K == 0
         if full:
@@ -326,7 +325,6 @@ def run_control(config: ActiveConfig, model_path: str | Path, data_paths: list[s
         _update(model, heur_q[sel], heur_obj[torch.from_numpy(sel)], heur_y[sel], r, config, prior_data, device)
         save_model(run.checkpoint(r + 1), model, {**info["config"], "control": identity["config"]}, info["datasets"],
                    {"round": r + 1, "n_active": 0, "update": "full" if full else "round", "n_update_grasps": int(len(sel))})
-        log.append({"round": r + 1, "update": "full" if full else "round", "n_update_grasps": int(len(sel))})
         if not quiet:
             print(f"control round {r + 1}/{N}: {'full' if full else 'round'} update on {len(sel)} grasps", file=sys.stderr, flush=True)
     if k < N or not run.file("final.pt").is_file():

@@ -21,7 +21,7 @@ from activegrasp.experiment.layout import (
     records,
 )
 from activegrasp.geometry.grasp import CONFIG_NAMES
-from activegrasp.metrics import cluster_rate, paired_difference, wilson_interval
+from activegrasp.metrics import cluster_rate, paired_difference
 from activegrasp.outputs import atomic_path, check_output, is_png, write_text_atomic
 
 PAPER = {
@@ -95,13 +95,6 @@ def _pct(x) -> str:
 
 def _num(x, digits: int = 3) -> str:
     return "-" if x is None or not math.isfinite(x) else f"{x:.{digits}f}"
-
-
-def _rate_ci(k: int, n: int) -> str:
-    if not n:
-        return "-"
-    lo, hi = wilson_interval(k, n)
-    return f"{100 * k / n:.1f} % [{100 * lo:.0f}, {100 * hi:.0f}] ({k}/{n})"
 
 
 def check_report_outputs(out: Path) -> None:

@@ -240,3 +240,48 @@ def test_pinned_heuristic_outcomes_do_not_drift(tmp_path):
     assert got["label"] == pinned["label"] and got["feasible"] == pinned["feasible"] and got["grasp_type"] == pinned["grasp_type"]
     assert np.allclose(got["config"], pinned["config"], atol=2e-4), "the heuristic's grasps drifted"
     assert np.allclose(got["lift_height"], pinned["lift_height"], atol=2e-3), "the trial's lift heights drifted"
+
+
+def test_a_subset_holds_whole_scenes_and_their_rows(one_worker, tmp_path):
+    """The label-efficiency curve's passive data: whole scenes drawn from the sources, written in one
+    commit, rows as in the source; again with the same request it adds nothing."""
+    from activegrasp.data.store import open_for_reading, read_table
+    from activegrasp.experiment.runner import _subset_dataset
+
+    src, _ = one_worker
+    out = tmp_path / "subset.h5"
+    _subset_dataset([src], 5, seed=3, out=out)
+    _subset_dataset([src], 5, seed=3, out=out)
+    with open_for_reading(src) as f:
+        s_sc, s_g = read_table(f, "scenes"), read_table(f, "grasps")
+    with open_for_reading(out) as f:
+        sc, g = read_table(f, "scenes"), read_table(f, "grasps")
+    assert len(g["label"]) >= 5 and len(g["label"]) - sc["grasp_count"][-1] < 5  # stops at the first scene that reaches 5
+    assert len(set(sc["seed"].tolist())) == len(sc["seed"]) == 3  # 2 grasps a scene
+    for r in range(len(sc["seed"])):
+        (j,) = np.flatnonzero(s_sc["seed"] == sc["seed"][r])
+        a, n = int(sc["grasp_start"][r]), int(sc["grasp_count"][r])
+        b = int(s_sc["grasp_start"][j])
+        assert n == s_sc["grasp_count"][j] and np.all(g["scene_row"][a : a + n] == r)
+        for c in ("label", "joints", "world_T_palm", "config"):
+            assert np.array_equal(g[c][a : a + n], s_g[c][b : b + n], equal_nan=True), c
+        assert np.array_equal(sc["voxel"][r], s_sc["voxel"][j])
+
+
+def test_a_batch_commit_writes_what_scene_by_scene_commits_write(one_worker, tmp_path):
+    from activegrasp.data.store import GraspStore, open_for_reading, read_table
+
+    src, _ = one_worker
+    with open_for_reading(src) as f:
+        sc, g = read_table(f, "scenes"), read_table(f, "grasps")
+    rows = [{c: sc[c][s] for c in sc} for s in range(len(sc["seed"]))]
+    grasps = [[{c: g[c][j] for c in g} for j in range(int(sc["grasp_start"][s]), int(sc["grasp_start"][s] + sc["grasp_count"][s]))]
+              for s in range(len(rows))]
+    config = {"copy_of": str(src)}
+    with GraspStore.open(tmp_path / "one_by_one.h5", config) as store:
+        for r, gs in zip(rows, grasps, strict=True):
+            store.append_scene(r, gs)
+    with GraspStore.open(tmp_path / "batch.h5", config) as store:
+        store.append_scenes(rows[:2], grasps[:2])
+        store.append_scenes(rows[2:], grasps[2:])
+    _same_data(tmp_path / "one_by_one.h5", tmp_path / "batch.h5")

@@ -3,8 +3,6 @@
 from __future__ import annotations
 
 import numpy as np
-from scipy.special import ndtri
-from scipy.stats import rankdata
 
 
 def roc_auc(labels: np.ndarray, scores: np.ndarray) -> float:
@@ -13,6 +11,8 @@ def roc_auc(labels: np.ndarray, scores: np.ndarray) -> float:
     n_pos, n_neg = int(y.sum()), int((~y).sum())
     if n_pos == 0 or n_neg == 0:
         return float("nan")
+    from scipy.stats import rankdata  # here: scipy.stats takes a second to import
+
     r = rankdata(np.asarray(scores, dtype=float))
     return float((r[y].sum() - n_pos * (n_pos + 1) / 2) / (n_pos * n_neg))
 
@@ -54,6 +54,8 @@ def wilson_interval(successes: int, n: int, confidence: float = 0.95) -> tuple[f
     """Wilson score interval of a binomial proportion; (0, 1) when n = 0."""
     if n == 0:
         return 0.0, 1.0
+    from scipy.special import ndtri
+
     z = float(ndtri(0.5 + confidence / 2))
     p = successes / n
     denom = 1 + z**2 / n

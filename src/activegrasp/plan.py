@@ -19,7 +19,7 @@ from activegrasp.outputs import check_output, is_png
 from activegrasp.perception.cloud_io import cloud_to_world, load_cloud, parse_camera_pose
 from activegrasp.perception.observation import ObjectObservation, perceive
 from activegrasp.pipeline.scene import SceneJob, SceneRunner, SceneSetup
-from activegrasp.planning.map_inference import MapConfig
+from activegrasp.planning.config import MapConfig
 from activegrasp.sim.objects import ObjectSpec, Part
 from activegrasp.sim.scene import SceneConfig, SimWorld
 from activegrasp.sim.trial import GraspTrial

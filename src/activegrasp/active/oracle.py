@@ -30,10 +30,10 @@ class ActiveWorker:
     """Runs the oracle's tasks in one process: ``("observe", job)`` and ``("label", job, T, joints)``.
     A label task settles its scene again from the scene's seed (bit for bit the observed state)."""
 
-    def __init__(self, setup, cache_dir: str | None = None) -> None:
+    def __init__(self, setup, cache_dir: str | None = None, observations: str | None = None) -> None:
         from activegrasp.pipeline.scene import SceneRunner
 
-        self.scenes = SceneRunner(setup, cache_dir)
+        self.scenes = SceneRunner(setup, cache_dir, observations)
 
     def run(self, task: tuple) -> Any:
         from activegrasp.pipeline.rows import scene_row
@@ -49,12 +49,13 @@ class ActiveWorker:
 
 class SimOracle:
     """The simulated robot in ``workers`` processes (a context manager: the workers live across
-    rounds, worlds compiled once per object)."""
+    rounds, worlds compiled once per object). ``observations``: a folder of stored observations that
+    runs querying the same scenes share (:mod:`activegrasp.pipeline.scene_cache`)."""
 
-    def __init__(self, setup, workers: int = 1, cache_dir: str | None = None, backend=None) -> None:
-        factory = functools.partial(ActiveWorker, setup, cache_dir)
+    def __init__(self, setup, workers: int = 1, cache_dir: str | None = None, backend=None, observations: str | None = None) -> None:
+        factory = functools.partial(ActiveWorker, setup, cache_dir, observations)
         backend = Backend.of(backend)
-        runner = ActiveWorker(setup, cache_dir) if workers == 1 and backend.name == "local" else None
+        runner = ActiveWorker(setup, cache_dir, observations) if workers == 1 and backend.name == "local" else None
         self._ex = make_executor(factory, workers, backend, runner=runner)
 
     def __enter__(self) -> SimOracle:

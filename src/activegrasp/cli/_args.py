@@ -93,7 +93,7 @@ def map_options(p: argparse.ArgumentParser) -> None:
 
 
 def map_config(args):
-    from activegrasp.planning.map_inference import MapConfig
+    from activegrasp.planning.config import MapConfig
 
     return MapConfig(prior_weight=args.prior_weight, n_starts=args.starts, max_iter=args.max_iter,
                      position_margin=args.position_margin, max_replans=args.max_replans)

@@ -361,23 +361,31 @@ class GraspStore:
 
     def append_scene(self, scene: dict, grasps: list[dict]) -> None:
         """Commit one scene row and its grasp rows (dicts keyed by column name)."""
+        self.append_scenes([scene], [grasps])
+
+    def append_scenes(self, scenes: list[dict], grasps: list[list[dict]]) -> None:
+        """Commit scene rows and each one's grasp rows in one commit (all of them or, killed, none): one
+        resize and write per column, where a commit per scene costs two flushes (0.1-0.3 s)."""
         f = self._f
         n_s, n_g = self.n_scenes, self.n_grasps
-        k = len(grasps)
+        flat = [g for gs in grasps for g in gs]
+        k = len(flat)
         if k:
             cols = self._cols["grasps"]
             for c in GRASP_COLUMNS:
                 ds = cols[c.name]
                 ds.resize(n_g + k, axis=0)
-                ds[n_g:] = np.asarray([_enc(g[c.name], c) for g in grasps], dtype=c.dtype).reshape(k, *c.shape)
-        scene = {**scene, "grasp_start": n_g, "grasp_count": k}
+                ds[n_g:] = np.asarray([_enc(g[c.name], c) for g in flat], dtype=c.dtype).reshape(k, *c.shape)
+        starts = n_g + np.cumsum([0] + [len(gs) for gs in grasps])[: len(grasps)]
+        rows = [{**sc, "grasp_start": int(st), "grasp_count": len(gs)} for sc, st, gs in zip(scenes, starts, grasps, strict=True)]
+        m = len(rows)
         cols = self._cols["scenes"]
         for c in SCENE_COLUMNS:
             ds = cols[c.name]
-            ds.resize(n_s + 1, axis=0)
-            ds[n_s] = _enc(scene[c.name], c)
+            ds.resize(n_s + m, axis=0)
+            ds[n_s:] = np.asarray([_enc(r[c.name], c) for r in rows], dtype=c.dtype).reshape(m, *c.shape)
         f.flush()
-        f["commit"][:] = (n_s + 1, n_g + k)
+        f["commit"][:] = (n_s + m, n_g + k)
         f.flush()
 
     def close(self) -> None:

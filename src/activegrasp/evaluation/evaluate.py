@@ -25,8 +25,8 @@ from activegrasp.outputs import check_output, write_text_atomic
 from activegrasp.pipeline.executor import Backend, WorkerDied, make_executor
 from activegrasp.pipeline.rows import grasp_row, jsonable_row
 from activegrasp.pipeline.scene import SceneJob, SceneRunner, SceneSetup, scene_jobs
+from activegrasp.planning.config import MapConfig
 from activegrasp.planning.heuristic import HeuristicConfig, HeuristicPlanner
-from activegrasp.planning.map_inference import MapConfig
 
 PLANNERS = ("heuristic", "model")
 RECORD_FIELDS = ("config", "world_T_palm", "palm_pos", "palm_quat", "joints", "feasible", "lift_height",
@@ -66,9 +66,10 @@ class EvalConfig:
 class EvalWorker:
     """Per-process state: the scene runner plus the planner under test."""
 
-    def __init__(self, config: EvalConfig, cache_dir: str | None = None, device: str = "cpu") -> None:
+    def __init__(self, config: EvalConfig, cache_dir: str | None = None, device: str = "cpu",
+                 observations: str | None = None) -> None:
         self.config = config
-        self.scenes = SceneRunner(config.setup, cache_dir)
+        self.scenes = SceneRunner(config.setup, cache_dir, observations)
         if config.planner == "model":
             from activegrasp.models import load_model
             from activegrasp.planning.model_planner import ModelPlanner
@@ -154,7 +155,11 @@ def _is_result_file(p: Path) -> bool:
 
 
 def evaluate(config: EvalConfig, out: str | Path | None = None, workers: int = 1, quiet: bool = False,
-             cache_dir: str | None = None, backend: Backend | str | None = "local", device: str = "cpu") -> dict:
+             cache_dir: str | None = None, backend: Backend | str | None = "local", device: str = "cpu",
+             observations: str | None = None) -> dict:
+    """Evaluate ``config``'s planner on its scenes; ``observations`` names a folder of stored observations
+    (:mod:`activegrasp.pipeline.scene_cache`) that evaluations of the same scenes share: the records
+    are the same with it or without."""
     from tqdm import tqdm
 
     t0 = time.perf_counter()
@@ -164,12 +169,12 @@ def evaluate(config: EvalConfig, out: str | Path | None = None, workers: int = 1
         from activegrasp.models.grasp_model import resolve_device
 
         device = str(resolve_device(device))  # "auto" decided once, here
-    worker = EvalWorker(config, cache_dir, device)  # fails early on bad objects or a bad model
+    worker = EvalWorker(config, cache_dir, device, observations)  # fails early on bad objects or a bad model
     jobs = config.jobs()
     records = []
     bar = tqdm(total=len(jobs), unit="scene", file=sys.stderr, disable=quiet or not sys.stderr.isatty(), desc="evaluate")
     backend = Backend.of(backend)
-    with make_executor(functools.partial(EvalWorker, config, cache_dir, device), workers, backend, runner=worker,
+    with make_executor(functools.partial(EvalWorker, config, cache_dir, device, observations), workers, backend, runner=worker,
                        gpu=device.startswith("cuda")) as ex:
         for job, rec in zip(jobs, ex.map(jobs), strict=True):
             if isinstance(rec, WorkerDied):  # a failed attempt, recorded as such

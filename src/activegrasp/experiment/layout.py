@@ -49,6 +49,12 @@ class Layout:
         return self.root / "figures"
 
     @property
+    def observations(self) -> Path:
+        """Stored observations of the scenes that several stages see (every test scene, the seed-0 active
+        run's queries, which the ablations ask again): :mod:`activegrasp.pipeline.scene_cache`."""
+        return self.root / "observations"
+
+    @property
     def models_dir(self) -> Path:
         return self.root / "models"
 

@@ -114,7 +114,7 @@ class _Experiment:
 
     def __init__(self, config: ExperimentConfig, out: Path, rt: Runtime) -> None:
         from activegrasp.experiment.report import check_report_outputs
-        from activegrasp.planning.map_inference import MapConfig
+        from activegrasp.planning.config import MapConfig
         from activegrasp.sim.objects import ObjectRegistry
 
         self.config, self.rt, self.sz = config, rt, config.sizes
@@ -172,7 +172,8 @@ class _Experiment:
                         model_path=model_path, seed=self.config.seed if scene_seed is None else scene_seed,
                         objects_dir=objects_dir, map=map_config or self.map_config, planner_seed=planner_seed)
         out.parent.mkdir(parents=True, exist_ok=True)
-        return _eval_summary(evaluate(ec, out, device=self.rt.device, quiet=True, **self.rt.sim))
+        return _eval_summary(evaluate(ec, out, device=self.rt.device, quiet=True, observations=str(self.layout.observations),
+                                      **self.rt.sim))
 
     def active_config(self, k: int, **changes):
         from activegrasp.active import ActiveConfig
@@ -231,8 +232,8 @@ class _Experiment:
             kind="learn", method="passive", seed_index=k)
         acfg = self.active_config(k)
 
-        def active() -> dict:
-            with SimOracle(acfg.setup, **self.rt.sim) as oracle:
+        def active() -> dict:  # the seed-0 run's observations are kept: the ablations query the same scenes
+            with SimOracle(acfg.setup, observations=str(L.observations) if k == 0 else None, **self.rt.sim) as oracle:
                 return run_active(acfg, initial, self.initial_sets, L.run_dir("active", k), oracle, quiet=True, device=self.rt.device)
 
         self.stage(L.learn_stage("active", k), active, kind="learn", method="active", seed_index=k)
@@ -340,7 +341,7 @@ class _Experiment:
             run_dir = L.run_dir(f"ablation_{strategy}", 0)
 
             def ablation(strategy=strategy, run_dir=run_dir) -> dict:
-                with SimOracle(acfg0.setup, **self.rt.sim) as oracle:
+                with SimOracle(acfg0.setup, observations=str(L.observations), **self.rt.sim) as oracle:
                     record = run_active(dataclasses.replace(acfg0, strategy=strategy), L.model("initial", 0), self.initial_sets,
                                         run_dir, oracle, quiet=True, device=self.rt.device)
                 ev = self.evaluate(objects, objects_dir, self.config.poses_of(SECONDARY_SET), str(run_dir / "final.pt"),
@@ -397,7 +398,7 @@ class _Experiment:
             if problem:
                 return {"skipped": problem}
             figs, written = self.layout.figures, []
-            runner = SceneRunner(SceneSetup(), self.rt.cache_dir)
+            runner = SceneRunner(SceneSetup(), self.rt.cache_dir, str(self.layout.observations))
             mc = self.map_config
             planner = ModelPlanner(load_model(self.layout.model("active", 0))[0], mc)
             for job in scene_jobs(tuple(self.test_sets["builtin"][0]), 1, self.config.seed):
@@ -446,16 +447,18 @@ def _subset_dataset(sources: list[Path], n_grasps: int, seed: int, out: Path) ->
     order = np.random.default_rng(seed).permutation(len(pool))
     config = {"subset_of": [str(p) for p in sources], "n_grasps_at_least": n_grasps, "seed": seed}
     with GraspStore.open(out, config) as store:
-        if store.n_grasps >= n_grasps:
-            return
-        for k in order[store.n_scenes:]:  # resumes where a killed run stopped
+        scenes, grasps, total = [], [], store.n_grasps
+        for k in order[store.n_scenes:]:  # one commit at the end; a killed run left none of its scenes
+            if total >= n_grasps:
+                break
             i, s = pool[k]
             sc, g = tables[i]
             start, count = int(sc["grasp_start"][s]), int(sc["grasp_count"][s])
-            grasps = [{c: g[c][j] for c in g} | {"scene_row": store.n_scenes} for j in range(start, start + count)]
-            store.append_scene({c: sc[c][s] for c in sc}, grasps)
-            if store.n_grasps >= n_grasps:
-                break
+            row = store.n_scenes + len(scenes)
+            grasps.append([{c: g[c][j] for c in g} | {"scene_row": row} for j in range(start, start + count)])
+            scenes.append({c: sc[c][s] for c in sc})
+            total += count
+        store.append_scenes(scenes, grasps)
 
 
 def _summary(info: dict) -> dict:

@@ -19,11 +19,11 @@ if TYPE_CHECKING:  # this module needs no simulator: anything with these fields 
 
 def scene_row(observed: ObservedScene, full_voxel: np.ndarray) -> dict:
     """The scene's row (``grasp_start`` and ``grasp_count`` are set by the store)."""
-    job, settled, obs, img = observed.job, observed.settled, observed.obs, observed.image
+    job, settled, obs = observed.job, observed.settled, observed.obs
     return {
         "scene_index": job.index, "object": job.object_name, "object_set": observed.world.obj.set, "seed": job.seed,
         "placed_xy_yaw": settled.placed_xy_yaw, "world_T_object_true": settled.world_T_object,
-        "world_T_object": obs.world_T_object, "world_T_camera": img.world_T_camera, "size": obs.size,
+        "world_T_object": obs.world_T_object, "world_T_camera": observed.world_T_camera, "size": obs.size,
         "voxel_edge": obs.voxel_edge, "voxel": obs.voxel.astype(np.uint8), "full_voxel": full_voxel.astype(np.uint8),
         "n_object_points": len(obs.points_object), "settled": int(settled.settled),
         "settle_time": observed.settle_time, "perception_time": observed.perception_time, "fault": "",

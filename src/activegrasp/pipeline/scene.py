@@ -57,10 +57,11 @@ class ObservedScene:
     world: SimWorld
     trial: GraspTrial
     settled: SettledScene
-    image: DepthImage
+    image: DepthImage | None  # None when the observation was loaded from an observation cache
     obs: ObjectObservation
     settle_time: float  # wall [s]
-    perception_time: float  # wall [s], capture + perception
+    perception_time: float  # wall [s], capture + perception (when it was computed)
+    world_T_camera: np.ndarray  # (4, 4)
 
     @property
     def streams(self) -> SceneStreams:
@@ -73,10 +74,15 @@ ObservedHook = Callable[[ObservedScene], None]
 class SceneRunner:
     """Everything one process needs to run scenes; worlds are compiled once per object."""
 
-    def __init__(self, setup: SceneSetup, cache_dir: str | None = None) -> None:
+    def __init__(self, setup: SceneSetup, cache_dir: str | None = None, observations: str | None = None) -> None:
+        """``observations``: a folder of stored observations (:mod:`activegrasp.pipeline.scene_cache`)
+        read before a scene is ray-cast and perceived, and written after."""
+        from activegrasp.pipeline.scene_cache import ObservationCache
+
         self.setup = setup
         self.registry = ObjectRegistry.default(setup.objects_dir, cache_dir=cache_dir)
         self.camera = DepthCamera(setup.camera)
+        self.observations = None if observations is None else ObservationCache(observations, setup)
         self._worlds: dict[str, tuple[SimWorld, GraspTrial]] = {}
 
     def world(self, name: str) -> tuple[SimWorld, GraspTrial]:
@@ -93,10 +99,18 @@ class SceneRunner:
         t0 = time.perf_counter()
         settled = world.settle(streams.placement)
         t_settle = time.perf_counter() - t0
+        key = None if self.observations is None else self.observations.key(world.obj, job.seed)
+        stored = None if key is None else self.observations.load(key)
+        if stored is not None:
+            obs, world_T_camera, t_perceive = stored
+            return ObservedScene(job, world, trial, settled, None, obs, t_settle, t_perceive, world_T_camera)
         t0 = time.perf_counter()
         image = self.camera.capture(world, streams.camera)
         obs = perceive(image.points, image.world_T_camera[:3, 3], self.setup.perception, seed=streams.perception)
-        return ObservedScene(job, world, trial, settled, image, obs, t_settle, time.perf_counter() - t0)
+        t_perceive = time.perf_counter() - t0
+        if key is not None:
+            self.observations.save(key, obs, image.world_T_camera, t_perceive)
+        return ObservedScene(job, world, trial, settled, image, obs, t_settle, t_perceive, image.world_T_camera)
 
     def full_grid(self, observed: ObservedScene) -> np.ndarray:
         """(32, 32, 32) bool grid of the object's true surface in the perceived frame (the

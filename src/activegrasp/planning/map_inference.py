@@ -18,7 +18,6 @@ origin, angles in [-pi, pi], the hand model's limits for the 8 preshape joints.
 from __future__ import annotations
 
 import copy
-import math
 import time
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
@@ -29,28 +28,10 @@ import numpy as np
 import torch
 from scipy.optimize import minimize
 
-from activegrasp.errors import ParameterError
 from activegrasp.geometry.grasp import CONFIG_DIM, config_bounds
 from activegrasp.models.grasp_model import GraspModel
+from activegrasp.planning.config import MapConfig  # noqa: F401  (re-exported: its home before planning.config)
 from activegrasp.threads import blas_single_thread
-
-
-@dataclass(frozen=True)
-class MapConfig:
-    prior_weight: float = 0.5
-    n_starts: int = 16
-    max_iter: int = 40
-    position_margin: float = 0.15
-    max_replans: int = 5
-
-    def __post_init__(self) -> None:
-        if not (math.isfinite(self.prior_weight) and self.prior_weight >= 0):
-            raise ParameterError("prior_weight", f"must be a finite number >= 0, got {self.prior_weight}")
-        for k in ("n_starts", "max_iter", "max_replans"):
-            if getattr(self, k) < 1:
-                raise ParameterError(k, f"must be a positive integer, got {getattr(self, k)}")
-        if not (math.isfinite(self.position_margin) and self.position_margin > 0):
-            raise ParameterError("position_margin", f"must be a positive number, got {self.position_margin}")
 
 
 @dataclass

@@ -8,6 +8,7 @@ by the camera, the full-object voxel grid and the pictures.
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass, field
 from functools import cached_property
 from pathlib import Path
@@ -472,6 +473,12 @@ def builtin_novel_objects(seed: int = NOVEL_SEED) -> list[ObjectSpec]:
     return objs
 
 
+@functools.lru_cache(maxsize=1)
+def _builtin_objects() -> tuple[ObjectSpec, ...]:
+    """The built-in sets, made once per process (0.7 s; every command, worker and stage asks for them)."""
+    return (*builtin_train_objects(), *builtin_test_objects(), *builtin_novel_objects())
+
+
 class ObjectRegistry:
     """Name -> :class:`ObjectSpec` for the built-in sets and, optionally, a folder of meshes."""
 
@@ -484,7 +491,7 @@ class ObjectRegistry:
 
     @classmethod
     def default(cls, objects_dir: str | None = None, cache_dir: str | None = None) -> ObjectRegistry:
-        objs = builtin_train_objects() + builtin_test_objects() + builtin_novel_objects()
+        objs = list(_builtin_objects())
         if cache_dir is not None and Path(cache_dir).exists() and not Path(cache_dir).is_dir():
             raise InputError(f"--cache-dir {cache_dir} is a file, not a folder")
         if objects_dir is not None:

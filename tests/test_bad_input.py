@@ -125,7 +125,7 @@ def _object_dirs(d: Path, good_mesh: Path | None) -> None:
 
 
 @pytest.fixture(scope="module")
-def files(tmp_path_factory, finished_tiny_experiment):
+def files(tmp_path_factory):
     d = tmp_path_factory.mktemp("bad")
     good = d / "good.h5"
     collect(CollectConfig(objects=("can_01",), scenes_per_object=1, grasps_per_scene=1, seed=0), good, quiet=True)
@@ -145,6 +145,16 @@ def files(tmp_path_factory, finished_tiny_experiment):
                        ("run_version", '{"format": "activegrasp.active_run", "format_version": 7}')):
         (d / name).mkdir()
         (d / name / "run.json").write_text(text)
+    return d
+
+
+@pytest.fixture(scope="module")
+def exp_files(files, finished_tiny_experiment):
+    """``files`` with an experiment folder and damaged ones (the cases that need them share the one
+    tiny experiment, so they run on its pytest-xdist worker; the rest of the table runs anywhere)."""
+    d = files
+    if (d / "exp_ok").exists():
+        return d
     exp = d / "exp_ok"
     shutil.copytree(finished_tiny_experiment, exp, ignore=shutil.ignore_patterns("*.h5", "*.pt", "*.png", "report.*"))
     for name, rel, text in (("exp_badstages", "stages.json", "{broken"), ("exp_badconfig", "experiment.json", "[]"),
@@ -327,11 +337,13 @@ def _cases() -> list[tuple[str, str, list[str]]]:
 
 CASES = _cases()
 _seen: set[tuple[str, str]] = set()
-PARAMS = []
+PARAMS, PARAMS_EXP = [], []
 for i, (cmd, flag, argv) in enumerate(CASES):
     first = (cmd, flag) not in _seen
     _seen.add((cmd, flag))
-    PARAMS.append(pytest.param(argv, id=f"{cmd} {flag} #{i}", marks=() if first else pytest.mark.slow))
+    needs_experiment = any("{d}/exp_" in a for a in argv)
+    (PARAMS_EXP if needs_experiment else PARAMS).append(
+        pytest.param(argv, id=f"{cmd} {flag} #{i}", marks=() if first else pytest.mark.slow))
 
 
 def _state(d: Path) -> dict:
@@ -340,6 +352,15 @@ def _state(d: Path) -> dict:
 
 @pytest.mark.parametrize("argv", PARAMS)
 def test_bad_input_exits_2_in_one_line_and_touches_nothing(files, argv):
+    _check_bad_input(files, argv)
+
+
+@pytest.mark.parametrize("argv", PARAMS_EXP)
+def test_bad_experiment_folders_exit_2_in_one_line_and_touch_nothing(exp_files, argv):
+    _check_bad_input(exp_files, argv)
+
+
+def _check_bad_input(files: Path, argv: list[str]) -> None:
     before = _state(files)
     args = [a.replace("{d}", str(files)) for a in argv]
     p = cli_in_process(args, cwd=files)  # the CLI's entry point in this process: the user's exit code and output

@@ -88,21 +88,26 @@ def _kill_when_partial(args: list[str], out: Path, total: dict[str, int], timeou
 
 
 def _kill_and_resume(args: list[str], out: Path, t_ref: float, seed: int, finished: dict | None = None,
-                     partial: dict[str, int] | None = None) -> list[float]:
-    """Start ``args``, SIGKILL it at a random moment, check every file; ``KILLS`` times; then run it to
+                     partial: dict[str, int] | None = None, kills: int = KILLS) -> list[float]:
+    """Start ``args``, SIGKILL it at a random moment, check every file; ``kills`` times; then run it to
     the end. Returns the kill moments [s]; ``finished`` collects the experiment stages done at a kill.
     With ``partial`` (dataset name -> its committed scenes at the end), some kill must leave a dataset
     partly written, so that the resume starts from partial data, not from nothing or a finished file:
     when no random moment did, one more kill is timed by the dataset's progress."""
     rng = np.random.default_rng(seed)
     moments, at_kills = [], []
-    for _ in range(KILLS):
-        at = float(rng.uniform(0.1, 0.9) * t_ref)
+    scale = 1.0  # halved when the first run finished before its moment (a machine faster now than for t_ref)
+    while len(moments) < kills:
+        at = float(rng.uniform(0.1, 0.9) * t_ref * scale)
         proc = subprocess.Popen([sys.executable, "-m", "activegrasp", *args], stdout=subprocess.DEVNULL,
                                 stderr=subprocess.DEVNULL, start_new_session=True)
         try:
             proc.wait(timeout=at)
-            break  # it finished before the moment came: nothing more to kill
+            if moments or scale < 0.2:
+                break  # it finished before the moment came: nothing more to kill
+            shutil.rmtree(out) if out.is_dir() else out.unlink(missing_ok=True)  # again from nothing, sooner
+            scale /= 2
+            continue
         except subprocess.TimeoutExpired:
             os.killpg(proc.pid, signal.SIGKILL)  # the driver and its workers at once, as a lost machine
             proc.wait()
@@ -246,7 +251,8 @@ def test_experiment_killed_at_random_moments(tiny_experiment, tmp_path, seed):
     ref, _, t_ref = tiny_experiment
     out = tmp_path / "killed"
     finished: dict = {}
-    moments = _kill_and_resume([*EXPERIMENT, "--out", str(out)], out, t_ref, 200 + seed, finished)
+    # two kills in the default run (the experiment is the suite's longest run), three in the slow seeds
+    moments = _kill_and_resume([*EXPERIMENT, "--out", str(out)], out, t_ref, 200 + seed, finished, kills=2 if seed == 0 else KILLS)
     assert _same_experiment(ref, out) > 30, moments
     stages = json.loads((out / "stages.json").read_text())
     assert all(stages[k] == v for k, v in finished.items()), (moments, sorted(finished))

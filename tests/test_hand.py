@@ -99,3 +99,25 @@ def test_wrist_tracks_mocap_stiffly(can_world):
     mujoco.mj_step(m, d, 100)
     err = np.linalg.norm(d.xpos[world.palm_body] - d.mocap_pos[world.mocap_id])
     assert err < 0.002
+
+
+def test_numpy_fingertip_kinematics_match_mujoco(can_world):
+    """hand_spec.fingertip_points (the planners' forward kinematics) against MuJoCo's, at random joints."""
+    import mujoco
+
+    from activegrasp.geometry.transforms import invert_transform
+    from activegrasp.hand_spec import FINGERS, JOINT_LOWER, JOINT_UPPER, fingertip_points
+
+    world, _ = can_world
+    m, d = world.model, world.data
+    rng = np.random.default_rng(3)
+    for _ in range(5):
+        q = rng.uniform(JOINT_LOWER, JOINT_UPPER)
+        d.qpos[world.hand_joint_qpos_adr] = q
+        mujoco.mj_kinematics(m, d)
+        site_T = np.eye(4)
+        site_T[:3, :3], site_T[:3, 3] = d.site_xmat[world.palm_site].reshape(3, 3), d.site_xpos[world.palm_site]
+        for f, p in zip(FINGERS, fingertip_points(q), strict=True):
+            g = m.geom(f"{f}_tip").id
+            far = d.geom_xpos[g] + d.geom_xmat[g].reshape(3, 3)[:, 2] * m.geom_size[g, 1]
+            np.testing.assert_allclose(invert_transform(site_T)[:3, :3] @ far + invert_transform(site_T)[:3, 3], p, atol=1e-6)

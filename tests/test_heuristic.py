@@ -8,6 +8,7 @@ from activegrasp.geometry.transforms import invert_transform
 from activegrasp.hand_spec import JOINT_LOWER, JOINT_UPPER
 from activegrasp.perception import perceive
 from activegrasp.planning import HeuristicPlanner
+from activegrasp.planning.heuristic import HeuristicConfig
 from activegrasp.sim.camera import DepthCamera
 from activegrasp.sim.scene import SimWorld
 
@@ -40,7 +41,40 @@ def test_short_objects_get_only_top_grasps(registry):
     obs = perceive(img.points, img.world_T_camera[:3, 3])
     assert obs.size[2] < 0.03
     shapes = HeuristicPlanner(camera_position=img.world_T_camera[:3, 3]).plan(obs, 4, seed=0)
-    assert {p.meta["face"] for p in shapes} == {"top"} and {p.grasp_type for p in shapes} == {"overhead"}
+    assert {p.meta["face"] for p in shapes} == {"top_pinch"} and {p.grasp_type for p in shapes} == {"overhead"}
+    paper = HeuristicPlanner(HeuristicConfig(low_pinch=False), camera_position=img.world_T_camera[:3, 3]).plan(obs, 4, seed=0)
+    assert {p.meta["face"] for p in paper} == {"top"}
+
+
+def test_low_objects_are_pinched_with_the_fingertips_near_the_table(registry):
+    """The low-object pinch: palm down, the lowest fingertip 1-4 mm above the table (by the numpy
+    kinematics), the pinch axis along the shorter side; and it lifts low objects where the paper's top
+    grasp closes in the air (generated low boxes and discs that are in no test set)."""
+    from activegrasp.hand_spec import FINGERTIP_CAPSULE, fingertip_points
+    from activegrasp.sim.objects import ObjectSpec, box_parts, cylinder_parts
+    from activegrasp.sim.trial import GraspTrial
+
+    rng = np.random.default_rng(7)
+    wins = {True: 0, False: 0}
+    for i in range(4):
+        h = rng.uniform(0.015, 0.03)
+        parts = box_parts(rng.uniform(0.05, 0.10), rng.uniform(0.03, 0.06), h) if i % 2 else cylinder_parts(rng.uniform(0.02, 0.04), h)
+        world = SimWorld(ObjectSpec(f"low_{i}", "train", "low", parts, 0.08, 0.7))
+        scene = world.settle(i)
+        img = DepthCamera().capture(world, i)
+        obs = perceive(img.points, img.world_T_camera[:3, 3])
+        trial = GraspTrial(world)
+        for pinch in (True, False):
+            for p in HeuristicPlanner(HeuristicConfig(low_pinch=pinch), camera_position=img.world_T_camera[:3, 3]).plan(obs, 6, seed=i):
+                if not p.meta["face"].startswith("top"):
+                    continue  # a side grasp (objects perceived 3 cm or taller keep their sides)
+                if pinch:
+                    assert p.meta["face"] == "top_pinch" and p.world_T_palm[2, 0] < -0.99
+                    tips = p.world_T_palm[:3, :3] @ fingertip_points(p.joints).T + p.world_T_palm[:3, 3:4]
+                    lowest = tips[2].min() - FINGERTIP_CAPSULE[1] - world.config.table_height
+                    assert -0.002 < lowest < 0.006  # the perceived table is within noise of the true one
+                wins[pinch] += trial.run(scene, p.world_T_palm, p.joints).label
+    assert wins[True] >= 6 and wins[True] >= 3 * wins[False] + 3, wins
 
 
 def test_preshapes_are_valid_and_reproducible(observed):

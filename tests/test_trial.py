@@ -238,3 +238,81 @@ def test_labels_with_the_timestep_halved_agree_within_the_stated_band(registry):
                 m.opt.timestep = dt
     assert len(same) >= 15
     assert np.mean(same) >= 0.90, f"{np.mean(same):.3f} of {len(same)}"
+
+
+def test_the_success_rule_pins_its_lift_threshold():
+    """The default threshold is 0.10 m (METHOD section 6): a rise just below it fails, just above it
+    succeeds; touching and faults as stated."""
+    from activegrasp.sim.trial import success_rule
+
+    cfg = TrialConfig()
+    assert not success_rule(cfg, 0.095, True) and success_rule(cfg, 0.105, True)
+    assert not success_rule(cfg, 0.15, False) and not success_rule(cfg, 0.15, True, "unstable")
+
+
+def test_a_grasp_lifted_less_than_the_threshold_fails(can_world):
+    """A real trial: the same power grasp is a success with the threshold just under its measured rise
+    and a failure with it just over (the trial compares the rise it measured, not the commanded lift)."""
+    world, scene = can_world
+    T, j = power_grasp(world.obj.extents)
+    base = GraspTrial(world).run(scene, T, j)
+    assert base.label and 0.10 < base.lift_height < 0.15
+    under = GraspTrial(world, TrialConfig(success_lift=base.lift_height - 0.003)).run(scene, T, j)
+    over = GraspTrial(world, TrialConfig(success_lift=base.lift_height + 0.003)).run(scene, T, j)
+    assert under.label and not over.label
+    assert abs(over.lift_height - base.lift_height) < 1e-9  # the same physics, judged by another threshold
+
+
+def _pinch(mass: float, friction: float):
+    obj = ObjectSpec("pinch_box", "train", "box", box_parts(0.04, 0.04, 0.06), mass, friction)
+    world = SimWorld(obj)
+    scene = world.settle(0, xy_yaw=np.zeros(3))
+    R = np.column_stack([[0, 0, -1], [1, 0, 0], [0, -1, 0]])  # palm down, thumb towards +x
+    T = make_transform(R, np.array([0, -0.0375, 0.66 + 0.10]))
+    j = np.zeros(16)
+    j[[1, 5, 9]] = 1.3
+    j[12], j[13] = 1.396, 1.0
+    return world, scene, T, j
+
+
+def test_the_stricter_hold_tests_drop_a_marginal_pinch_and_keep_a_firm_one():
+    """The hold test is part of the label: a fingertip pinch of a 150 g box at friction 0.5 holds
+    still but drops when shaken or doubled in weight; at 120 g and friction 0.7 it holds in all three."""
+    world, scene, T, j = _pinch(0.15, 0.5)
+    marginal = {h: GraspTrial(world, TrialConfig(hold_test=h)).run(scene, T, j) for h in ("static", "shake", "2g")}
+    assert marginal["static"].label
+    assert not marginal["shake"].label and not marginal["2g"].label
+    assert marginal["shake"].slip > 0.05 and marginal["2g"].slip > 0.05  # it slid out of the hand
+    world, scene, T, j = _pinch(0.12, 0.7)
+    assert all(GraspTrial(world, TrialConfig(hold_test=h)).run(scene, T, j).label for h in ("static", "shake", "2g"))
+
+
+def test_no_fingertip_ends_a_closing_phase_below_the_table(registry):
+    """Palm-down grasps low over flat objects (fingers that reach the table while closing): a closing
+    link stops on the table as on the object, so no hand point ends the close-and-squeeze phase more
+    than MuJoCo's soft-contact depth (2 mm) below the table top, over many trials."""
+    rng = np.random.default_rng(0)
+    clearances = []
+    for name in ("lego", "novel_plate_00", "sugar_box"):
+        world = SimWorld(registry.get(name))
+        trial = GraspTrial(world)
+        for s in range(2):
+            scene = world.settle(s, xy_yaw=np.array([rng.uniform(-0.05, 0.05), rng.uniform(-0.05, 0.05), rng.uniform(0, np.pi)]))
+            c = scene.world_T_object[:3, 3]
+            top = world.config.table_height + world.obj.extents[2]
+            for _ in range(25):
+                a = rng.uniform(0, 2 * np.pi)
+                x, y = np.array([0, 0, -1.0]), np.array([np.cos(a), np.sin(a), 0])
+                z = np.cross(x, y)
+                pos = np.array([c[0], c[1], top + rng.uniform(0.015, 0.06)]) - 0.05 * z
+                j = np.zeros(16)
+                j[[0, 4, 8]] = rng.uniform(-0.3, 0.28, 3)
+                j[[1, 5, 9]] = rng.uniform(-0.2, 0.3, 3)
+                j[12], j[13] = rng.uniform(0.263, 0.7), rng.uniform(-0.1, 0.4)
+                out = trial.run(scene, make_transform(np.column_stack([x, y, z]), pos), j)
+                if out.feasible:
+                    clearances.append(out.table_clearance)
+    clearances = np.array(clearances)
+    assert len(clearances) >= 60
+    assert (clearances < 0.002).mean() >= 0.1  # many reached the table: the test is not vacuous
+    assert clearances.min() > -0.002, f"a hand point ended {-1e3 * clearances.min():.1f} mm below the table"

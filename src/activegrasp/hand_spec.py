@@ -100,3 +100,30 @@ JOINT_KP = 3.0  # [N m / rad]
 JOINT_DAMPING = 0.15  # [N m s / rad]
 JOINT_ARMATURE = 0.002  # [kg m^2], reflected rotor inertia
 JOINT_TORQUE_LIMIT = 0.7  # [N m]
+
+
+def _axis_rotation(axis: tuple[float, float, float], angle: float) -> np.ndarray:
+    a = np.asarray(axis, dtype=float)
+    a = a / np.linalg.norm(a)
+    K = np.array([[0, -a[2], a[1]], [a[2], 0, -a[0]], [-a[1], a[0], 0]])
+    return np.eye(3) + np.sin(angle) * K + (1 - np.cos(angle)) * K @ K
+
+
+def fingertip_points(joints16: np.ndarray) -> np.ndarray:
+    """(4, 3) centres of the far spheres of the index, middle, ring and thumb tip capsules in the palm
+    (site) frame at ``joints16`` [m]: forward kinematics of :data:`JOINTS` in numpy, so that planners
+    place fingertips without a simulator (checked against MuJoCo in tests/test_hand.py)."""
+    from activegrasp.geometry.transforms import quat_wxyz_to_matrix
+
+    q = np.asarray(joints16, dtype=float)
+    frames = {"palm": (np.eye(3), np.zeros(3))}
+    for k, j in enumerate(JOINTS):
+        Rp, tp = frames[j.parent]
+        R = Rp @ quat_wxyz_to_matrix(np.asarray(j.quat)) @ _axis_rotation(j.axis, q[k])
+        frames[j.body] = (R, tp + Rp @ np.asarray(j.pos))
+    out = []
+    for f in FINGERS:
+        (c, _r, hl) = THUMBTIP_CAPSULE if f == "th" else FINGERTIP_CAPSULE
+        R, t = frames[f"{f}_distal"]
+        out.append(t + R @ (np.asarray(c) + [0.0, 0.0, hl]) - np.asarray(PALM_SITE_POS))
+    return np.array(out)

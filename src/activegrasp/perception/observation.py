@@ -27,7 +27,9 @@ class PerceptionConfig:
     crop_radius: float = 0.45  # object search radius around the table inliers' centre (horizontal)
     max_depth: float = 1.5  # points farther from the camera are ignored (needs camera position)
     plane_threshold: float = 0.006
-    min_height: float = 0.008  # points closer to the table than this belong to it
+    min_height: float = 0.008  # points closer to the table than this belong to it, unless...
+    low_band_height: float = 0.003  # ...they are above this and within low_band_reach of the object
+    low_band_reach: float = 0.004  # (horizontally): the lower band of a low object's side faces
     cluster_radius: float = 0.025
     footprint_cell: float = 0.004
     min_object_points: int = 30
@@ -89,6 +91,7 @@ def perceive(
     obj = cand[point_labels == big]
     if len(obj) < cfg.min_object_points:
         raise PerceptionError(f"no object on the table: largest cluster has {len(obj)} points")
+    obj = _with_low_band(pts, height, obj, n, cfg)
 
     z = n
     ref = np.array([1.0, 0.0, 0.0])
@@ -130,6 +133,19 @@ def perceive(
         table_offset=off,
         voxel_edge=edge,
     )
+
+
+def _with_low_band(pts: np.ndarray, height: np.ndarray, obj: np.ndarray, n: np.ndarray, cfg: PerceptionConfig) -> np.ndarray:
+    """The object's points plus those of its lowest ``min_height`` that stand right below them (a third
+    of a 24 mm block lies there): points above ``low_band_height`` within ``low_band_reach`` of an
+    object point, measured along the table. Table points that far from the object rarely pass the noise
+    band, so the table does not join."""
+    band = pts[(height > cfg.low_band_height) & (height <= cfg.min_height)]
+    if cfg.low_band_height >= cfg.min_height or not len(band):
+        return obj
+    flat = np.eye(3) - np.outer(n, n)  # project along the table normal
+    dist, _ = cKDTree(obj @ flat).query(band @ flat, distance_upper_bound=cfg.low_band_reach)
+    return np.concatenate([obj, band[np.isfinite(dist)]])
 
 
 def full_object_grid(surface_points_world: np.ndarray, observation: ObjectObservation) -> np.ndarray:

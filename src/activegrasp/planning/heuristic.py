@@ -16,7 +16,15 @@ It works from the perceived object only (point cloud + bounding box in the objec
 4. "Mount height": when the palm's lowest corner would be less than ``min_clearance`` above the table,
    the palm is raised so that it is ``U(min_clearance, max_clearance)`` above it (the original redraws
    the mount height in [table + 0.02, table + 0.05]).
-5. Joints uniform: j0 of index/middle/ring in [-0.30, 0.28], j1 in [-0.296, 0.207], thumb j0 in
+5. **Low objects** (lower than ``low_height``, 4 cm): a top grasp is a fingertip pinch, as a person
+   pinches a flat block: palm down, the fingers flexed (j1 ~ U(``pinch_finger_j1``), chosen with the clearance on 8 generated low boxes and
+   discs that are in no test set: 54 of 144 grasps against 14 with the first guess) and the thumb
+   opposed, the pinch axis (palm z) along the object's shorter horizontal side, the palm at the height
+   that puts the lowest fingertip ``U(pinch_clearance)`` above the table (stand-off from the object's
+   height and the hand's kinematics, :func:`activegrasp.hand_spec.fingertip_points`), centred between
+   fingertips and thumb tip. A palm 10 cm over a 24 mm block closes its fingers in the air: 1 of 78
+   such grasps succeeded on the test objects. ``low_pinch=False`` keeps the paper's top grasp.
+6. Joints uniform: j0 of index/middle/ring in [-0.30, 0.28], j1 in [-0.296, 0.207], thumb j0 in
    [1.1, 1.396], thumb j1 in [0.162, 0.896], joints 2 and 3 zero; all clipped to the hand model's
    limits. The original pins thumb j0 at 1.55, beyond the model's 1.396 limit, so every one of its
    grasps has the thumb at full opposition and a learned prior degenerates in that dimension; here
@@ -33,7 +41,15 @@ from scipy.spatial import cKDTree
 
 from activegrasp.geometry.grasp import config_from_pose, grasp_type
 from activegrasp.geometry.transforms import invert_transform, make_transform, transform_points
-from activegrasp.hand_spec import JOINT_LOWER, JOINT_UPPER, PALM_BOX, PALM_SITE_POS
+from activegrasp.hand_spec import (
+    FINGERTIP_CAPSULE,
+    JOINT_LOWER,
+    JOINT_UPPER,
+    PALM_BOX,
+    PALM_SITE_POS,
+    THUMBTIP_CAPSULE,
+    fingertip_points,
+)
 from activegrasp.perception.observation import ObjectObservation
 from activegrasp.rng import Seed, make_rng
 from activegrasp.types import Preshape
@@ -57,6 +73,11 @@ class HeuristicConfig:
     thumb_j0: tuple[float, float] = (1.1, 1.396)
     thumb_j1: tuple[float, float] = (0.162, 0.896)
     normal_neighbours: int = 20
+    low_pinch: bool = True
+    low_height: float = 0.04
+    pinch_clearance: tuple[float, float] = (0.001, 0.004)
+    pinch_finger_j1: tuple[float, float] = (1.3, 1.6)
+    pinch_thumb_j0: tuple[float, float] = (1.2, 1.396)
 
 
 def _palm_box_corners_site() -> np.ndarray:
@@ -114,6 +135,8 @@ class HeuristicPlanner:
         pts = obs.points_world
         R = obs.world_T_object[:3, :3]
         name, centre, face_n, axis = face
+        if name == "top" and cfg.low_pinch and obs.size[2] < cfg.low_height:
+            return self.pinch(obs, rng)
         if name == "top":
             point, n = centre, face_n
             d = cfg.top_standoff + rng.normal(0, cfg.standoff_std)
@@ -153,6 +176,35 @@ class HeuristicPlanner:
         joints = np.clip(joints, JOINT_LOWER, JOINT_UPPER)
         q = config_from_pose(invert_transform(obs.world_T_object) @ world_T_palm, joints)
         return Preshape(world_T_palm, joints, q, self.name, grasp_type(world_T_palm), {"face": name})
+
+    def pinch(self, obs: ObjectObservation, rng: np.random.Generator) -> Preshape:
+        """A top fingertip pinch of a low object (module docstring, point 5)."""
+        cfg = self.config
+        R, c = obs.world_T_object[:3, :3], obs.world_T_object[:3, 3]
+        joints = np.zeros(16)
+        for f in range(3):
+            joints[4 * f] = rng.uniform(-0.1, 0.1)
+            joints[4 * f + 1] = rng.uniform(*cfg.pinch_finger_j1)
+        joints[12] = rng.uniform(*cfg.pinch_thumb_j0)
+        joints[13] = rng.uniform(*cfg.thumb_j1)
+        joints = np.clip(joints, JOINT_LOWER, JOINT_UPPER)
+        tips = fingertip_points(joints)  # palm frame: x down, z the pinch axis
+        radii = np.array([FINGERTIP_CAPSULE[1]] * 3 + [THUMBTIP_CAPSULE[1]])
+        short = 0 if obs.size[0] < obs.size[1] else 1  # the object's shorter horizontal box axis
+        z = R[:, short] * (1 if rng.random() < 0.5 else -1) + rng.normal(0, cfg.thumb_hint_std, 3)
+        x = np.array([0.0, 0.0, -1.0]) + rng.normal(0, cfg.approach_tilt_std, 3)
+        x /= np.linalg.norm(x)
+        z -= (z @ x) * x
+        z /= np.linalg.norm(z)
+        rot = np.column_stack([x, np.cross(z, x), z])
+        mid = 0.5 * (tips[:3].mean(axis=0) + tips[3])  # between the fingertips and the thumb tip
+        table_z = obs.table_offset / obs.table_normal[2]
+        pos = c - rot @ mid + rng.normal(0, cfg.pos_std, 3)
+        low = (pos + tips @ rot.T)[:, 2] - radii  # the fingertips' lowest points in the world
+        pos[2] += table_z + rng.uniform(*cfg.pinch_clearance) - low.min()
+        world_T_palm = make_transform(rot, pos)
+        q = config_from_pose(invert_transform(obs.world_T_object) @ world_T_palm, joints)
+        return Preshape(world_T_palm, joints, q, self.name, grasp_type(world_T_palm), {"face": "top_pinch"})
 
     def _normal(self, pts: np.ndarray, tree: cKDTree, point: np.ndarray, outward: np.ndarray) -> np.ndarray:
         k = min(self.config.normal_neighbours, len(pts))

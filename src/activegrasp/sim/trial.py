@@ -9,7 +9,8 @@ A trial starts from a settled scene and a preshape (palm pose in the world + 16 
    moving there cannot disturb the object).
 3. **Close.** The closing joints (j1-j3 of index, middle, ring; j2, j3 of the thumb) move towards
    their upper limits at ``close_speed``. A joint stops when a link at or beyond it touches the object
-   or when it stalls; it then squeezes: its target is set ``squeeze_offset`` ahead of where it stopped,
+   or the table (a fingertip that reaches the table pinches along it, it does not grind into it) or
+   when it stalls; it then squeezes: its target is set ``squeeze_offset`` ahead of where it stopped,
    so the torque-limited (0.7 N m) actuator presses. Then ``squeeze_time`` to build the grip.
 4. **Lift** the palm 0.15 m straight up (minimum-jerk profile, ``lift_time``), then **hold**.
 
@@ -99,6 +100,7 @@ class TrialOutcome:
     contact_links: int = 0  # bitmask over HAND_LINKS
     slip: float = 0.0  # object displacement in the palm frame between closed and end [m]
     max_penetration: float = 0.0  # deepest contact over the trial [m]
+    table_clearance: float = 0.0  # lowest hand point above the table top when the hand has closed [m]
     sim_time: float = 0.0  # simulated [s]
     unstable: bool = False
     fault: str = ""  # "", or why the trial could not be judged: see FAULTS
@@ -145,7 +147,13 @@ class GraspTrial:
         self._no_touch = np.zeros(len(CLOSING_JOINTS), dtype=bool)
         self._env_geom_mask = np.zeros(m.ngeom, dtype=bool)
         self._env_geom_mask[[world.table_geom, world.floor_geom]] = True
+        self._stop_geom_mask = world.object_geom_mask | self._env_geom_mask  # what a closing link stops on
         self._upper = world.hand_joint_range[:, 1]
+        hand_geoms = np.flatnonzero(world.hand_geom_mask)
+        self._box_geoms = hand_geoms[m.geom_type[hand_geoms] == mujoco.mjtGeom.mjGEOM_BOX]
+        self._capsule_geoms = hand_geoms[m.geom_type[hand_geoms] == mujoco.mjtGeom.mjGEOM_CAPSULE]
+        if len(self._box_geoms) + len(self._capsule_geoms) != len(hand_geoms):  # pragma: no cover - hand.py builds both only
+            raise InputError("the hand's collision geoms must be boxes and capsules")
 
     # ------------------------------------------------------------------------------------------
     def _hand_contacts(self) -> tuple[np.ndarray, float, bool]:
@@ -167,8 +175,8 @@ class GraspTrial:
         return m.geom_bodyid[hand_geom], float(max(0.0, -dist.min())), bool(hand_env)
 
     def _touching(self) -> np.ndarray:
-        """(n_closing,) True where a hand body at or beyond that closing joint touches the object (the
-        closing loop's per-tick test, mask lookups only)."""
+        """(n_closing,) True where a hand body at or beyond that closing joint touches the object or the
+        table (the closing loop's per-tick test, mask lookups only)."""
         d, w = self.world.data, self.world
         n = d.ncon
         if n == 0:
@@ -176,11 +184,20 @@ class GraspTrial:
         con = d.contact
         g1, g2 = con.geom1[:n], con.geom2[:n]
         h1 = w.hand_geom_mask[g1]
-        ho = (h1 & w.object_geom_mask[g2]) | (w.hand_geom_mask[g2] & w.object_geom_mask[g1])
+        stop = self._stop_geom_mask
+        ho = (h1 & stop[g2]) | (w.hand_geom_mask[g2] & stop[g1])
         if not ho.any():
             return self._no_touch
         bodies = self.world.model.geom_bodyid[np.where(h1, g1, g2)[ho]]
         return self._subtree_mask[bodies].any(axis=0)
+
+    def table_clearance(self) -> float:
+        """Height of the hand's lowest collision point above the table top [m] (negative: below it)."""
+        m, d = self.world.model, self.world.data
+        b, c = self._box_geoms, self._capsule_geoms
+        zb = d.geom_xpos[b, 2] - np.einsum("ij,ij->i", np.abs(d.geom_xmat[b, 6:9]), m.geom_size[b])
+        zc = d.geom_xpos[c, 2] - np.abs(d.geom_xmat[c, 8]) * m.geom_size[c, 1] - m.geom_size[c, 0]
+        return float(min(zb.min(), zc.min()) - self.world.config.table_height)
 
     def _set_hand(self, world_T_body: np.ndarray, joints16: np.ndarray) -> None:
         w = self.world
@@ -322,6 +339,7 @@ class GraspTrial:
         chunk = 5  # ticks per step call where nothing is commanded (squeeze, hold)
         for _ in range(max(1, int(round(cfg.squeeze_time / dt / chunk)))):
             step(chunk)
+        clearance = self.table_clearance()
         if on_moment:
             on_moment("closed", w)
         palm_T_obj_closed = self._palm_T_object()
@@ -363,7 +381,7 @@ class GraspTrial:
         fault = "unstable" if unstable else "over_budget" if over_budget else ""
         rise = float(d.xipos[w.object_body][2]) - obj_z0 if not unstable else 0.0
         slip = float(np.linalg.norm(self._palm_T_object()[:3, 3] - palm_T_obj_closed[:3, 3])) if not unstable else 0.0
-        label = not fault and rise >= cfg.success_lift and bodies.size > 0
+        label = success_rule(cfg, rise, bodies.size > 0, fault)
         return TrialOutcome(
             label=bool(label),
             feasible=True,
@@ -372,6 +390,7 @@ class GraspTrial:
             contact_links=int(links),
             slip=slip,
             max_penetration=max_pen,
+            table_clearance=clearance,
             sim_time=sim_t,
             unstable=unstable,
             fault=fault,
@@ -386,6 +405,12 @@ class GraspTrial:
         world_T_palm[:3, :3] = d.site_xmat[w.palm_site].reshape(3, 3)
         world_T_palm[:3, 3] = d.site_xpos[w.palm_site]
         return invert_transform(world_T_palm) @ w.object_pose()
+
+
+def success_rule(config: TrialConfig, rise: float, touching: bool, fault: str = "") -> bool:
+    """The label: the object's centre of mass rose at least ``config.success_lift`` [m], a hand link
+    still touches it and the trial was not faulted."""
+    return not fault and rise >= config.success_lift and bool(touching)
 
 
 def _is_descendant(parent: np.ndarray, b: int, ancestor: int) -> bool:

@@ -112,3 +112,28 @@ def test_every_ycb_object_loads_settles_and_is_seen(ycb_objects):
         errors[o.name] = err_vis
     bad = {k: np.round(v * 100, 1) for k, v in errors.items() if np.any(np.abs(v) >= 0.01)}
     assert not bad, f"size error vs visible extents >= 1 cm [cm]: {bad}"
+
+
+def test_a_mesh_folder_is_the_experiments_training_set(plain_dir, tmp_path):
+    """--train-objects-dir: the folder's objects replace the built-in catalogue in the heuristic sets and
+    the active queries (their simulations load the folder); a scan named like a test object, or the test
+    folder itself, is refused."""
+    from activegrasp.errors import InputError, ParameterError
+    from activegrasp.experiment.config import ExperimentConfig
+    from activegrasp.experiment.runner import _Experiment
+    from activegrasp.runtime import Runtime
+
+    rt = Runtime(1, "local", "cpu", str(tmp_path / "cache"), True)
+    exp = _Experiment(ExperimentConfig(scale="tiny", train_objects_dir=str(plain_dir)), tmp_path / "exp", rt)
+    assert exp.train_objects == ("bracket", "tall_box") and exp.set_objects(0) == ("bracket", "tall_box")
+    acfg = exp.active_config(0)
+    assert acfg.objects == ("bracket", "tall_box") and acfg.objects_dir == str(plain_dir)
+    from activegrasp.pipeline.scene import SceneJob, SceneRunner
+
+    runner = SceneRunner(acfg.setup, str(tmp_path / "cache"))
+    assert runner.observe(SceneJob(0, "tall_box", 0, 1)).obs.voxel.any()  # the oracle's world has the scans
+    trimesh.creation.box(extents=(0.05, 0.05, 0.05)).export(plain_dir / "mug.obj")
+    with pytest.raises(InputError, match="mug"):
+        _Experiment(ExperimentConfig(scale="tiny", train_objects_dir=str(plain_dir)), tmp_path / "exp2", rt)
+    with pytest.raises(ParameterError, match="train_objects_dir"):
+        ExperimentConfig(scale="tiny", objects_dir=str(plain_dir), train_objects_dir=str(plain_dir))

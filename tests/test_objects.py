@@ -27,18 +27,50 @@ YCB_TEST = {
 }
 
 
+EXTRA_FAMILIES = {"plate", "disc", "block", "tray", "bar", "pan", "tshape", "channel", "compound"}
+
+
 def test_training_set_is_large_varied_and_deterministic():
     objs = builtin_train_objects()
-    assert len(objs) >= 40
-    assert {o.category for o in objs} == FAMILIES
-    assert len({o.name for o in objs}) == len(objs)
-    for o in objs:
-        assert 0.04 - 1e-6 <= o.extents.max() <= 0.25 + 1e-6, o.name
-        assert o.extents.min() >= 0.02, o.name
-        assert 0.05 <= o.mass <= 1.0 and 0.3 <= o.friction <= 1.2
+    assert len(objs) >= 200
+    assert {o.category for o in objs} == FAMILIES | EXTRA_FAMILIES
+    assert len({o.name for o in objs}) == len(objs) and all(o.set == "train" for o in objs)
+    first = objs[:44]  # the first 44 keep their definitions (and the bounds they were drawn in)
+    assert {o.category for o in first} == FAMILIES
+    for o in first:
+        assert 0.04 - 1e-6 <= o.extents.max() <= 0.25 + 1e-6 and o.extents.min() >= 0.02, o.name
+        assert 0.05 <= o.mass <= 1.0 and 0.5 <= o.friction <= 1.0
+    assert first[0].name == "box_00" and first[0].extents == pytest.approx([0.0734, 0.0734, 0.0734], abs=5e-4)
+    for o in objs:  # 2-30 cm, 0.03-1.5 kg, friction 0.3-1.0
+        assert 0.012 <= o.extents.min() and o.extents.max() <= 0.30, o.name
+        assert 0.03 <= o.mass <= 1.5 and 0.3 <= o.friction <= 1.0, o.name
     again = builtin_train_objects()
     assert [tuple(o.extents) for o in objs] == [tuple(o.extents) for o in again]
     assert [o.mass for o in objs] == [o.mass for o in again]
+
+
+def test_training_catalogue_covers_low_flat_and_large_objects():
+    """The world the models learn from: at least 10 % of the catalogue under 40 mm tall, some of the
+    Lego's 15-25 mm, thin plates and bars, sizes across 2-30 cm."""
+    objs = builtin_train_objects()
+    h = np.array([o.extents[2] for o in objs])
+    assert (h < 0.04).mean() >= 0.10
+    assert ((h >= 0.015) & (h <= 0.025)).sum() >= 10
+    longest = np.array([o.extents.max() for o in objs])
+    assert longest.min() < 0.05 and longest.max() > 0.24
+    thin = [o for o in objs if o.category in ("plate", "bar") and o.extents[2] < 0.036]
+    assert len(thin) >= 15
+
+
+def test_no_test_object_is_in_training():
+    """No object of any test set (the paper's 8, the novel set) is in training, by name or as a copy
+    (same family, every extent within 3 mm)."""
+    train = builtin_train_objects()
+    tests = builtin_test_objects() + builtin_novel_objects()
+    assert not {o.name for o in train} & {o.name for o in tests}
+    for o in tests:
+        twins = [t.name for t in train if t.category == o.category and np.abs(np.sort(o.extents) - np.sort(t.extents)).max() < 0.003]
+        assert not twins, (o.name, twins)
 
 
 def test_test_set_has_the_papers_objects_with_real_dimensions():
@@ -50,7 +82,8 @@ def test_test_set_has_the_papers_objects_with_real_dimensions():
         assert sorted(o.extents) == pytest.approx(sorted(ext), abs=0.006), name
 
 
-NEW_KINDS = {"plate", "bar", "capsule", "prism", "frustum", "lblock", "dumbbell", "plunger"}
+NEW_KINDS = {"capsule", "prism", "frustum", "lblock", "dumbbell", "plunger"}
+"""The novel set's families that training lacks (its plates and bars have training kin since issue 17)."""
 
 
 def test_novel_set_is_large_not_in_training_and_has_the_kinds_training_lacks():
@@ -59,14 +92,15 @@ def test_novel_set_is_large_not_in_training_and_has_the_kinds_training_lacks():
     assert all(o.set == "novel" and o.name.startswith("novel_") for o in novel)
     assert not {o.name for o in novel} & {o.name for o in train + builtin_test_objects()}
     kinds = {o.category for o in novel}
-    assert kinds >= FAMILIES and kinds - FAMILIES == NEW_KINDS  # other instances of every family, and new families
+    train_kinds = {o.category for o in train}
+    assert kinds >= FAMILIES and kinds - train_kinds == NEW_KINDS  # other instances of every family, and new families
     for o in novel:  # no novel object is a copy of a training object: same family, extents within 3 mm
         twins = [t.name for t in train if t.category == o.category and np.abs(np.sort(o.extents) - np.sort(t.extents)).max() < 0.003]
         assert not twins, (o.name, twins)
         assert 0.015 <= o.extents.min() and o.extents.max() <= 0.25, o.name
         assert 0.03 <= o.mass <= 1.0 and 0.3 <= o.friction <= 1.0, o.name
     heights = np.array([o.extents[2] for o in novel])
-    assert (heights < 0.04).sum() >= 4 and heights.min() < 0.025  # low objects, which training lacks
+    assert (heights < 0.04).sum() >= 4 and heights.min() < 0.025  # low objects
     assert [tuple(o.extents) for o in novel] == [tuple(o.extents) for o in builtin_novel_objects()]
     reg = ObjectRegistry.default()
     assert [o.name for o in reg.select("novel")] == [o.name for o in novel]
@@ -113,7 +147,18 @@ def check_object(obj, seed=3):
     return err, obs.size - true_ext
 
 
-@pytest.mark.parametrize("obj", builtin_train_objects() + builtin_test_objects() + builtin_novel_objects(), ids=lambda o: o.name)
+def _default_run_objects():
+    """The first 44 training objects, the test and novel sets, and a seeded fifth of the catalogue's
+    extension (every one of them under ``make test-all``)."""
+    train = builtin_train_objects()
+    rng = np.random.default_rng(17)
+    extra = [train[44 + int(i)] for i in sorted(rng.choice(len(train) - 44, size=(len(train) - 44) // 5, replace=False))]
+    picked = {o.name for o in extra}
+    slow = [pytest.param(o, marks=pytest.mark.slow) for o in train[44:] if o.name not in picked]
+    return train[:44] + extra + builtin_test_objects() + builtin_novel_objects() + slow
+
+
+@pytest.mark.parametrize("obj", _default_run_objects(), ids=lambda o: getattr(o, "name", None))
 def test_builtin_object_settles_and_is_perceived(obj):
     err_visible, _ = check_object(obj)
     assert np.all(np.abs(err_visible) < 0.01), f"{obj.name}: size error vs visible extents {err_visible}"

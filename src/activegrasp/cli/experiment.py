@@ -17,6 +17,8 @@ def add_arguments(p) -> None:
     p.add_argument("--objects-dir", default=None,
                    help="mesh objects (e.g. the YCB meshes): a third test set of every object in the folder")
     p.add_argument("--test-objects", default=None, help="with --objects-dir: a comma-separated subset of its objects as that test set")
+    p.add_argument("--train-objects-dir", default=None,
+                   help="mesh objects (your own scans) to train on instead of the built-in catalogue of 216")
     p.add_argument("--poses", type=_args.count(1000), default=None,
                    help="poses per object of every test set (default: the scale's; paper 25 for the paper's 8, 5 for the others)")
     p.add_argument("--cache-dir", default=None, help="where convex decompositions are cached")
@@ -37,7 +39,8 @@ def run(args) -> dict:
         test_objects = tuple(names)
     config = ExperimentConfig(scale=args.scale, seed=args.seed, seeds=args.seeds,
                               objects_dir=str(Path(args.objects_dir).resolve()) if args.objects_dir else None,
-                              test_objects=test_objects, poses=args.poses)
+                              test_objects=test_objects, poses=args.poses,
+                              train_objects_dir=str(Path(args.train_objects_dir).resolve()) if args.train_objects_dir else None)
     runtime = Runtime(args.workers, _args.backend(args), args.device, args.cache_dir, args.quiet)
     return run_experiment(config, args.out, runtime=runtime)
 

@@ -13,9 +13,11 @@ PRIOR_WEIGHTS = (0.0, 0.1, 0.5, 1.0, 2.0)
 test set): log p(q | z) is often +14 to +31 against log p(success) near -0.5, so the prior term can
 decide a plan on its own."""
 EXPERIMENT_FORMAT = "activegrasp.experiment"
-EXPERIMENT_FORMAT_VERSION = 2
+EXPERIMENT_FORMAT_VERSION = 3
 """2: test sets builtin / novel / meshes (every object of --objects-dir), the no-query control, evaluations
-in eval/<set>/, stage records that say what they are. A version-1 folder is refused (rerun into a new one)."""
+in eval/<set>/, stage records that say what they are. 3: the 216-object training catalogue, each heuristic
+set on its own share of it, the low-object pinch, table stops in the trial. Older folders are refused
+(rerun into a new one)."""
 TEST_OBJECTS_YCB = ("001_chips_can", "019_pitcher_base", "021_bleach_cleanser", "004_sugar_box", "006_mustard_bottle",
                     "073-a_lego_duplo", "053_mini_soccer_ball", "025_mug")
 """The paper's 8 test objects as named in the YCB layout."""
@@ -46,6 +48,8 @@ class ScaleConfig:
     poses_large: int = 5  # poses per object of the novel and mesh sets (many objects: objects, not poses, resolve)
     seeds: int = 1  # learning seeds when --seeds is not given
     prior_weights: tuple[float, ...] = PRIOR_WEIGHTS  # the sweep of the MAP prior weight (seed 0)
+    objects_per_set: int | None = None  # training objects in each heuristic set (None: all); the sets rotate
+    # through a seeded order of the catalogue, so that 10 sets of a fixed size cover all of it
 
 
 SCALE_PRESETS = {
@@ -55,11 +59,13 @@ SCALE_PRESETS = {
                         novel_objects=("novel_can_00", "novel_plate_01"), poses_large=1, prior_weights=(0.0, 0.5)),
     # make demo's: a few minutes on 2 cores
     "small": ScaleConfig(None, None, 1, 3, 10, 5, 30, 4, 6, 8, 3, 3,
-                         novel_objects=("novel_box_00", "novel_can_01", "novel_bar_00", "novel_plate_01"), poses_large=2),
-    # the paper's sizes: 10 sets of 924 grasps (9,240; the paper 8,988), 128 x 16 queries, 25 poses per
-    # paper test object and method (200 attempts per method, the paper 40), 5 poses of every novel and
-    # mesh object, 5 learning seeds
-    "paper": ScaleConfig(None, None, 3, 7, 10, 5, 90, 30, 128, 16, 4, 25, ablations=ABLATIONS, poses_large=5, seeds=5),
+                         novel_objects=("novel_box_00", "novel_can_01", "novel_bar_00", "novel_plate_01"), poses_large=2,
+                         objects_per_set=44),
+    # the paper's sizes: 10 sets of 924 grasps (9,240; the paper 8,988: 132 objects x 1 scene x 7 grasps,
+    # each object of the 216 in about 6 sets), 128 x 16 queries, 25 poses per paper test object and
+    # method (200 attempts per method, the paper 40), 5 poses of every novel and mesh object, 5 seeds
+    "paper": ScaleConfig(None, None, 1, 7, 10, 5, 90, 30, 128, 16, 4, 25, ablations=ABLATIONS, poses_large=5, seeds=5,
+                         objects_per_set=132),
 }
 
 
@@ -71,6 +77,7 @@ class ExperimentConfig:
     objects_dir: str | None = None  # mesh objects: a third test set of every object in the folder
     test_objects: tuple[str, ...] | None = None  # a subset of the folder's objects (default: every one)
     poses: int | None = None  # poses per object of every test set (default: the scale's)
+    train_objects_dir: str | None = None  # mesh objects: the training set instead of the built-in catalogue
 
     def __post_init__(self) -> None:
         if self.scale not in SCALES:
@@ -81,6 +88,8 @@ class ExperimentConfig:
             raise ParameterError("poses", f"must be an integer from 1 to 1000, got {self.poses!r}")
         if self.test_objects is not None and self.objects_dir is None:
             raise ParameterError("test_objects", "names objects of --objects-dir; give --objects-dir too")
+        if self.train_objects_dir is not None and self.train_objects_dir == self.objects_dir:
+            raise ParameterError("train_objects_dir", "is the --objects-dir test set: train on other objects than those tested")
 
     @property
     def sizes(self) -> ScaleConfig:

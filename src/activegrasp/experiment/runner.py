@@ -122,6 +122,16 @@ class _Experiment:
         self.folder = _Folder(self.layout, config)
         registry = ObjectRegistry.default(config.objects_dir, cache_dir=rt.cache_dir)
         self.train_objects = self.sz.train_objects or tuple(registry.names("train"))
+        self.train_dir = config.train_objects_dir  # heuristic data and active queries simulate in this setup
+        if self.train_dir:
+            from activegrasp.sim.mesh_objects import load_objects_dir
+
+            scans = load_objects_dir(self.train_dir, cache_dir=rt.cache_dir)
+            clash = sorted({o.name for o in scans} & set(registry.names()))
+            if clash:
+                raise InputError(f"--train-objects-dir {self.train_dir}: {', '.join(clash[:5])} also named in the test sets or "
+                                 "the built-in catalogue; rename them (a test object may not be in training)")
+            self.train_objects = tuple(o.name for o in scans)
         self.test_sets: dict[str, tuple[tuple[str, ...], str | None]] = {
             "builtin": (self.sz.test_objects or tuple(registry.names("test")), None),
             "novel": (self.sz.novel_objects or tuple(registry.names("novel")), None)}
@@ -178,6 +188,7 @@ class _Experiment:
     def active_config(self, k: int, **changes):
         from activegrasp.active import ActiveConfig
 
+        changes.setdefault("objects_dir", self.train_dir)
         return ActiveConfig(objects=self.train_objects, rounds=self.sz.rounds, queries_per_round=self.sz.queries_per_round,
                             full_update_every=self.sz.full_update_every, seed=self.seed_of(k), map=self.map_config, **changes)
 
@@ -209,11 +220,24 @@ class _Experiment:
         sets = [self.layout.heuristic_set(i) for i in range(self.sz.n_sets)]
         sets[0].parent.mkdir(exist_ok=True)
         for i, path in enumerate(sets):
-            cfg = CollectConfig(objects=self.train_objects, scenes_per_object=self.sz.scenes_per_object,
+            cfg = CollectConfig(objects=self.set_objects(i), scenes_per_object=self.sz.scenes_per_object, objects_dir=self.train_dir,
                                 grasps_per_scene=self.sz.grasps_per_scene, seed=child_seed(self.config.seed, 0x5E7, i) % (2**31))
             self.stage(self.layout.heuristic_stage(i), lambda cfg=cfg, path=path: _summary(collect(cfg, path, quiet=True, **self.rt.sim)),
                        kind="heuristic", set_index=i)
         return sets
+
+    def set_objects(self, i: int) -> tuple[str, ...]:
+        """The training objects of heuristic set ``i``: all of them, or ``objects_per_set`` consecutive ones
+        of a seeded order of the catalogue, each set starting where the one before it ended."""
+        import numpy as np
+
+        from activegrasp.rng import child_seed
+
+        k, objs = self.sz.objects_per_set, self.train_objects
+        if k is None or k >= len(objs):
+            return objs
+        order = np.random.default_rng(child_seed(self.config.seed, 0x0B5E7) % (2**31)).permutation(len(objs))
+        return tuple(objs[order[(i * k + j) % len(objs)]] for j in range(k))
 
     def learning(self, k: int) -> None:
         """Seed ``k``'s initial and passive models, its active run and its no-query control."""

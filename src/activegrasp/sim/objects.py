@@ -282,12 +282,25 @@ TRAIN_SEED = 2020
 """Seed of the built-in training set: the set is the same on every machine and in every version."""
 
 
-def builtin_train_objects(seed: int = TRAIN_SEED) -> list[ObjectSpec]:
-    """The training set: 44 household-like objects in the spirit of BigBird, from ``seed``.
+TRAIN_EXTRA_SEED = 2022
+"""Seed of the training catalogue's extension (issue 17): drawn after, and apart from, the first 44, so
+that those keep their definitions."""
 
-    Families (count): box (10), can (6), bottle (6), jar (4), sphere (3), ellipsoid (4), bowl (3),
-    mug (4), irregular convex (4). Sizes 4-25 cm, masses 0.05-1 kg from family densities.
+
+def builtin_train_objects(seed: int = TRAIN_SEED, extra_seed: int = TRAIN_EXTRA_SEED) -> list[ObjectSpec]:
+    """The training set: 216 generated household-like objects, seeded (the same on every machine).
+
+    The first 44 (from ``seed``, in the spirit of BigBird): box (10), can (6), bottle (6), jar (4),
+    sphere (3), ellipsoid (4), bowl (3), mug (4), irregular convex (4); sizes 4-25 cm, 0.05-1 kg.
+    Then 172 from ``extra_seed`` (:func:`extra_train_objects`): more of those families and the kinds a
+    world of tall objects lacks: low and flat ones (plates, discs, blocks, trays; about a fifth of the
+    set under 40 mm, some 15-25 mm), bars, objects with handles (pans, T-shapes, mugs), concave ones
+    (trays, U-channels, bowls) and irregular compounds; 2-30 cm, 0.03-1.5 kg, friction 0.3-1.0.
     """
+    return _first_train_objects(seed) + extra_train_objects(extra_seed)
+
+
+def _first_train_objects(seed: int) -> list[ObjectSpec]:
     rng = np.random.default_rng(seed)
     objs: list[ObjectSpec] = []
     u = rng.uniform
@@ -317,6 +330,113 @@ def builtin_train_objects(seed: int = TRAIN_SEED) -> list[ObjectSpec]:
         for _ in range(count):
             add(cat, *_draw_family(cat, rng))
     return objs
+
+
+def pan_parts(radius: float, height: float, handle_length: float, handle_width: float) -> tuple[Part, ...]:
+    """A flat disc with a handle bar sticking out along +x (a pan, a brush, a ladle lying down)."""
+    hh = min(height, 0.02) / 2
+    return (Part("cylinder", (0, 0, height / 2), size=(radius, height / 2)),
+            Part("box", (radius + handle_length / 2 - 0.005, 0, hh), size=(handle_length / 2 + 0.005, handle_width / 2, hh)))
+
+
+def t_shape_parts(length: float, width: float, height: float, head: float) -> tuple[Part, ...]:
+    """A bar lying along x with a block across its +x end (a hammer, a T-square)."""
+    return (Part("box", (-head / 2, 0, height / 2), size=(length / 2 - head / 2, width / 2, height / 2)),
+            Part("box", (length / 2 - head / 2, 0, height * 0.75), size=(head / 2, 2.5 * width / 2, height * 0.75)))
+
+
+def channel_parts(length: float, width: float, height: float, wall: float, base: float = 0.012) -> tuple[Part, ...]:
+    """A U-channel lying open side up (a gutter, a drawer insert): a base ``base`` [m] thick and two walls
+    along x. (Perception keeps the largest cluster of points more than 8 mm above the table: a thinner
+    base would leave two walls it cannot join.)"""
+    return (Part("box", (0, 0, base / 2), size=(length / 2, width / 2, base / 2)),
+            Part("box", (0, width / 2 - wall / 2, height / 2), size=(length / 2, wall / 2, height / 2)),
+            Part("box", (0, -width / 2 + wall / 2, height / 2), size=(length / 2, wall / 2, height / 2)))
+
+
+def compound_parts(rng: np.random.Generator) -> tuple[Part, ...]:
+    """An irregular object of 2-3 boxes and cylinders stacked off-centre, the widest at the bottom so that
+    it stands (a toy, a tool, a gadget)."""
+    u = rng.uniform
+    drawn = []
+    for _ in range(int(rng.integers(2, 4))):
+        h = u(0.015, 0.06)
+        kind = "box" if rng.random() < 0.5 else "cylinder"
+        half = (u(0.015, 0.05), u(0.012, 0.035)) if kind == "box" else (u(0.012, 0.04),)
+        drawn.append((kind, half, h, (u(-0.02, 0.02), u(-0.02, 0.02))))
+    drawn.sort(key=lambda d: -np.prod(d[1]) * (1 if d[0] == "box" else np.pi * d[1][0] / 4))
+    parts, z = [], 0.0
+    for k, (kind, half, h, xy) in enumerate(drawn):
+        xy = xy if k else (0.0, 0.0)
+        parts.append(Part(kind, (xy[0], xy[1], z + h / 2), size=(*half, h / 2)))
+        z += h * 0.9  # a little overlap: one rigid body
+    lo = np.min([p.to_trimesh().bounds[0] for p in parts], axis=0)
+    hi = np.max([p.to_trimesh().bounds[1] for p in parts], axis=0)
+    dx, dy = (lo[0] + hi[0]) / 2, (lo[1] + hi[1]) / 2  # the canonical frame: the bounding box centred on z
+    return tuple(Part(p.kind, (p.pos[0] - dx, p.pos[1] - dy, p.pos[2]), p.quat, p.size) for p in parts)
+
+
+EXTRA_TRAIN_COUNTS = (("box", 24), ("can", 16), ("bottle", 10), ("jar", 8), ("sphere", 6), ("ellipsoid", 8), ("bowl", 6),
+                      ("mug", 8), ("convex", 16), ("plate", 12), ("disc", 8), ("block", 8), ("tray", 6), ("bar", 8),
+                      ("pan", 6), ("tshape", 6), ("channel", 6), ("compound", 10))
+"""Families and counts of the training catalogue's extension (172 objects)."""
+
+
+def extra_train_objects(seed: int = TRAIN_EXTRA_SEED) -> list[ObjectSpec]:
+    """The 172 training objects after the first 44 (:func:`builtin_train_objects`), named
+    ``<family>_NN`` with numbers after the first 44's (``box_10`` ...)."""
+    rng = np.random.default_rng(seed)
+    u = rng.uniform
+    first = {}
+    for o in _first_train_objects(TRAIN_SEED):
+        first[o.category] = first.get(o.category, 0) + 1
+    objs: list[ObjectSpec] = []
+    held_out = [(o.category, np.sort(o.extents)) for o in builtin_test_objects() + builtin_novel_objects()]
+
+    def add(cat: str, parts: tuple[Part, ...], density: float) -> bool:
+        ext = np.sort(trimesh.util.concatenate([p.to_trimesh() for p in parts]).extents)
+        if any(c == cat and np.abs(e - ext).max() < 0.005 for c, e in held_out):
+            return False  # a near-copy of a test object (same family, every extent within 5 mm): drawn again
+        idx = first.get(cat, 0) + sum(o.category == cat for o in objs)
+        objs.append(ObjectSpec(name=f"{cat}_{idx:02d}", set="train", category=cat, parts=parts,
+                               mass=_mass_from_density(parts, density, lo=0.03, hi=1.5), friction=round(float(u(0.3, 1.0)), 3)))
+        return True
+
+    for cat, count in EXTRA_TRAIN_COUNTS:
+        for _ in range(count):
+            while not _draw_extra(cat, rng, add):
+                pass
+    return objs
+
+
+def _draw_extra(cat: str, rng: np.random.Generator, add) -> bool:
+    """One draw of the catalogue extension's family ``cat``, handed to ``add`` (False: refused, draw again)."""
+    u = rng.uniform
+    if cat == "box":  # 2-30 cm along x, any aspect; some flat packs 20-40 mm tall
+        w = u(0.02, 0.30) if rng.random() < 0.2 else u(0.04, 0.14)
+        return add(cat, box_parts(w, float(np.clip(w * u(0.3, 1.0), 0.02, 0.15)), float(np.clip(w * u(0.3, 2.5), 0.02, 0.28))),
+            u(150, 700))
+    if cat in ("can", "bottle", "jar", "sphere", "ellipsoid", "bowl", "mug", "convex"):
+        return add(cat, *_draw_family(cat, rng))
+    if cat == "plate":
+        return add(cat, box_parts(u(0.06, 0.20), u(0.04, 0.14), u(0.015, 0.035)), u(300, 1200))
+    if cat == "disc":
+        return add(cat, cylinder_parts(u(0.02, 0.07), u(0.012, 0.03)), u(300, 1200))
+    if cat == "block":  # small low blocks, the Lego's kind (15-25 mm)
+        return add(cat, box_parts(u(0.03, 0.08), u(0.02, 0.05), u(0.015, 0.025)), u(300, 1000))
+    if cat == "tray":
+        return add(cat, bowl_parts(u(0.05, 0.09), u(0.02, 0.035), wall=0.005), u(1500, 2500))
+    if cat == "bar":
+        return add(cat, box_parts(u(0.10, 0.25), u(0.015, 0.035), u(0.015, 0.035)), u(300, 1500))
+    if cat == "pan":
+        return add(cat, pan_parts(u(0.04, 0.08), u(0.02, 0.045), u(0.06, 0.12), u(0.015, 0.025)), u(500, 1500))
+    if cat == "tshape":
+        return add(cat, t_shape_parts(u(0.12, 0.25), u(0.015, 0.03), u(0.015, 0.03), u(0.02, 0.04)), u(400, 1500))
+    if cat == "channel":
+        return add(cat, channel_parts(u(0.08, 0.20), u(0.04, 0.08), u(0.025, 0.05), u(0.004, 0.008)), u(1000, 2500))
+    if cat == "compound":
+        return add(cat, compound_parts(rng), u(200, 900))
+    raise ValueError(f"no catalogue family {cat!r}")
 
 
 def _draw_family(cat: str, rng: np.random.Generator) -> tuple[tuple[Part, ...], float]:
@@ -432,9 +552,9 @@ def builtin_novel_objects(seed: int = NOVEL_SEED) -> list[ObjectSpec]:
     """The novel test set: 44 generated objects that are not in training, from ``seed``.
 
     Other instances of the training families (24: box 4, can 3, bottle 3, jar 2, sphere 2, ellipsoid 2,
-    bowl 2, mug 2, convex 4) and 20 of kinds the training set lacks: flat plates 15-35 mm tall (4),
-    bars lying down (3), lying capsules (3), prisms (2), frustums (2), L-blocks (2), dumbbells (2) and
-    plungers (2). Named ``novel_<family>_NN``; sizes 1.5-25 cm, masses 0.03-1 kg, friction 0.3-1.0.
+    bowl 2, mug 2, convex 4), flat plates 15-35 mm tall (4) and bars lying down (3), which have had
+    training kin since the catalogue grew to 216, and 13 of kinds the training set lacks: lying capsules
+    (3), prisms (2), frustums (2), L-blocks (2), dumbbells (2) and plungers (2). Named ``novel_<family>_NN``; sizes 1.5-25 cm, masses 0.03-1 kg, friction 0.3-1.0.
     """
     rng = np.random.default_rng(seed)
     objs: list[ObjectSpec] = []

@@ -26,14 +26,7 @@ def test_power_grasp_lifts_a_can(can_world):
 
 
 def test_fingertip_pinch_lifts_a_small_box():
-    obj = ObjectSpec("pinch_box", "train", "box", box_parts(0.04, 0.04, 0.06), 0.1, 0.8)
-    world = SimWorld(obj)
-    scene = world.settle(0, xy_yaw=np.zeros(3))
-    R = np.column_stack([[0, 0, -1], [1, 0, 0], [0, -1, 0]])  # palm down, thumb towards +x
-    T = make_transform(R, np.array([0, -0.0375, 0.66 + 0.10]))
-    j = np.zeros(16)
-    j[[1, 5, 9]] = 1.3
-    j[12], j[13] = 1.396, 1.0
+    world, scene, T, j = _pinch(0.1, 0.8)
     out = GraspTrial(world).run(scene, T, j)
     assert out.label, out
     links = _links(out)

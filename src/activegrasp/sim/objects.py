@@ -293,9 +293,10 @@ def builtin_train_objects(seed: int = TRAIN_SEED, extra_seed: int = TRAIN_EXTRA_
     The first 44 (from ``seed``, in the spirit of BigBird): box (10), can (6), bottle (6), jar (4),
     sphere (3), ellipsoid (4), bowl (3), mug (4), irregular convex (4); sizes 4-25 cm, 0.05-1 kg.
     Then 172 from ``extra_seed`` (:func:`extra_train_objects`): more of those families and the kinds a
-    world of tall objects lacks: low and flat ones (plates, discs, blocks, trays; about a fifth of the
-    set under 40 mm, some 15-25 mm), bars, objects with handles (pans, T-shapes, mugs), concave ones
-    (trays, U-channels, bowls) and irregular compounds; 2-30 cm, 0.03-1.5 kg, friction 0.3-1.0.
+    world of tall objects lacks: low and flat ones (plates, discs, blocks, trays; with the bars and pans
+    30 % of the set is under 40 mm, 26 objects 15-25 mm), bars, objects with handles (pans, T-shapes,
+    mugs), concave ones (trays, U-channels, bowls) and irregular compounds; 3.3-28 cm, 0.03-1.5 kg,
+    friction 0.3-1.0.
     """
     return _first_train_objects(seed) + extra_train_objects(extra_seed)
 

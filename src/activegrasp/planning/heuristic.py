@@ -17,9 +17,9 @@ It works from the perceived object only (point cloud + bounding box in the objec
    the palm is raised so that it is ``U(min_clearance, max_clearance)`` above it (the original redraws
    the mount height in [table + 0.02, table + 0.05]).
 5. **Low objects** (lower than ``low_height``, 4 cm): a top grasp is a fingertip pinch, as a person
-   pinches a flat block: palm down, the fingers flexed (j1 ~ U(``pinch_finger_j1``), chosen with the clearance on 8 generated low boxes and
-   discs that are in no test set: 54 of 144 grasps against 14 with the first guess) and the thumb
-   opposed, the pinch axis (palm z) along the object's shorter horizontal side, the palm at the height
+   pinches a flat block: palm down, the fingers flexed (j1 ~ U(``pinch_finger_j1``), chosen with the
+   clearance on 8 generated low boxes and discs that are in no test set: 54 of 144 grasps against 14
+   with the first guess) and the thumb opposed, the pinch axis (palm z) along the object's shorter horizontal side, the palm at the height
    that puts the lowest fingertip ``U(pinch_clearance)`` above the table (stand-off from the object's
    height and the hand's kinematics, :func:`activegrasp.hand_spec.fingertip_points`), centred between
    fingertips and thumb tip. A palm 10 cm over a 24 mm block closes its fingers in the air: 1 of 78

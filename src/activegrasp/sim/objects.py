@@ -270,8 +270,11 @@ def convex_parts(points: np.ndarray, extents: np.ndarray | None = None) -> tuple
     return (Part("mesh", vertices=v, faces=np.asarray(hull.faces)),)
 
 
-def _mass_from_density(parts: tuple[Part, ...], density: float, lo: float = 0.05, hi: float = 1.0) -> float:
-    vol = float(sum(abs(p.to_trimesh().volume) for p in parts))
+def _mass_from_density(parts: tuple[Part, ...], density: float, lo: float = 0.05, hi: float = 1.0,
+                       meshes: list[trimesh.Trimesh] | None = None) -> float:
+    """``density`` [kg/m^3] times the parts' volume, clipped to [lo, hi]; ``meshes``: the parts' meshes
+    when the caller has them already."""
+    vol = float(sum(abs(m.volume) for m in (meshes or [p.to_trimesh() for p in parts])))
     return float(np.clip(density * vol, lo, hi))
 
 
@@ -298,7 +301,8 @@ def builtin_train_objects(seed: int = TRAIN_SEED, extra_seed: int = TRAIN_EXTRA_
     mugs), concave ones (trays, U-channels, bowls) and irregular compounds; 3.3-28 cm, 0.03-1.5 kg,
     friction 0.3-1.0.
     """
-    return _first_train_objects(seed) + extra_train_objects(extra_seed)
+    first = _first_train_objects(seed)
+    return first + extra_train_objects(extra_seed, first)
 
 
 def _first_train_objects(seed: int) -> list[ObjectSpec]:
@@ -383,24 +387,26 @@ EXTRA_TRAIN_COUNTS = (("box", 24), ("can", 16), ("bottle", 10), ("jar", 8), ("sp
 """Families and counts of the training catalogue's extension (172 objects)."""
 
 
-def extra_train_objects(seed: int = TRAIN_EXTRA_SEED) -> list[ObjectSpec]:
-    """The 172 training objects after the first 44 (:func:`builtin_train_objects`), named
-    ``<family>_NN`` with numbers after the first 44's (``box_10`` ...)."""
+def extra_train_objects(seed: int = TRAIN_EXTRA_SEED, first: list[ObjectSpec] | None = None) -> list[ObjectSpec]:
+    """The 172 training objects after the first 44 (:func:`builtin_train_objects`; ``first``, when the
+    caller has made them), named ``<family>_NN`` with numbers after the first 44's (``box_10`` ...)."""
     rng = np.random.default_rng(seed)
     u = rng.uniform
-    first = {}
-    for o in _first_train_objects(TRAIN_SEED):
-        first[o.category] = first.get(o.category, 0) + 1
+    counts: dict[str, int] = {}
+    for o in first if first is not None else _first_train_objects(TRAIN_SEED):
+        counts[o.category] = counts.get(o.category, 0) + 1
     objs: list[ObjectSpec] = []
     held_out = [(o.category, np.sort(o.extents)) for o in builtin_test_objects() + builtin_novel_objects()]
 
     def add(cat: str, parts: tuple[Part, ...], density: float) -> bool:
-        ext = np.sort(trimesh.util.concatenate([p.to_trimesh() for p in parts]).extents)
+        meshes = [p.to_trimesh() for p in parts]
+        ext = np.sort(np.max([m.bounds[1] for m in meshes], axis=0) - np.min([m.bounds[0] for m in meshes], axis=0))
         if any(c == cat and np.abs(e - ext).max() < 0.005 for c, e in held_out):
             return False  # a near-copy of a test object (same family, every extent within 5 mm): drawn again
-        idx = first.get(cat, 0) + sum(o.category == cat for o in objs)
+        idx = counts.get(cat, 0) + sum(o.category == cat for o in objs)
         objs.append(ObjectSpec(name=f"{cat}_{idx:02d}", set="train", category=cat, parts=parts,
-                               mass=_mass_from_density(parts, density, lo=0.03, hi=1.5), friction=round(float(u(0.3, 1.0)), 3)))
+                               mass=_mass_from_density(parts, density, lo=0.03, hi=1.5, meshes=meshes),
+                               friction=round(float(u(0.3, 1.0)), 3)))
         return True
 
     for cat, count in EXTRA_TRAIN_COUNTS:
@@ -555,7 +561,8 @@ def builtin_novel_objects(seed: int = NOVEL_SEED) -> list[ObjectSpec]:
     Other instances of the training families (24: box 4, can 3, bottle 3, jar 2, sphere 2, ellipsoid 2,
     bowl 2, mug 2, convex 4), flat plates 15-35 mm tall (4) and bars lying down (3), which have had
     training kin since the catalogue grew to 216, and 13 of kinds the training set lacks: lying capsules
-    (3), prisms (2), frustums (2), L-blocks (2), dumbbells (2) and plungers (2). Named ``novel_<family>_NN``; sizes 1.5-25 cm, masses 0.03-1 kg, friction 0.3-1.0.
+    (3), prisms (2), frustums (2), L-blocks (2), dumbbells (2) and plungers (2). Named
+    ``novel_<family>_NN``; sizes 1.5-25 cm, masses 0.03-1 kg, friction 0.3-1.0.
     """
     rng = np.random.default_rng(seed)
     objs: list[ObjectSpec] = []

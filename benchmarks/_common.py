@@ -51,10 +51,11 @@ def write(out: str | Path, result: dict) -> None:
     print(json.dumps(result, indent=2))
 
 
-def bench_model(path: str | None) -> str:
+def bench_model(path: str | None, ensemble: int = 1) -> str:
     """``path``, or a small model trained here once (cached in benchmarks/.cache): heuristic data on
-    the training objects (1 scene x 6 grasps each), 20 epochs, 3 autoencoder epochs. Planning speed
-    depends on the networks' sizes, not on how well they were trained."""
+    the training objects (1 scene x 6 grasps each), 20 epochs, 3 autoencoder epochs; ``ensemble``
+    classifier members (an ensemble reuses the one network's encoder). Planning speed depends on the
+    networks' sizes, not on how well they were trained."""
     if path:
         return path
     from activegrasp.collect import CollectConfig, collect
@@ -66,6 +67,12 @@ def bench_model(path: str | None) -> str:
         from activegrasp.sim.objects import ObjectRegistry
 
         objects = tuple(ObjectRegistry.default().names("train"))
-        collect(CollectConfig(objects=objects, scenes_per_object=1, grasps_per_scene=6, seed=0), data, workers=2, quiet=True)
-        train_model([str(data)], model, TrainConfig(epochs=20, ae_epochs=3, seed=0), quiet=True)
-    return str(model)
+        if not data.is_file():
+            collect(CollectConfig(objects=objects, scenes_per_object=1, grasps_per_scene=6, seed=0), data, workers=2, quiet=True)
+        train_model([str(data)], model, TrainConfig(epochs=20, ae_epochs=3, seed=0, ensemble=1), quiet=True)
+    if ensemble == 1:
+        return str(model)
+    members = CACHE / f"bench_model_k{ensemble}.pt"
+    if not members.is_file():
+        train_model([str(data)], members, TrainConfig(epochs=20, ae_epochs=0, seed=0, ensemble=ensemble), encoder=str(model), quiet=True)
+    return str(members)

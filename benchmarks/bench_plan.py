@@ -2,9 +2,10 @@
 on perceived simulated scenes (object features + MAP inference, as ``activegrasp plan`` and
 ``evaluate`` call it), with torch's default thread count in this process, as a user has it. Also the
 objective reached by the batched multi-start planner against single-start plans restarted for the
-same wall time.
+same wall time, and the same plans with a 5-member ensemble (predictive mean and lower confidence
+bound) against one network, on one thread.
 
-    python benchmarks/bench_plan.py --model M.pt [--objects test] [--poses 5] [--out benchmarks/results/bench_plan.json]
+    python benchmarks/bench_plan.py [--model M.pt --ensemble-model E.pt] [--objects test] [--poses 5] [--out benchmarks/results/bench_plan.json]
 """
 
 from __future__ import annotations
@@ -28,6 +29,7 @@ def main() -> None:
     ap.add_argument("--model", default=None, help="model file (default: a small one trained once, cached)")
     ap.add_argument("--objects", default="test", help="object selection (default: the 8 test objects)")
     ap.add_argument("--poses", type=int, default=5, help="scenes per object")
+    ap.add_argument("--ensemble-model", default=None, help="an ensemble model file (default: 5 members on the small model's encoder)")
     ap.add_argument("--starts", type=int, default=MapConfig().n_starts)
     ap.add_argument("--max-iter", type=int, default=MapConfig().max_iter)
     ap.add_argument("--out", default="benchmarks/results/bench_plan.json")
@@ -61,6 +63,20 @@ def main() -> None:
         t0 = time.perf_counter()
         one.plan_one(obs, seed=k)
         t1.append(time.perf_counter() - t0)
+    # one network against a 5-member ensemble: the same scenes and seeds, one thread, features precomputed
+    ens, _ = load_model(bench_model(args.ensemble_model, ensemble=5) if args.ensemble_model is None else args.ensemble_model)
+    kinds = {"k1_map": (model, 0.0), f"k{ens.n_members}_mean": (ens, 0.0), f"k{ens.n_members}_lcb1": (ens, 1.0)}
+    kind_times = {}
+    for name, (m, kappa) in kinds.items():
+        planner = ModelPlanner(m, MapConfig(n_starts=args.starts, max_iter=args.max_iter, pessimism=kappa))
+        feats = [planner.object_features(obs).clone() for obs in observations]
+        planner.map.plan(feats[0], observations[0].size, seed=10_000)
+        ts = []
+        for k, (obs, f) in enumerate(zip(observations, feats, strict=True)):
+            t0 = time.perf_counter()
+            planner.map.plan(f, obs.size, seed=k)
+            ts.append(time.perf_counter() - t0)
+        kind_times[name] = round(float(np.median(ts)), 4)
     res = {
         "threads": {"torch_default_threads": n_default},
         "path": "ModelPlanner.plan_one (object features + MAP), default torch threads in the caller",
@@ -74,6 +90,9 @@ def main() -> None:
         "objective_gain_over_single_start_equal_time_median": round(float(np.median(gains)), 3),
         "multi_start_at_least_as_good_fraction": round(wins / len(observations), 3),
         "target_median_one_thread_s": 0.05,
+        "map_median_one_thread_by_model_s": kind_times,
+        "ensemble_over_one_network_ratio": {k: round(v / kind_times["k1_map"], 2) for k, v in kind_times.items()},
+        "target_ensemble": "K = 5 under 2x K = 1 and under 0.08 s on one core",
     }
     write(args.out, res)
 

@@ -24,19 +24,12 @@ from activegrasp.sim.objects import ObjectRegistry
 from activegrasp.training import TrainConfig, train_model
 
 
-def run(out, ycb, cache):
-    out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
-    sz = SCALE_PRESETS["paper"]
-    reg = ObjectRegistry.default(ycb, cache_dir=cache)
-    train = tuple(reg.names("train"))
-    k = getattr(sz, "objects_per_set", None)
-    def set_objects(i):
-        if k is None or k >= len(train):
-            return train
-        order = np.random.default_rng(child_seed(0, 0x0B5E7) % (2**31)).permutation(len(train))
-        return tuple(train[order[(i * k + j) % len(train)]] for j in range(k))
-    log = {"times": {}, "train_objects": len(train)}
+def load_log(out: Path) -> dict:
+    return json.loads((out / "log.json").read_text()) if (out / "log.json").exists() else {"times": {}}
+
+
+def stage_logger(out: Path, log: dict):
+    """``stage(name, fn)``: runs fn, records its wall time in ``log`` and writes ``out/log.json``."""
     def stage(name, fn):
         t0 = time.perf_counter()
         r = fn()
@@ -44,16 +37,46 @@ def run(out, ycb, cache):
         print(name, log["times"][name], flush=True)
         (out / "log.json").write_text(json.dumps(log, indent=1))
         return r
+    return stage
+
+
+def heuristic_sets(out: Path, cache, log: dict, stage) -> list[str]:
+    """The experiment's 10 paper-scale heuristic sets (its seeds and object shares), collected unless present."""
+    sz = SCALE_PRESETS["paper"]
+    reg = ObjectRegistry.default(None, cache_dir=cache)
+    train = tuple(reg.names("train"))
+    k = getattr(sz, "objects_per_set", None)
+    log["train_objects"] = len(train)
+
+    def set_objects(i):
+        if k is None or k >= len(train):
+            return train
+        order = np.random.default_rng(child_seed(0, 0x0B5E7) % (2**31)).permutation(len(train))
+        return tuple(train[order[(i * k + j) % len(train)]] for j in range(k))
+
     sets = []
     for i in range(sz.n_sets):
         p = out / f"heuristic_{i}.h5"
         sets.append(str(p))
+        if p.exists() and f"heuristic_{i}" in log["times"]:
+            continue
         cfg = CollectConfig(objects=set_objects(i), scenes_per_object=sz.scenes_per_object, grasps_per_scene=sz.grasps_per_scene,
                             seed=child_seed(0, 0x5E7, i) % (2**31))
         s = stage(f"heuristic_{i}", lambda cfg=cfg, p=p: collect(cfg, p, workers=2, quiet=True, cache_dir=cache))
         log.setdefault("heuristic_sets", []).append({"n_grasps": s["n_grasps"], "n_success": s["n_success"], "n_infeasible": s["n_infeasible"]})
+    return sets
+
+
+def run(out, ycb, cache):
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    sz = SCALE_PRESETS["paper"]
+    reg = ObjectRegistry.default(ycb, cache_dir=cache)
+    log = load_log(out)
+    stage = stage_logger(out, log)
+    sets = heuristic_sets(out, cache, log, stage)
     seed0 = child_seed(0, 0x1EA2, 0) % (2**31)
-    tc = TrainConfig(epochs=sz.epochs, ae_epochs=sz.ae_epochs, seed=seed0, heldout_fraction=0.2)
+    tc = TrainConfig(epochs=sz.epochs, ae_epochs=sz.ae_epochs, seed=seed0, heldout_fraction=0.2, ensemble=1)
     if not (out / "initial.pt").exists():
         stage("initial", lambda: train_model(sets[: sz.initial_sets], out / "initial.pt", tc, quiet=True))
     if not (out / "passive.pt").exists():

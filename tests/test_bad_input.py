@@ -66,7 +66,8 @@ def _damaged_models(d: Path) -> None:
     nan = {k: torch.full_like(v, float("nan")) if v.is_floating_point() else v for k, v in blob["state_dict"].items()}
     for name, change in (("m_badcfg.pt", {"config": "{broken"}), ("m_ver1str.pt", {"format_version": "1"}),
                          ("m_nan.pt", {"state_dict": nan}), ("m_future.pt", {"format_version": 99}),
-                         ("m_nostate.pt", {"state_dict": {}})):
+                         ("m_nostate.pt", {"state_dict": {}}), ("m_kind.pt", {"kind": "wizard"}),
+                         ("m_members.pt", {"n_members": 3})):
         torch.save({**blob, **change}, d / name)
     torch.save({"weights": torch.zeros(3)}, d / "m_foreign.pt")
     torch.save(torch.zeros(3), d / "m_tensor.pt")
@@ -175,7 +176,8 @@ def exp_files(files, finished_tiny_experiment):
 DATASETS_BAD = ["missing.h5", "somedir", "empty.h5", "fake.h5", "trunc.h5", "pickle.h5", "other.h5", "flipped.h5",
                 "ver_str.h5", "ver_list.h5", "ver_float.h5", "ver_future.h5", "config_bad.h5", "config_list.h5",
                 "commit_big.h5", "commit_neg.h5", "no_commit.h5", "no_grasps.h5", "no_format.h5", "model.pt", "words.txt"]
-MODELS_BAD = ["missing.pt", "somedir", "text.pt", "good.h5", "m_badcfg.pt", "m_ver1str.pt", "m_nan.pt", "m_future.pt",
+MODELS_BAD = ["missing.pt", "somedir", "text.pt", "good.h5", "m_badcfg.pt", "m_ver1str.pt", "m_nan.pt", "m_future.pt", "m_kind.pt",
+              "m_members.pt",
               "m_nostate.pt", "m_foreign.pt", "m_tensor.pt", "m_hostile.pt", "m_rawpickle.pt", "m_trunc.pt", "m_empty.pt"]
 OUT_FILES_BAD = ["somedir", "words.txt/x", "/proc/activegrasp_x", "x" * 300]  # a folder, under a file, unwritable, too long
 OBJECT_DIRS_BAD = ["missing_dir", "words.txt", "objs_mass", "objs_negmass", "objs_str", "objs_top", "objs_json", "objs_list",
@@ -247,6 +249,8 @@ def _cases() -> list[tuple[str, str, list[str]]]:
         add(cmd, "--max-iter", COUNT_BAD[:4])
         add(cmd, "--position-margin", FLOAT_POS_BAD[:4])
         add(cmd, "--max-replans", COUNT_BAD[:4])
+        add(cmd, "--pessimism", FLOAT_NONNEG_BAD)
+        add(cmd, "--candidates", ["-1", "1e20", "abc", "1.5"])
     for cmd in ("evaluate", "plan", "active"):
         add(cmd, "--model", _paths(MODELS_BAD) if cmd == "plan" else _paths(MODELS_BAD[:8] + ["m_hostile.pt"]))
 
@@ -275,6 +279,7 @@ def _cases() -> list[tuple[str, str, list[str]]]:
     add("train", "--heldout-objects", ["no_such_object", "can_01"])
     add("train", "--class-weight", ["bogus"])
     add("train", "--prior-data", ["bogus"])
+    add("train", "--ensemble", COUNT_BAD[:5] + ["65"])
     # evaluate
     add("evaluate", "--objects", ["no_such_object", "", ","])
     add("evaluate", "--poses-per-object", COUNT_BAD[:5])
@@ -315,6 +320,7 @@ def _cases() -> list[tuple[str, str, list[str]]]:
     add("entropy", "--subsets", COUNT_BAD[:4])
     # experiment
     add("experiment", "--scale", ["huge", ""])
+    add("experiment", "--recipe", ["bogus", ""])
     add("experiment", "--out", _paths(["exp_foreign", "words.txt", "exp_badstages", "exp_badconfig", "exp_badjson",
                                        "exp_stagelist", "exp_myreport", "good.h5"] + OUT_FILES_BAD[1:]))
     add("experiment", "--seeds", COUNT_BAD[:5] + ["1000"])

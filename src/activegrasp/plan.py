@@ -53,12 +53,27 @@ def _result(p, obs: ObjectObservation, attempts) -> dict:
         "log_p_success": p.meta["log_p_success"],
         "objective": p.meta["objective"],
         "grasp_type": p.grasp_type,
+        "objective_terms": {k: p.meta[k] for k in ("bald", "spread", "log_p_lcb") if k in p.meta},
         "time_s": attempts.time_s,
         "n_attempts": attempts.n_attempts,
         "rejected": attempts.reasons,
         "object_frame_world": obs.world_T_object.tolist(),
         "object_size_m": obs.size.tolist(),
     }
+
+
+def _uncertainty(model, planner, obs: ObjectObservation, q: np.ndarray) -> dict:
+    """The model's kind and what its members believe of the planned configuration."""
+    import torch
+
+    with torch.no_grad():
+        qt = torch.as_tensor(q, dtype=torch.float32, device=model.q_mean.device)[None]
+        obj = planner.object_features(obs).to(model.q_mean.device)
+        logits = model.member_logits(qt, obj)
+        u = {k: float(v[0]) for k, v in model.uncertainty(qt, obj).items()}
+    return {"model_kind": model.kind, "n_members": model.n_members,
+            "uncertainty": {"bald": u["bald"], "spread": u["spread"], "entropy": u["entropy"],
+                            "p_success_members": torch.sigmoid(logits[:, 0]).cpu().tolist()}}
 
 
 def plan_grasp(model_path: str, object_name: str | None = None, scene_seed: int = 0, cloud: str | None = None,
@@ -98,7 +113,7 @@ def plan_grasp(model_path: str, object_name: str | None = None, scene_seed: int 
         return {"planning_failure": True, "n_attempts": attempts.n_attempts, "rejected": attempts.reasons,
                 "time_s": attempts.time_s, "object_size_m": obs.size.tolist()}
     p = attempts.preshape
-    result = {"planning_failure": False, **_result(p, obs, attempts)}
+    result = {"planning_failure": False, **_result(p, obs, attempts), **_uncertainty(model, planner, obs, p.config)}
     if execute:
         out = trial.run(scene, p.world_T_palm, p.joints)
         result["outcome"] = out.as_dict()

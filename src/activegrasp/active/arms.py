@@ -30,7 +30,6 @@ from activegrasp.models.grasp_model import GraspModel
 from activegrasp.planning.map_inference import (
     Float64Heads,
     MapConfig,
-    MapObjective,
     MapPlanner,
     ObjectiveValue,
     one_thread,
@@ -120,7 +119,7 @@ class QueryArms:
         self.model = model
         self.config = config or ArmConfig()
         self.map = MapPlanner(model, map_config)
-        self.success_objective = MapObjective(model, self.map.config.prior_weight)
+        self.success_objective = self.map.objective  # the planner's own objective (its pessimism too)
         self.uncertainty_objective = UncertaintyObjective(model)
 
     def query(self, arm: str, obj: torch.Tensor, size: np.ndarray, seed: int) -> Query:

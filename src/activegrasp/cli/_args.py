@@ -86,7 +86,14 @@ def objects_dir(p: argparse.ArgumentParser) -> None:
 
 def map_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--prior-weight", type=nonneg_float, default=0.5, help="weight of log p(q | z) in the objective (default 0.5)")
-    p.add_argument("--starts", type=count(4096), default=16, help="prior samples optimised together (default 16)")
+    p.add_argument("--starts", type=_checked(integer, lambda v: 0 <= v <= 4096, "is out of range", "an integer from 0 to 4,096"),
+                   default=16, help="prior samples optimised together (default 16; 0 with --candidates: sample and rank only)")
+    p.add_argument("--candidates", type=_checked(integer, lambda v: 0 <= v <= 65536, "is out of range", "an integer from 0 to 65,536"),
+                   default=0, help="further prior samples scored by the same objective, unoptimised, and ranked with the "
+                                   "optimised ones (best-of-N; default 0)")
+    p.add_argument("--pessimism", type=nonneg_float, default=0.0, metavar="KAPPA",
+                   help="plan on an ensemble's lower confidence bound sigmoid(mean - KAPPA std) of the members' logits "
+                        "(default 0: the predictive mean; no effect on one network)")
     p.add_argument("--max-iter", type=positive_int, default=40, help="L-BFGS-B iterations (default 40)")
     p.add_argument("--position-margin", type=positive_float, default=0.15, help="palm box: object extents / 2 + this [m]")
     p.add_argument("--max-replans", type=count(1000), default=5, help="plans tried when the preshape collides (default 5)")
@@ -96,7 +103,8 @@ def map_config(args):
     from activegrasp.planning.config import MapConfig
 
     return MapConfig(prior_weight=args.prior_weight, n_starts=args.starts, max_iter=args.max_iter,
-                     position_margin=args.position_margin, max_replans=args.max_replans)
+                     position_margin=args.position_margin, max_replans=args.max_replans, pessimism=args.pessimism,
+                     n_candidates=args.candidates)
 
 
 def selected_objects(args) -> tuple[str, ...]:

@@ -21,6 +21,9 @@ def add_arguments(p) -> None:
                    help="mesh objects (your own scans) to train on instead of the built-in catalogue of 216")
     p.add_argument("--poses", type=_args.count(1000), default=None,
                    help="poses per object of every test set (default: the scale's; paper 25 for the paper's 8, 5 for the others)")
+    p.add_argument("--recipe", default="ensemble", choices=["ensemble", "paper"],
+                   help="how the models are made and planned with: ensemble (default: 5 bootstrap classifier members, plans "
+                        "on their lower confidence bound) or paper (the paper's method exactly: one network, MAP)")
     p.add_argument("--cache-dir", default=None, help="where convex decompositions are cached")
     _args.device(p)
     _args.common(p, workers=True)
@@ -39,7 +42,7 @@ def run(args) -> dict:
         test_objects = tuple(names)
     config = ExperimentConfig(scale=args.scale, seed=args.seed, seeds=args.seeds,
                               objects_dir=str(Path(args.objects_dir).resolve()) if args.objects_dir else None,
-                              test_objects=test_objects, poses=args.poses,
+                              test_objects=test_objects, poses=args.poses, recipe=args.recipe,
                               train_objects_dir=str(Path(args.train_objects_dir).resolve()) if args.train_objects_dir else None)
     runtime = Runtime(args.workers, _args.backend(args), args.device, args.cache_dir, args.quiet)
     return run_experiment(config, args.out, runtime=runtime)

@@ -39,6 +39,8 @@ def human(r: dict) -> str:
     lines = [f"{r['grasp_type']} grasp, p(success) {r['p_success']:.3f}, log prior {r['log_prior']:.2f}, "
              f"objective {r['objective']:.2f}, planned in {r['time_s']:.3f} s ({r['n_attempts']} attempt(s))",
              f"  palm position [m] ({pos}), quaternion w,x,y,z ({quat})",
+             f"  {r['model_kind']} of {r['n_members']}: BALD {r['uncertainty']['bald']:.3f} nats, members' p "
+             + " ".join(f"{v:.2f}" for v in r["uncertainty"]["p_success_members"]),
              "  joints [rad] " + " ".join(f"{k}={v:.2f}" for k, v in r["joints"].items())]
     if "outcome" in r:
         o = r["outcome"]

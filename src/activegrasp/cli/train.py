@@ -23,6 +23,10 @@ def add_arguments(p) -> None:
     p.add_argument("--heldout-objects", default="", help="comma-separated held-out objects (overrides the fraction)")
     p.add_argument("--class-weight", default="none", choices=["none", "balanced"])
     p.add_argument("--prior-data", default="success", choices=["all", "success"], help="grasps the prior is fitted to (default success)")
+    p.add_argument("--ensemble", type=_args.count(64), default=5, metavar="K",
+                   help="success classifiers on the shared encoder and prior, each on its own bootstrap resample "
+                        "(default 5; 1: the paper's one network)")
+    p.add_argument("--no-bootstrap", action="store_true", help="every ensemble member fits all the training grasps")
     p.add_argument("--exclude-infeasible", action="store_true", help="leave colliding preshapes out of training")
     _args.device(p)
     _args.common(p)
@@ -35,14 +39,15 @@ def run(args) -> dict:
         epochs=args.epochs, batch_size=args.batch_size, prior_batch_size=args.prior_batch_size, lr=args.lr,
         prior_lr=args.prior_lr, ae_epochs=args.ae_epochs, ae_lr=args.ae_lr, heldout_fraction=args.heldout_fraction,
         heldout_objects=tuple(s for s in args.heldout_objects.split(",") if s), class_weight=args.class_weight,
-        prior_data=args.prior_data, include_infeasible=not args.exclude_infeasible, seed=args.seed, device=args.device,
+        prior_data=args.prior_data, include_infeasible=not args.exclude_infeasible, ensemble=args.ensemble,
+        bootstrap=not args.no_bootstrap, seed=args.seed, device=args.device,
     )
     return train_model(args.data, args.out, config, encoder=args.encoder, quiet=args.quiet)
 
 
 def human(r: dict) -> str:
     keys = ("roc_auc", "accuracy", "brier", "ece", "mdn_nll")
-    lines = [f"model {r['model']} ({r['n_train_grasps']} training grasps on {len(r['train_objects'])} objects, "
+    lines = [f"model {r['model']}, {r['kind']} of {r['n_members']} ({r['n_train_grasps']} training grasps on {len(r['train_objects'])} objects, "
              f"{r['n_heldout_grasps']} held-out grasps on {len(r['heldout_objects'])} objects) in {r['wall_time_s']:.1f} s"]
     for split in ("train", "heldout"):
         if f"{split}.n" in r:

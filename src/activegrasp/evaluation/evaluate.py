@@ -101,7 +101,8 @@ class EvalWorker:
         p = attempts.preshape
         row = jsonable_row(grasp_row(job.index, 0, p, self.scenes.execute(observed, p), attempts.time_s))
         rec.update({k: row[k] for k in RECORD_FIELDS})
-        rec.update({"success": bool(row["label"]), "p_success": p.meta.get("p_success"), "planner": self.config.planner})
+        rec.update({"success": bool(row["label"]), "p_success": p.meta.get("p_success"), "planner": self.config.planner,
+                    "bald": p.meta.get("bald"), "spread": p.meta.get("spread")})
         return rec
 
 
@@ -110,6 +111,28 @@ def _rate(records: list[dict]) -> dict:
     k = sum(r["success"] for r in records)
     lo, hi = wilson_interval(k, n)
     return {"n": n, "successes": k, "success_rate": k / n if n else None, "ci95": [lo, hi]}
+
+
+def planned_calibration(records: list[dict], n_bins: int = 5) -> dict | None:
+    """Predicted vs achieved success on the planner's own chosen (executed) grasps: the gap, the
+    expected calibration error and a reliability table in ``n_bins`` equal-width bins of the
+    prediction; the mean BALD of the plans when the model is an ensemble."""
+    from activegrasp.metrics import expected_calibration_error
+
+    ex = [r for r in records if not r["planning_failure"] and r.get("p_success") is not None]
+    if not ex:
+        return None
+    pred = np.array([r["p_success"] for r in ex], dtype=float)
+    got = np.array([r["success"] for r in ex], dtype=float)
+    edges = np.linspace(0, 1, n_bins + 1)
+    which = np.clip(np.digitize(pred, edges[1:-1]), 0, n_bins - 1)
+    bins = [{"range": [float(edges[i]), float(edges[i + 1])], "n": int((which == i).sum()),
+             "predicted": float(pred[which == i].mean()), "achieved": float(got[which == i].mean())}
+            for i in range(n_bins) if (which == i).any()]
+    bald = [r["bald"] for r in ex if r.get("bald") is not None]
+    return {"n": len(ex), "predicted": float(pred.mean()), "achieved": float(got.mean()),
+            "gap": float(pred.mean() - got.mean()), "ece": expected_calibration_error(got, pred, n_bins), "bins": bins,
+            "mean_bald": float(np.mean(bald)) if bald else None}
 
 
 def summarise(records: list[dict]) -> dict:
@@ -124,6 +147,7 @@ def summarise(records: list[dict]) -> dict:
         b["mean_predicted_success"] = float(np.mean(pred)) if pred else None
         b["observed_success_executed"] = (float(np.mean([r["success"] for r in rs if not r["planning_failure"]]))
                                           if any(not r["planning_failure"] for r in rs) else None)
+        b["planned_calibration"] = planned_calibration(rs)
         return b
 
     times = np.array([r["plan_time_s"] for r in records])

@@ -13,16 +13,36 @@ PRIOR_WEIGHTS = (0.0, 0.1, 0.5, 1.0, 2.0)
 test set): log p(q | z) is often +14 to +31 against log p(success) near -0.5, so the prior term can
 decide a plan on its own."""
 EXPERIMENT_FORMAT = "activegrasp.experiment"
-EXPERIMENT_FORMAT_VERSION = 3
+EXPERIMENT_FORMAT_VERSION = 4
 """2: test sets builtin / novel / meshes (every object of --objects-dir), the no-query control, evaluations
 in eval/<set>/, stage records that say what they are. 3: the 216-object training catalogue, each heuristic
-set on its own share of it, the low-object pinch, table stops in the trial. Older folders are refused
-(rerun into a new one)."""
+set on its own share of it, the low-object pinch, table stops in the trial. 4: recipes (model kind and
+planner). Older folders are refused (rerun into a new one)."""
 TEST_OBJECTS_YCB = ("001_chips_can", "019_pitcher_base", "021_bleach_cleanser", "004_sugar_box", "006_mustard_bottle",
                     "073-a_lego_duplo", "053_mini_soccer_ball", "025_mug")
 """The paper's 8 test objects as named in the YCB layout."""
 ABLATIONS = ("round-robin", "random", "success", "uncertainty", "explore")
 """The bandit ablations of the ``paper`` scale: the two baselines and each arm alone."""
+
+
+@dataclass(frozen=True)
+class Recipe:
+    """How every model of an experiment is made and planned with (the same planner settings for all)."""
+
+    name: str
+    ensemble: int  # classifier members of every trained model (1: one network)
+    pessimism: float  # kappa of the planner's lower confidence bound (0: the predictive mean)
+    n_candidates: int  # prior samples ranked beside the optimised starts
+    description: str
+
+
+RECIPES = {
+    "paper": Recipe("paper", 1, 0.0, 0, "the paper's method exactly: one classifier network, MAP over log p(success) + "
+                    "0.5 log p(q | z) from 16 prior samples"),
+    "ensemble": Recipe("ensemble", 5, 1.0, 0, "5 bootstrap classifier members on the shared encoder and prior; plans "
+                       "maximise the members' lower confidence bound sigmoid(mean - 1 std of their logits) + 0.5 log p(q | z)"),
+}
+DEFAULT_RECIPE = "ensemble"
 
 
 @dataclass(frozen=True)
@@ -78,8 +98,11 @@ class ExperimentConfig:
     test_objects: tuple[str, ...] | None = None  # a subset of the folder's objects (default: every one)
     poses: int | None = None  # poses per object of every test set (default: the scale's)
     train_objects_dir: str | None = None  # mesh objects: the training set instead of the built-in catalogue
+    recipe: str = DEFAULT_RECIPE
 
     def __post_init__(self) -> None:
+        if self.recipe not in RECIPES:
+            raise ParameterError("recipe", f"must be one of {', '.join(RECIPES)}, got {self.recipe!r}")
         if self.scale not in SCALES:
             raise ParameterError("scale", f"must be one of {', '.join(SCALES)}, got {self.scale!r}")
         if self.seeds is not None and (not isinstance(self.seeds, int) or not 1 <= self.seeds <= 10):
@@ -107,4 +130,8 @@ class ExperimentConfig:
     def resolved(self) -> dict:
         d = dataclasses.asdict(self)
         d["seeds"] = self.n_seeds
-        return {**d, "sizes": dataclasses.asdict(self.sizes)}
+        return {**d, "sizes": dataclasses.asdict(self.sizes), "recipe_settings": dataclasses.asdict(self.recipe_settings)}
+
+    @property
+    def recipe_settings(self) -> Recipe:
+        return RECIPES[self.recipe]

@@ -197,7 +197,11 @@ def _comparison(runs_a: list[tuple[int | None, dict]], runs_b: list[tuple[int | 
 
 def _statistics_intro(rep: _Report) -> None:
     exp = rep.exp
-    rep.md += [f"# activegrasp experiment: scale `{exp['scale']}`, seed {exp['seed']}, {exp['seeds']} learning seed(s)", "",
+    recipe = exp.get("recipe_settings") or {}
+    rep.md += [f"# activegrasp experiment: scale `{exp['scale']}`, recipe `{exp.get('recipe', 'paper')}`, seed {exp['seed']}, "
+               f"{exp['seeds']} learning seed(s)", "",
+               f"**Recipe `{exp.get('recipe', 'paper')}`:** {recipe.get('description', '')}. Every model of this experiment "
+               "is trained and planned with these settings.", "",
                "Simulated reproduction of Lu, Van der Merwe and Hermans (IROS 2020). The paper's numbers are from a real "
                "robot (40 attempts per method); ours are simulated.", "",
                "**Statistics.** The poses of one object are not independent trials: the model sees almost the same input in "
@@ -271,6 +275,20 @@ def _success_section(rep: _Report, set_name: str, by_method: dict[str, list]) ->
     ax.set_title(f"success per object, {set_name} (ALL: 95 % interval over objects x seeds)", fontsize=9)
     rep.save(fig, f"success_{set_name}.png", f"Success per object and overall, {set_name}")
     # calibration: predicted against observed success of executed grasps, per model (all seeds)
+    from activegrasp.evaluation.evaluate import planned_calibration
+
+    cal_rows = []
+    for m in present:
+        recs = [s for _, r in by_method[m] for s in r.get("scenes", [])]
+        c = planned_calibration(recs) if m != "heuristic" else None
+        if c:
+            cal_rows.append(f"| {m} | {c['n']} | {c['predicted']:.3f} | {c['achieved']:.3f} | {c['gap']:+.3f} | {c['ece']:.3f} | "
+                            + (f"{c['mean_bald']:.3f}" if c["mean_bald"] is not None else "-") + " |")
+    if cal_rows:
+        md.extend([f"Predicted against achieved success on each model's own planned (executed) grasps, {set_name}, all seeds "
+                   "(a positive gap: the planner found where the model is wrong in its favour):", "",
+                   "| model | grasps | predicted | achieved | gap | ECE | mean BALD [nats] |", "|---|---|---|---|---|---|---|",
+                   *cal_rows, ""])
     fig, ax = plt.subplots(figsize=(4.2, 3.6))
     ax.plot([0, 1], [0, 1], "k:", lw=1)
     for m in present:

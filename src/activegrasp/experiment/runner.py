@@ -149,7 +149,10 @@ class _Experiment:
         overlap = sorted(set(self.train_objects) & {o for objs, _ in self.test_sets.values() for o in objs})
         if overlap:
             raise InputError(f"test objects {', '.join(overlap)} are in training")
-        self.map_config = MapConfig(n_starts=self.sz.map_starts, max_iter=self.sz.map_iter)
+        self.recipe = config.recipe_settings
+        # one planner for every model and evaluation of the experiment
+        self.map_config = MapConfig(n_starts=self.sz.map_starts, max_iter=self.sz.map_iter, pessimism=self.recipe.pessimism,
+                                    n_candidates=self.recipe.n_candidates)
         check_report_outputs(out)  # the report written at the end would be refused: say so before the work
 
     # ---- bookkeeping
@@ -247,7 +250,7 @@ class _Experiment:
         L = self.layout
         L.models_dir.mkdir(exist_ok=True)
         initial, passive = L.model("initial", k), L.model("passive", k)
-        tc = TrainConfig(epochs=self.sz.epochs, ae_epochs=self.sz.ae_epochs, seed=self.seed_of(k), heldout_fraction=0.2,
+        tc = TrainConfig(epochs=self.sz.epochs, ae_epochs=self.sz.ae_epochs, ensemble=self.recipe.ensemble, seed=self.seed_of(k), heldout_fraction=0.2,
                          device=self.rt.device)
         self.stage(L.learn_stage("initial", k), lambda: _train_summary(train_model(self.initial_sets, initial, tc, quiet=True)),
                    kind="learn", method="initial", seed_index=k)
@@ -296,7 +299,7 @@ class _Experiment:
             self.stage(L.label_stage("active", k, r * M), lambda ckpt=ckpt, r=r: self.evaluate(
                 objects, objects_dir, poses, ckpt, L.label_file("active", k, r * M)),
                 kind="label", method="active", seed_index=k, test_set=SECONDARY_SET, extra_grasps=r * M)
-        tc = TrainConfig(epochs=self.sz.epochs, ae_epochs=self.sz.ae_epochs, seed=self.seed_of(k), device=self.rt.device)
+        tc = TrainConfig(epochs=self.sz.epochs, ae_epochs=self.sz.ae_epochs, ensemble=self.recipe.ensemble, seed=self.seed_of(k), device=self.rt.device)
         for r in [*self.quarters(), self.sz.rounds]:
             n_extra = r * M
 
@@ -328,7 +331,7 @@ class _Experiment:
                     out = L.variance_file(source, k)
                     if source in ("encoder", "heads"):
                         model = L.variance_model(source, k)
-                        tc = TrainConfig(epochs=self.sz.epochs, ae_epochs=self.sz.ae_epochs, heldout_fraction=0.2, device=self.rt.device,
+                        tc = TrainConfig(epochs=self.sz.epochs, ae_epochs=self.sz.ae_epochs, ensemble=self.recipe.ensemble, heldout_fraction=0.2, device=self.rt.device,
                                          seed=self.seed_of(0 if source == "encoder" else k))
                         encoder = L.model("initial", k if source == "encoder" else 0)
                         model.parent.mkdir(exist_ok=True)

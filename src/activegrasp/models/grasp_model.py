@@ -1,12 +1,23 @@
-"""The grasp model: frozen voxel encoder + success classifier + MDN prior, and its checkpoints.
+"""The grasp model: frozen voxel encoder + K success classifiers (an ensemble) + MDN prior, and its checkpoints.
 
-Public API (all batched, differentiable with respect to the configuration ``q``):
+The interface every planner, trainer, active learner and evaluation uses (all batched,
+differentiable with respect to the configuration ``q``); none of them reaches into the networks:
 
 * ``model.object_features(voxels, sizes)`` -> (B, 103) object input (100-D code + normalised size);
   compute once per scene and cache it, the encoder is frozen.
-* ``model.p_success(q, obj)``, ``model.log_p_success(q, obj)`` -> (B,)
+* ``model.member_logits(q, obj)`` -> (K, B) each member's logit of p(success | q, z)
+* ``model.p_success(q, obj)``, ``model.log_p_success(q, obj)`` -> (B,) of the ensemble's predictive
+  mean p = mean_k p_k (for K = 1 exactly the one network's)
+* ``model.uncertainty(q, obj)`` -> dict of (B,): ``p_success``, ``bald`` (mutual information between
+  the label and the member, H(mean p_k) - mean H(p_k): epistemic), ``spread`` (std of the members'
+  p_k), ``entropy`` (H(mean p_k): total)
 * ``model.log_prior(q, obj)`` -> (B,) log density of q in its own units (metres, radians)
 * ``model.sample_prior(obj, n, generator)`` -> (B, n, 14)
+* ``model.at_object(obj)``: the same at one object, its object-only work done once (planners)
+
+Kinds (``model.kind``): ``network`` (K = 1, the paper's one classifier) and ``ensemble`` (K > 1
+members on the same frozen encoder and prior, each trained on its own bootstrap resample). The
+prior is shared: it proposes grasps, it does not judge them.
 
 ``q`` is the 14-D object-frame configuration of :mod:`activegrasp.geometry.grasp`. Inside, q and the
 size vector are standardised with statistics fixed at training time (stored in the checkpoint);
@@ -18,6 +29,7 @@ Checkpoints are a plain dict of tensors, strings and numbers written with ``torc
 
 from __future__ import annotations
 
+import copy
 import json
 import math
 import os
@@ -32,23 +44,70 @@ from activegrasp.geometry.grasp import CONFIG_WIDTH
 from activegrasp.models.networks import (
     CONFIG_DIM,
     SIZE_DIM,
+    EnsembleClassifier,
     MDNPrior,
-    SuccessClassifier,
     VoxelEncoder,
+    ensemble_state_from_single,
 )
 from activegrasp.outputs import atomic_path
 
 MODEL_FORMAT = "activegrasp.model"
-MODEL_FORMAT_VERSION = 2
-"""2: angles of the grasp frame (see :mod:`activegrasp.geometry.grasp`), floored standardisation."""
+MODEL_FORMAT_VERSION = 3
+"""2: angles of the grasp frame (see :mod:`activegrasp.geometry.grasp`), floored standardisation.
+3: ``kind`` and ``n_members``, the classifier stacked as an ensemble; version 2 loads as an ensemble of one."""
+READABLE_VERSIONS = (2, 3)
+KINDS = ("network", "ensemble")
 STD_FLOOR_SHARE = 0.05
 
 
+def _log_mean_p(logits: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """(K, B) member logits -> (B,) log mean_k p_k and log mean_k (1 - p_k), stably."""
+    log_k = math.log(logits.shape[0])
+    return (torch.logsumexp(nn.functional.logsigmoid(logits), 0) - log_k,
+            torch.logsumexp(nn.functional.logsigmoid(-logits), 0) - log_k)
+
+
+def _binary_entropy(log_p: torch.Tensor, log_q: torch.Tensor) -> torch.Tensor:
+    """H of a Bernoulli from log p and log (1 - p) [nats]."""
+    return -(torch.exp(log_p) * log_p + torch.exp(log_q) * log_q)
+
+
+def ensemble_log_p_success(logits: torch.Tensor) -> torch.Tensor:
+    """(K, B) member logits -> (B,) log of the predictive mean p; for K = 1 exactly logsigmoid."""
+    return _log_mean_p(logits)[0]
+
+
+def ensemble_uncertainty(logits: torch.Tensor) -> dict[str, torch.Tensor]:
+    """(K, B) member logits -> ``p_success``, ``entropy`` H(mean p), ``bald`` H(mean p) - mean H(p_k)
+    and ``spread`` (population std of the p_k), each (B,), differentiable; all zero spread and BALD
+    for K = 1."""
+    lp, lq = _log_mean_p(logits)
+    total = _binary_entropy(lp, lq)
+    lpk, lqk = nn.functional.logsigmoid(logits), nn.functional.logsigmoid(-logits)
+    if logits.shape[0] == 1:
+        zero = torch.zeros_like(total)
+        return {"p_success": torch.exp(lp), "entropy": total, "bald": zero, "spread": zero}
+    p = torch.exp(lpk)
+    spread = torch.sqrt(((p - p.mean(0)) ** 2).mean(0) + 1e-12)  # eps: a finite gradient where members agree
+    return {"p_success": torch.exp(lp), "entropy": total, "bald": total - _binary_entropy(lpk, lqk).mean(0), "spread": spread}
+
+
+def lcb_log_p_success(logits: torch.Tensor, kappa: float) -> torch.Tensor:
+    """log sigmoid(mean_k l_k - kappa * std_k l_k): a lower confidence bound on p in logit space (it
+    keeps a gradient where p is small, unlike mean p - kappa std p); kappa = 0 is the predictive
+    mean's log p."""
+    if kappa == 0 or logits.shape[0] == 1:
+        return ensemble_log_p_success(logits)
+    mean = logits.mean(0)
+    std = torch.sqrt(((logits - mean) ** 2).mean(0) + 1e-12)
+    return nn.functional.logsigmoid(mean - kappa * std)
+
+
 class GraspModel(nn.Module):
-    def __init__(self) -> None:
+    def __init__(self, n_members: int = 1) -> None:
         super().__init__()
         self.encoder = VoxelEncoder()
-        self.classifier = SuccessClassifier()
+        self.classifier = EnsembleClassifier(n_members)
         self.prior = MDNPrior()
         self.register_buffer("q_mean", torch.zeros(CONFIG_DIM))
         self.register_buffer("q_std", torch.ones(CONFIG_DIM))
@@ -68,6 +127,39 @@ class GraspModel(nn.Module):
         self.q_std.copy_(torch.maximum(q.std(0), floor))
         self.size_mean.copy_(sizes.mean(0))
         self.size_std.copy_(sizes.std(0).clamp_min(1e-3) if len(sizes) > 1 else torch.ones(SIZE_DIM))
+
+    @property
+    def n_members(self) -> int:
+        return self.classifier.k
+
+    @property
+    def kind(self) -> str:
+        return "network" if self.n_members == 1 else "ensemble"
+
+    def head_tensors(self) -> list[torch.Tensor]:
+        """Every tensor planning depends on (heads and standardisation, not the frozen encoder)."""
+        return [*self.classifier.parameters(), *self.prior.parameters(), self.q_mean, self.q_std, self.size_mean, self.size_std]
+
+    def heads_copy(self) -> GraspModel:
+        """A deep copy without the encoder (what planning needs), on the CPU in float64, frozen."""
+        encoder, self.encoder = self.encoder, None
+        try:
+            m = copy.deepcopy(self)
+        finally:
+            self.encoder = encoder
+        m = m.to("cpu").double().eval()
+        for p in m.parameters():
+            p.requires_grad_(False)
+        return m
+
+    def member(self, k: int) -> GraspModel:
+        """Member ``k`` as a one-network model (same encoder, prior and standardisation)."""
+        if not 0 <= k < self.n_members:
+            raise ParameterError("member", f"must be in 0..{self.n_members - 1}, got {k}")
+        one = GraspModel(1).to(self.q_mean.device)
+        sd = {n: (v[k : k + 1] if n.startswith("classifier.") else v) for n, v in self.state_dict().items()}
+        one.load_state_dict(sd)
+        return one.train(self.training)
 
     # ---------------------------------------------------------------------------------------------
     def codes(self, voxels: torch.Tensor, batch: int = 64) -> torch.Tensor:
@@ -93,14 +185,28 @@ class GraspModel(nn.Module):
     def _match(q: torch.Tensor, obj: torch.Tensor) -> torch.Tensor:
         return obj.expand(q.shape[0], -1) if obj.shape[0] == 1 and q.shape[0] != 1 else obj
 
+    def member_logits(self, q: torch.Tensor, obj: torch.Tensor) -> torch.Tensor:
+        """(B, 14) q and (B or 1, F) object inputs, or (K, B, 14) and (K, B, F) (one batch per member)
+        -> (K, B) logits."""
+        return self.classifier(self._norm_q(q), self._match(q, obj) if q.dim() == 2 else obj)
+
     def logit_success(self, q: torch.Tensor, obj: torch.Tensor) -> torch.Tensor:
-        return self.classifier(self._norm_q(q), self._match(q, obj))
+        """(B,) logit of the predictive mean p (for K = 1 the network's own logit)."""
+        logits = self.member_logits(q, obj)
+        if logits.shape[0] == 1:
+            return logits[0]
+        lp, lq = _log_mean_p(logits)
+        return lp - lq
 
     def p_success(self, q: torch.Tensor, obj: torch.Tensor) -> torch.Tensor:
         return torch.sigmoid(self.logit_success(q, obj))
 
     def log_p_success(self, q: torch.Tensor, obj: torch.Tensor) -> torch.Tensor:
-        return nn.functional.logsigmoid(self.logit_success(q, obj))
+        return ensemble_log_p_success(self.member_logits(q, obj))
+
+    def uncertainty(self, q: torch.Tensor, obj: torch.Tensor) -> dict[str, torch.Tensor]:
+        """See :func:`ensemble_uncertainty`."""
+        return ensemble_uncertainty(self.member_logits(q, obj))
 
     def log_prior(self, q: torch.Tensor, obj: torch.Tensor) -> torch.Tensor:
         return self.prior.log_prob(self._norm_q(q), self._match(q, obj)) - torch.log(self.q_std).sum()
@@ -116,26 +222,28 @@ class GraspModel(nn.Module):
 
 
 class ObjectHeads:
-    """``log_p_success(q)`` and ``log_prior(q)`` of (B, 14) configurations at a fixed object: the
-    classifier's object branch and the prior's mixture parameters are evaluated once, here."""
+    """The model's interface at a fixed object for (B, 14) configurations: ``member_logits``,
+    ``log_p_success``, ``uncertainty``, ``log_prior``. Every member's object branch and the prior's
+    mixture parameters are evaluated once, here."""
 
     def __init__(self, model: GraspModel, obj: torch.Tensor) -> None:
         if obj.shape[0] != 1:
             raise ValueError(f"ObjectHeads takes one object input (1, F), got {tuple(obj.shape)}")
         self.model = model
         with torch.no_grad():
-            self.embedding = model.classifier.obj(obj)  # (1, 64)
-            mean, log_std, log_w = model.prior.params(obj)  # (1, K, 14), (1, K, 14), (1, K)
+            self.embedding = model.classifier.embed(obj)  # (K, 1, 64)
+            mean, log_std, log_w = model.prior.params(obj)  # (1, C, 14), (1, C, 14), (1, C)
         self.mean, self.inv_std = mean, torch.exp(-log_std)
         self.const = log_w - log_std.sum(-1) - 0.5 * CONFIG_DIM * math.log(2 * math.pi) - torch.log(model.q_std).sum()
 
-    def logit_success(self, q: torch.Tensor) -> torch.Tensor:
-        c = self.model.classifier
-        h = torch.cat([self.embedding.expand(q.shape[0], -1), c.cfg(self.model._norm_q(q))], dim=-1)
-        return c.out(c.fuse(h)).squeeze(-1)
+    def member_logits(self, q: torch.Tensor) -> torch.Tensor:
+        return self.model.classifier.from_embedding(self.embedding, self.model._norm_q(q))
 
     def log_p_success(self, q: torch.Tensor) -> torch.Tensor:
-        return nn.functional.logsigmoid(self.logit_success(q))
+        return ensemble_log_p_success(self.member_logits(q))
+
+    def uncertainty(self, q: torch.Tensor) -> dict[str, torch.Tensor]:
+        return ensemble_uncertainty(self.member_logits(q))
 
     def log_prior(self, q: torch.Tensor) -> torch.Tensor:
         z = (self.model._norm_q(q).unsqueeze(1) - self.mean) * self.inv_std
@@ -151,6 +259,8 @@ def save_model(path: str | os.PathLike, model: GraspModel, config: dict, dataset
     blob = {
         "format": MODEL_FORMAT,
         "format_version": MODEL_FORMAT_VERSION,
+        "kind": model.kind,
+        "n_members": model.n_members,
         "config": json.dumps(config, sort_keys=True),
         "datasets": json.dumps(datasets),
         "metrics": json.dumps(metrics, sort_keys=True),
@@ -171,11 +281,11 @@ def read_checkpoint(path: str | os.PathLike) -> dict:
         raise ModelError(f"{p} is not an activegrasp model ({type(exc).__name__})") from None
     if not isinstance(blob, dict) or blob.get("format") != MODEL_FORMAT:
         raise ModelError(f"{p} is not an activegrasp model (format {blob.get('format') if isinstance(blob, dict) else None!r})")
-    if blob.get("format_version") != MODEL_FORMAT_VERSION:
-        ver = blob.get("format_version")
+    ver = blob.get("format_version")
+    if ver not in READABLE_VERSIONS or isinstance(ver, bool):
         hint = "; retrain it (version 1 used another angle convention)" if ver == 1 else ""
-        raise ModelError(f"{p} has model format version {ver!r}; this activegrasp reads version {MODEL_FORMAT_VERSION} "
-                         f"(the integer){hint}")
+        raise ModelError(f"{p} has model format version {ver!r}; this activegrasp reads versions "
+                         f"{', '.join(map(str, READABLE_VERSIONS))} (the integer){hint}")
     for key in ("config", "datasets", "metrics"):
         try:
             value = json.loads(blob[key])
@@ -189,6 +299,19 @@ def read_checkpoint(path: str | os.PathLike) -> dict:
     bad = next((k for k, v in sd.items() if v.is_floating_point() and not torch.isfinite(v).all()), None)
     if bad is not None:
         raise ModelError(f"{p} holds non-finite weights ({bad}); it cannot plan or be trained further")
+    if ver == 2:  # one SuccessClassifier: an ensemble of one
+        clf = {k[len("classifier."):]: v for k, v in sd.items() if k.startswith("classifier.")}
+        try:
+            stacked = ensemble_state_from_single([clf])
+        except KeyError:
+            raise ModelError(f"{p} does not hold the weights of a version-2 model") from None
+        blob["state_dict"] = {**{k: v for k, v in sd.items() if not k.startswith("classifier.")},
+                              **{f"classifier.{k}": v for k, v in stacked.items()}}
+        blob["kind"], blob["n_members"] = "network", 1
+    k = blob.get("n_members")
+    if not isinstance(k, int) or isinstance(k, bool) or k < 1 or blob.get("kind") not in KINDS or \
+            (blob["kind"] == "network") != (k == 1):
+        raise ModelError(f"{p} is damaged: kind {blob.get('kind')!r} with {k!r} members (accepted: network with 1, ensemble with 2 or more)")
     return blob
 
 
@@ -212,11 +335,12 @@ def load_model(path: str | os.PathLike, device: str | torch.device = "cpu") -> t
     """(model in eval mode on ``device``, info with ``config``, ``datasets``, ``metrics``)."""
     device = resolve_device(device)
     blob = read_checkpoint(path)
-    model = GraspModel()
+    model = GraspModel(blob["n_members"])
     try:
         model.load_state_dict(blob["state_dict"])
     except (RuntimeError, KeyError) as exc:
         raise ModelError(f"{path} does not hold the weights of this model: {str(exc).splitlines()[0]}") from None
     model.to(device).eval()
     info = {k: json.loads(blob[k]) for k in ("config", "datasets", "metrics")}
+    info.update({"kind": blob["kind"], "n_members": blob["n_members"], "format_version": blob["format_version"]})
     return model, info

@@ -7,6 +7,8 @@
   15^3x32 -> conv 16 -> transposed conv 4^3 (stride 2) to 32^3x8 -> conv 1 -> sigmoid (logits here).
 * :class:`SuccessClassifier`: object branch concat(code, size) -> 128 -> 64; config branch 14 -> 14 -> 8;
   fusion 72 -> 64 -> 32 -> 1 (no bias). Every FC has no bias, then LayerNorm, then ReLU; Xavier init.
+* :class:`EnsembleClassifier`: K members of that architecture with their weights stacked, so that
+  all K run as one batched call (a planner's objective costs about one network's call, not K).
 * :class:`MDNPrior`: concat(code, size) -> 128 -> 32 (bias, LayerNorm, ReLU); 2 diagonal Gaussian
   components over the 14-D configuration: means, log standard deviations, mixture logits.
 """
@@ -100,6 +102,73 @@ class SuccessClassifier(nn.Module):
     def forward(self, q: torch.Tensor, obj: torch.Tensor) -> torch.Tensor:
         h = torch.cat([self.obj(obj), self.cfg(q)], dim=-1)
         return self.out(self.fuse(h)).squeeze(-1)
+
+
+_BRANCHES = (("obj1", "obj.0", CODE_DIM + SIZE_DIM, 128), ("obj2", "obj.1", 128, 64), ("cfg1", "cfg.0", CONFIG_DIM, 14),
+             ("cfg2", "cfg.1", 14, 8), ("fuse1", "fuse.0", 72, 64), ("fuse2", "fuse.1", 64, 32))
+"""(stacked layer, the same layer's name in :class:`SuccessClassifier`, inputs, outputs)."""
+
+
+class _StackedFC(nn.Module):
+    """K bias-free linear layers, each followed by its own LayerNorm and a ReLU: (K, B, in) -> (K, B, out)."""
+
+    def __init__(self, k: int, cin: int, cout: int) -> None:
+        super().__init__()
+        self.weight = nn.Parameter(torch.empty(k, cin, cout))
+        self.ln_weight = nn.Parameter(torch.ones(k, 1, cout))
+        self.ln_bias = nn.Parameter(torch.zeros(k, 1, cout))
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        h = nn.functional.layer_norm(torch.matmul(x, self.weight), self.weight.shape[-1:], eps=1e-5)
+        return torch.relu(h * self.ln_weight + self.ln_bias)
+
+
+class EnsembleClassifier(nn.Module):
+    """K success classifiers of :class:`SuccessClassifier`'s architecture, weights stacked on a leading
+    member axis; member ``k`` is initialised as ``SuccessClassifier()`` would be by the k-th draw of
+    torch's random stream, so an ensemble of one starts as the single network did.
+
+    Written here rather than with ``torch.func.vmap`` over ``functional_call`` because a planner makes
+    thousands of calls on batches of 16: plain batched matmuls cost about one network's call."""
+
+    def __init__(self, n_members: int = 1) -> None:
+        super().__init__()
+        if n_members < 1:
+            raise ValueError(f"an ensemble has at least one member, got {n_members}")
+        self.k = n_members
+        for name, _, cin, cout in _BRANCHES:
+            setattr(self, name, _StackedFC(n_members, cin, cout))
+        self.out = nn.Parameter(torch.empty(n_members, 32, 1))
+        # member k draws its weights as the k-th SuccessClassifier() would: an ensemble of one starts
+        # exactly as the single network did under the same seed
+        self.load_state_dict(ensemble_state_from_single([SuccessClassifier().state_dict() for _ in range(n_members)]))
+
+    def embed(self, obj: torch.Tensor) -> torch.Tensor:
+        """(B, F) or (K, B, F) object input -> (K, B, 64) object branch of every member."""
+        x = obj.expand(self.k, *obj.shape) if obj.dim() == 2 else obj
+        return self.obj2(self.obj1(x))
+
+    def from_embedding(self, emb: torch.Tensor, q: torch.Tensor) -> torch.Tensor:
+        """(K, B or 1, 64) object branch and (B, 14) or (K, B, 14) normalised q -> (K, B) logits."""
+        x = q.expand(self.k, *q.shape) if q.dim() == 2 else q
+        c = self.cfg2(self.cfg1(x))
+        h = torch.cat([emb.expand(-1, c.shape[1], -1), c], dim=-1)
+        return torch.matmul(self.fuse2(self.fuse1(h)), self.out).squeeze(-1)
+
+    def forward(self, q: torch.Tensor, obj: torch.Tensor) -> torch.Tensor:
+        """(B, 14) or (K, B, 14) normalised q, (B, F) or (K, B, F) object input -> (K, B) member logits."""
+        return self.from_embedding(self.embed(obj), q)
+
+
+def ensemble_state_from_single(states: list[dict[str, torch.Tensor]]) -> dict[str, torch.Tensor]:
+    """The :class:`EnsembleClassifier` state of K :class:`SuccessClassifier` states (member k = states[k])."""
+    out: dict[str, torch.Tensor] = {}
+    for name, old, _, _ in _BRANCHES:
+        out[f"{name}.weight"] = torch.stack([s[f"{old}.0.weight"].T for s in states])
+        out[f"{name}.ln_weight"] = torch.stack([s[f"{old}.1.weight"][None] for s in states])
+        out[f"{name}.ln_bias"] = torch.stack([s[f"{old}.1.bias"][None] for s in states])
+    out["out"] = torch.stack([s["out.weight"].T for s in states])
+    return out
 
 
 class MDNPrior(nn.Module):

@@ -18,12 +18,24 @@ class MapConfig:
     max_iter: int = 40
     position_margin: float = 0.15
     max_replans: int = 5
+    pessimism: float = 0.0
+    """kappa of the lower confidence bound sigmoid(mean l_k - kappa std l_k) over an ensemble's
+    member logits; 0: its predictive mean (for one network: the paper's objective)."""
+    n_candidates: int = 0
+    """prior samples scored, unoptimised, beside the ``n_starts`` optimised ones (best-of-N)."""
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.prior_weight) and self.prior_weight >= 0):
             raise ParameterError("prior_weight", f"must be a finite number >= 0, got {self.prior_weight}")
-        for k in ("n_starts", "max_iter", "max_replans"):
+        if not (math.isfinite(self.pessimism) and self.pessimism >= 0):
+            raise ParameterError("pessimism", f"must be a finite number >= 0, got {self.pessimism}")
+        for k in ("max_iter", "max_replans"):
             if getattr(self, k) < 1:
                 raise ParameterError(k, f"must be a positive integer, got {getattr(self, k)}")
+        for k in ("n_starts", "n_candidates"):
+            if not isinstance(getattr(self, k), int) or getattr(self, k) < 0:
+                raise ParameterError(k, f"must be an integer >= 0, got {getattr(self, k)!r}")
+        if self.n_starts + self.n_candidates < 1:
+            raise ParameterError("n_starts", "and n_candidates are both 0: nothing to plan from")
         if not (math.isfinite(self.position_margin) and self.position_margin > 0):
             raise ParameterError("position_margin", f"must be a positive number, got {self.position_margin}")

@@ -17,7 +17,6 @@ origin, angles in [-pi, pi], the hand model's limits for the 8 preshape joints.
 
 from __future__ import annotations
 
-import copy
 import time
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
@@ -79,40 +78,47 @@ class Float64Heads:
         self._copy: GraspModel | None = None
 
     def _fingerprint(self) -> tuple:
-        m = self.model
-        tensors = [*m.classifier.parameters(), *m.prior.parameters(), m.q_mean, m.q_std, m.size_mean, m.size_std]
-        return tuple((id(t), t._version) for t in tensors)
+        return tuple((id(t), t._version) for t in self.model.head_tensors())
 
     def get(self) -> GraspModel:
         key = self._fingerprint()
         if key != self._key:
-            encoder, self.model.encoder = self.model.encoder, None  # the heads are all planning needs
-            try:
-                m = copy.deepcopy(self.model)
-            finally:
-                self.model.encoder = encoder
-            m = m.to("cpu").double().eval()
-            for p in m.parameters():
-                p.requires_grad_(False)
-            self._copy, self._key = m, key
+            self._copy, self._key = self.model.heads_copy(), key
         return self._copy
 
 
 class MapObjective:
-    """The paper's MAP objective ``log p(success | q, z) + prior_weight * log p(q | z)``; terms
-    ``log_p_success`` and ``log_prior``."""
+    """The MAP objective ``s(q) + prior_weight * log p(q | z)``, with s the log of the ensemble's
+    predictive mean p(success | q, z) (``pessimism`` 0; for one network, the paper's objective) or
+    of its lower confidence bound sigmoid(mean_k l_k - pessimism * std_k l_k) over the members'
+    logits. Terms ``log_p_success`` (always the predictive mean), ``log_prior``, ``bald`` and
+    ``spread`` (see :func:`activegrasp.models.grasp_model.ensemble_uncertainty`), and ``log_p_lcb``
+    when pessimistic."""
 
-    def __init__(self, model: GraspModel, prior_weight: float = 0.5) -> None:
+    def __init__(self, model: GraspModel, prior_weight: float = 0.5, pessimism: float = 0.0) -> None:
         self.heads = Float64Heads(model)
         self.prior_weight = prior_weight
+        self.pessimism = pessimism
 
     def bind(self, obj: torch.Tensor) -> Callable[[torch.Tensor], ObjectiveValue]:
+        from activegrasp.models.grasp_model import (
+            ensemble_log_p_success,
+            ensemble_uncertainty,
+            lcb_log_p_success,
+        )
+
         h = self.heads.get().at_object(obj)
-        w = self.prior_weight
+        w, kappa = self.prior_weight, self.pessimism
 
         def value(q: torch.Tensor) -> ObjectiveValue:
-            lps, lpr = h.log_p_success(q), h.log_prior(q)
-            return ObjectiveValue(lps + w * lpr, {"log_p_success": lps, "log_prior": lpr})
+            logits, lpr = h.member_logits(q), h.log_prior(q)
+            u = ensemble_uncertainty(logits)
+            lps = ensemble_log_p_success(logits)
+            terms = {"log_p_success": lps, "log_prior": lpr, "bald": u["bald"], "spread": u["spread"]}
+            s = lps
+            if kappa > 0 and logits.shape[0] > 1:
+                s = terms["log_p_lcb"] = lcb_log_p_success(logits, kappa)
+            return ObjectiveValue(s + w * lpr, terms)
 
         return value
 
@@ -178,13 +184,43 @@ def optimise(objective: Objective, obj: torch.Tensor, bounds: tuple[np.ndarray, 
                      message=str(res.message))
 
 
+def score_candidates(objective: Objective, obj: torch.Tensor, bounds: tuple[np.ndarray, np.ndarray],
+                     candidates: np.ndarray) -> MapResult:
+    """(N, 14) candidates (clipped into ``bounds``) scored by ``objective``, unoptimised, ranked best first."""
+    t0 = time.perf_counter()
+    x = np.clip(np.asarray(candidates, dtype=np.float64), *bounds)
+    with one_thread(), torch.no_grad():
+        obj64 = obj.detach().to("cpu", torch.float64)
+        at = objective.bind(obj64) if hasattr(objective, "bind") else (lambda q: objective(q, obj64))
+        v = at(torch.from_numpy(x))
+    val = v.value.numpy()
+    order = np.argsort(-val, kind="stable")
+    return MapResult(q=x[order].copy(), value=val[order].copy(), terms={k: t.numpy()[order].copy() for k, t in v.terms.items()},
+                     start_value=val[order].copy(), n_evaluations=1, time_s=time.perf_counter() - t0, message="scored")
+
+
+def merge_results(a: MapResult, b: MapResult) -> MapResult:
+    """Both sets of configurations ranked together by their objective (best first)."""
+    val = np.concatenate([a.value, b.value])
+    order = np.argsort(-val, kind="stable")
+    return MapResult(q=np.concatenate([a.q, b.q])[order], value=val[order],
+                     terms={k: np.concatenate([a.terms[k], b.terms[k]])[order] for k in a.terms},
+                     start_value=np.concatenate([a.start_value, b.start_value])[order],
+                     n_evaluations=a.n_evaluations + b.n_evaluations, time_s=a.time_s + b.time_s, message=a.message)
+
+
+KEY_CANDIDATES = 0xCA4D
+
+
 class MapPlanner:
-    """MAP inference in one model: prior samples as starts, :class:`MapObjective` by default."""
+    """Planning in one model: ``n_starts`` prior samples optimised by L-BFGS-B and ``n_candidates``
+    further prior samples, all ranked by the same objective (best-of-N); :class:`MapObjective` with
+    the configured pessimism by default."""
 
     def __init__(self, model: GraspModel, config: MapConfig | None = None) -> None:
         self.config = config or MapConfig()
         self.model = model
-        self.objective = MapObjective(model, self.config.prior_weight)
+        self.objective = MapObjective(model, self.config.prior_weight, self.config.pessimism)
 
     def bounds(self, size: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         return config_bounds(size, self.config.position_margin)
@@ -197,6 +233,18 @@ class MapPlanner:
 
     def plan(self, obj: torch.Tensor, size: np.ndarray, seed: int = 0, objective: Objective | None = None,
              max_evaluations: int | None = None) -> MapResult:
-        """Optimise ``objective`` (default: the MAP objective) from ``n_starts`` prior samples."""
-        starts = self.prior_starts(obj, self.config.n_starts, seed)
-        return optimise(objective or self.objective, obj, self.bounds(size), starts, self.config.max_iter, max_evaluations)
+        """Optimise ``objective`` (default: the MAP objective) from ``n_starts`` prior samples, and rank
+        them with ``n_candidates`` more samples scored by the same objective."""
+        objective = objective or self.objective
+        c = self.config
+        result = None
+        if c.n_starts:
+            starts = self.prior_starts(obj, c.n_starts, seed)
+            result = optimise(objective, obj, self.bounds(size), starts, c.max_iter, max_evaluations)
+        if c.n_candidates:
+            from activegrasp.rng import child_seed
+
+            samples = self.prior_starts(obj, c.n_candidates, child_seed(seed, KEY_CANDIDATES) % (2**63))
+            scored = score_candidates(objective, obj, self.bounds(size), samples)
+            result = scored if result is None else merge_results(result, scored)
+        return result

@@ -19,7 +19,10 @@ from torch import nn
 from activegrasp.errors import ParameterError
 from activegrasp.metrics import classification_metrics
 from activegrasp.models.grasp_model import GraspModel
-from activegrasp.training.schedule import SCHEDULES, lr_at, run_epoch
+from activegrasp.rng import child_seed
+from activegrasp.training.schedule import SCHEDULES, lr_at, run_batches, run_epoch
+
+KEY_MEMBER, KEY_BOOTSTRAP = 0x3E3B, 0xB007
 
 
 @dataclass(frozen=True)
@@ -34,6 +37,9 @@ class HeadUpdateConfig:
     schedule: str = "constant"
     pos_weight: float = 1.0  # weight of the success term of the classifier's loss
     seed: int = 0
+    bootstrap: bool = False
+    """each member of an ensemble fits its own resample (with replacement) of the grasps; else every
+    member sees all of them, in its own order. One network always sees all of them."""
 
     def __post_init__(self) -> None:
         for k in ("epochs", "batch_size", "prior_batch_size"):
@@ -78,29 +84,50 @@ def _clf_eval(model: GraspModel, d: HeadData) -> tuple[float, np.ndarray]:
     return loss, torch.sigmoid(logit).cpu().numpy()
 
 
+def member_draws(n: int, n_members: int, seed: int, bootstrap: bool) -> list[torch.Tensor] | None:
+    """Each member's resample of ``range(n)`` (with replacement, seeded per member), or None: all."""
+    if not bootstrap or n_members == 1:
+        return None
+    return [torch.randint(n, (n,), generator=torch.Generator().manual_seed(child_seed(seed, KEY_BOOTSTRAP, k) % (2**63)))
+            for k in range(n_members)]
+
+
+def member_batches(n: int, batch: int, gens: list[torch.Generator], draws: list[torch.Tensor] | None) -> list[torch.Tensor]:
+    """One epoch's (K, b) index batches: member k's own shuffle of its resample (or of all n)."""
+    perms = [torch.randperm(n, generator=g) for g in gens]
+    if draws is not None:
+        perms = [d[p] for d, p in zip(draws, perms, strict=True)]
+    return [torch.stack([p[i : i + batch] for p in perms]) for i in range(0, n, batch)]
+
+
 def update_heads(model: GraspModel, train: HeadData, config: HeadUpdateConfig, heldout: HeadData | None = None,
                  progress: Callable = lambda it, desc: it) -> list[dict]:
-    """Fit the classifier, then the prior, for ``config.epochs`` each, starting from the model's
-    current weights. Returns one row per epoch (training losses; held-out loss, ROC-AUC and NLL when
-    ``heldout`` has grasps)."""
+    """Fit the classifier (every member at once), then the prior, for ``config.epochs`` each,
+    starting from the model's current weights. Returns one row per epoch (training losses;
+    held-out loss, ROC-AUC and NLL when ``heldout`` has grasps)."""
     if len(train) == 0:
         raise ParameterError("train", "holds no grasp")
     gen = torch.Generator().manual_seed(config.seed)
+    n_members = model.n_members
+    # member 0 and the prior draw from the stream a single network always used; the others their own
+    gens = [gen] + [torch.Generator().manual_seed(child_seed(config.seed, KEY_MEMBER, k) % (2**63)) for k in range(1, n_members)]
+    draws = member_draws(len(train), n_members, config.seed, config.bootstrap)
     device = train.q.device
     pos_weight = torch.tensor(config.pos_weight, device=device)
     curve = [{"epoch": e} for e in range(config.epochs)]
 
     y_float = train.y.float()
 
-    def clf_loss(idx: torch.Tensor) -> torch.Tensor:
-        logit = model.logit_success(train.q[idx], train.obj[idx])
-        return nn.functional.binary_cross_entropy_with_logits(logit, y_float[idx], pos_weight=pos_weight)
+    def clf_loss(idx: torch.Tensor) -> torch.Tensor:  # (K, b): the sum of the members' mean losses
+        logits = model.member_logits(train.q[idx], train.obj[idx])
+        return n_members * nn.functional.binary_cross_entropy_with_logits(logits, y_float[idx], pos_weight=pos_weight)
 
-    opt = _adam(model.classifier.parameters(), config.lr)
+    opt = _adam(model.classifier.parameters(), config.lr)  # Adam is per-weight: the members train independently
     for epoch in progress(range(config.epochs), "classifier"):
         model.classifier.train()
-        curve[epoch]["clf_train_loss"] = run_epoch(opt, lr_at(epoch, config.epochs, config.lr, config.schedule),
-                                                   len(train), config.batch_size, gen, clf_loss)
+        curve[epoch]["clf_train_loss"] = run_batches(opt, lr_at(epoch, config.epochs, config.lr, config.schedule),
+                                                     member_batches(len(train), config.batch_size, gens, draws),
+                                                     clf_loss) / n_members
         model.classifier.eval()
         if heldout is not None and len(heldout):
             curve[epoch]["clf_heldout_loss"], p = _clf_eval(model, heldout)
@@ -129,7 +156,18 @@ def head_metrics(model: GraspModel, d: HeadData, prefix: str) -> dict[str, float
     if len(d) == 0:
         return {}
     _, p = _clf_eval(model, d)
-    out = {f"{prefix}.{k}": v for k, v in classification_metrics(d.y.cpu().numpy(), p).items()}
+    y = d.y.cpu().numpy()
+    out = {f"{prefix}.{k}": v for k, v in classification_metrics(y, p).items()}
     with torch.no_grad():
         out[f"{prefix}.mdn_nll"] = float(-model.log_prior(d.q[d.prior], d.obj[d.prior]).mean()) if d.prior.any() else float("nan")
+        if model.n_members > 1:  # each member alone, and the ensemble's uncertainty on these grasps
+            members = torch.sigmoid(model.member_logits(d.q, d.obj)).cpu().numpy()
+            m = [classification_metrics(y, pk) for pk in members]
+            for k in ("roc_auc", "ece", "brier"):
+                vals = [r[k] for r in m]
+                out[f"{prefix}.member_{k}_mean"] = float(np.mean(vals))
+                out[f"{prefix}.member_{k}_range"] = [float(np.min(vals)), float(np.max(vals))]
+            u = model.uncertainty(d.q, d.obj)
+            out[f"{prefix}.bald_mean"] = float(u["bald"].mean())
+            out[f"{prefix}.spread_mean"] = float(u["spread"].mean())
     return out

@@ -27,16 +27,24 @@ def run_epoch(opt: torch.optim.Optimizer, lr: float, n: int, batch: int, gen: to
               loss_of: Callable[[torch.Tensor], torch.Tensor], min_batch: int = 1) -> float:
     """One epoch of minibatch steps at learning rate ``lr``; returns the mean loss per sample.
     Batches smaller than ``min_batch`` are skipped (batch norm needs two samples)."""
+    return run_batches(opt, lr, batches(n, batch, gen), loss_of, min_batch)
+
+
+def run_batches(opt: torch.optim.Optimizer, lr: float, index_batches: list[torch.Tensor],
+                loss_of: Callable[[torch.Tensor], torch.Tensor], min_batch: int = 1) -> float:
+    """Minibatch steps over ``index_batches`` ((b,) or (K, b): one row per ensemble member) at
+    learning rate ``lr``; returns the mean loss per sample (per row)."""
     for g in opt.param_groups:
         g["lr"] = lr
     total, seen = torch.zeros(()), 0
-    for idx in batches(n, batch, gen):
-        if len(idx) < min_batch:
+    for idx in index_batches:
+        b = idx.shape[-1]
+        if b < min_batch:
             continue
         loss = loss_of(idx)
         opt.zero_grad()
         loss.backward()
         opt.step()
-        total += loss.detach().cpu() * len(idx)  # no per-batch .item(): it costs more than the step
-        seen += len(idx)
+        total += loss.detach().cpu() * b  # no per-batch .item(): it costs more than the step
+        seen += b
     return float(total) / max(1, seen)

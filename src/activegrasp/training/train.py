@@ -43,6 +43,7 @@ from activegrasp.training.data import GraspData, load_grasp_data
 from activegrasp.training.heads import HeadData, HeadUpdateConfig, head_metrics, update_heads
 
 CLASS_WEIGHTS = ("none", "balanced")
+MAX_MEMBERS = 64
 PRIOR_DATA = ("all", "success")
 
 
@@ -62,6 +63,10 @@ class TrainConfig:
     class_weight: str = "none"
     prior_data: str = "success"
     include_infeasible: bool = True
+    ensemble: int = 5
+    """classifier members on the shared frozen encoder and prior; 1: the paper's one network."""
+    bootstrap: bool = True
+    """each member of an ensemble fits its own bootstrap resample of the training grasps."""
     seed: int = 0
     device: str = "cpu"
 
@@ -69,6 +74,8 @@ class TrainConfig:
         for k in ("epochs", "batch_size", "prior_batch_size", "ae_batch_size"):
             if getattr(self, k) < 1:
                 raise ParameterError(k, f"must be a positive integer, got {getattr(self, k)}")
+        if not isinstance(self.ensemble, int) or not 1 <= self.ensemble <= MAX_MEMBERS:
+            raise ParameterError("ensemble", f"must be an integer in 1..{MAX_MEMBERS}, got {self.ensemble!r}")
         if self.ae_epochs < 0:
             raise ParameterError("ae_epochs", f"must be an integer >= 0, got {self.ae_epochs}")
         for k in ("lr", "prior_lr", "ae_lr"):
@@ -162,7 +169,7 @@ def train_model(data_paths: list[str], out: str | Path, config: TrainConfig, enc
     train_scenes = np.flatnonzero(np.isin(data.scene_object, train_objs))
 
     # ---- encoder: reuse or pre-train as a shape-completion autoencoder, then freeze
-    model = GraspModel().to(device)
+    model = GraspModel(config.ensemble).to(device)
     ae_curve: list[dict] = []
     if encoder:
         enc_model, _ = load_model(encoder, device)
@@ -185,6 +192,7 @@ def train_model(data_paths: list[str], out: str | Path, config: TrainConfig, enc
     n_pos = float(train_set.y.sum())
     update = HeadUpdateConfig(epochs=config.epochs, lr=config.lr, prior_lr=config.prior_lr, batch_size=config.batch_size,
                               prior_batch_size=config.prior_batch_size, schedule="step", seed=config.seed + 2,
+                              bootstrap=config.bootstrap,
                               pos_weight=(len(tr) - n_pos) / n_pos if config.class_weight == "balanced" else 1.0)
     t_heads = time.perf_counter()
     curve = update_heads(model, train_set, update, heldout_set, progress)
@@ -208,6 +216,8 @@ def train_model(data_paths: list[str], out: str | Path, config: TrainConfig, enc
         "train_objects": train_objs,
         "heldout_objects": held_objs,
         "class_weight": config.class_weight,
+        "kind": model.kind,
+        "n_members": model.n_members,
         "encoder_time_per_scene_s": encode_time,
         "heads_time_s": heads_time,
         "wall_time_s": time.perf_counter() - t_start,

@@ -202,6 +202,16 @@ class FakeOracle:
         self.labelled += len(jobs)
         return [FakeOutcome(label=bool(joints[12] > 1.0)) for _, joints in preshapes]
 
+    def label_first_free(self, jobs, candidates):
+        """Candidates with the palm's first coordinate above 0.05 m collide (a fixed rule); the first free one runs."""
+        self.labelled += len(jobs)
+        out = []
+        for cands in candidates:
+            free = [i for i, (T, _) in enumerate(cands) if T[0, 3] <= 0.05]
+            out.append((free[0], FakeOutcome(label=bool(cands[free[0]][1][12] > 1.0))) if free else
+                       (-1, FakeOutcome(label=False, feasible=False, infeasible_reason="fake collision")))
+        return out
+
 
 def _fake_config(**kw):
     base = {"objects": ("a", "b", "c"), "rounds": 3, "queries_per_round": 4, "full_update_every": 2, "epochs": 1,
@@ -305,8 +315,10 @@ def real_run(tiny_model, tiny_dataset, tmp_path_factory):
 def test_the_active_command_writes_a_complete_run(real_run):
     out, r = real_run
     assert r["n_queries"] == 9
-    arms = json.loads((out / "arms.json").read_text())
-    assert set(arms) == set(ARMS) and sum(a["pulls"] for a in arms.values()) == 9
+    from activegrasp.active import registry
+
+    arms = json.loads((out / "arms.json").read_text())  # the default (ensemble) recipe plays every registered arm
+    assert set(arms) == set(registry.names()) and sum(a["pulls"] for a in arms.values()) == 9
     for a in arms.values():
         assert a["pulls"] >= 1 and a["mean_query_time_s"] > 0 and np.isfinite(a["mean_reward"])
 

@@ -151,6 +151,12 @@ def test_plan_in_a_simulated_scene(tiny_model, tmp_path):
         assert abs(np.linalg.norm(r["palm_quaternion_world_wxyz"]) - 1) < 1e-9
         assert isinstance(r["outcome"]["label"], bool)
         assert r["picture"].startswith("skipped") or (tmp_path / "g.png").stat().st_size > 1000
+        # the tiny model is an ensemble (train's default): what its members believe of the plan
+        u = r["uncertainty"]
+        assert r["model_kind"] == "ensemble" and r["n_members"] == len(u["p_success_members"]) == 5
+        assert np.mean(u["p_success_members"]) == pytest.approx(r["p_success"], abs=1e-5)
+        assert 0 <= u["bald"] <= np.log(2) and u["spread"] >= 0
+        assert r["objective_terms"]["bald"] == pytest.approx(u["bald"], abs=1e-5)
     assert planned >= 1
 
 

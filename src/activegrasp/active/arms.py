@@ -1,7 +1,10 @@
-"""The three query arms of active grasp learning (paper Sec. IV, METHOD section 5).
+"""The paper's three query arms (paper Sec. IV, METHOD section 5), and :class:`QueryArms`, which
+plays any arm of the registry (:mod:`activegrasp.active.registry`; the ensemble's BALD and Thompson
+arms live in files of their own).
 
-Each arm turns one object (its cached object input and size) into a query configuration and a
-reward for the bandit:
+Each arm turns one object (its cached object input and size) into a query configuration, its ranked
+alternatives, and a reward for the bandit (the paper's recipe; the ensemble recipe rewards the label's
+surprise instead, :mod:`activegrasp.active.loop`):
 
 * ``max_success``: MAP inference, argmax log p(success | q, z) + w log p(q | z) (the planner's
   objective); reward = squash(optimised objective) + 0.35.
@@ -18,24 +21,27 @@ The offsets and the base are options (:class:`ArmConfig`): they decide how often
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 import torch
 
+from activegrasp.active import registry
 from activegrasp.errors import ParameterError
 from activegrasp.models.grasp_model import GraspModel
 from activegrasp.planning.map_inference import (
     Float64Heads,
     MapConfig,
     MapPlanner,
+    MapResult,
     ObjectiveValue,
     one_thread,
 )
 
-ARMS = ("max_success", "max_uncertainty", "explore")
+ARMS = registry.PAPER_ARMS
 
 
 @dataclass(frozen=True)
@@ -74,7 +80,8 @@ def squash(x: float, base: float) -> float:
 
 @dataclass
 class Query:
-    """One arm's query: the configuration, its reward and the numbers it came from."""
+    """One arm's query: the configuration, its reward and the numbers it came from, and its ranked
+    alternatives (``candidates[0]`` is ``q``) with their objective, log p(success) and log prior."""
 
     arm: str
     q: np.ndarray  # (14,)
@@ -83,10 +90,30 @@ class Query:
     log_p_success: float
     log_prior: float
     time_s: float  # planning only
+    candidates: np.ndarray | None = None  # (n, 14), best first
+    candidate_objective: np.ndarray | None = None
+    candidate_log_p_success: np.ndarray | None = None
+    candidate_log_prior: np.ndarray | None = None
+    extra: dict = field(default_factory=dict)
 
     @property
     def p_success(self) -> float:
         return math.exp(self.log_p_success)
+
+    def choose(self, i: int) -> Query:
+        """The same query with candidate ``i`` as its configuration (its reward is kept)."""
+        if i == 0 or self.candidates is None:
+            return self
+        return dataclasses.replace(self, q=self.candidates[i].copy(), objective=float(self.candidate_objective[i]),
+                                   log_p_success=float(self.candidate_log_p_success[i]),
+                                   log_prior=float(self.candidate_log_prior[i]))
+
+
+def result_query(arm: str, r: MapResult, reward: float, time_s: float) -> Query:
+    """The query of an optimisation result: its best configuration, the rest as ranked alternatives."""
+    return Query(arm, r.q[0].copy(), reward, float(r.value[0]), float(r.terms["log_p_success"][0]),
+                 float(r.terms["log_prior"][0]), time_s, r.q.copy(), r.value.copy(), r.terms["log_p_success"].copy(),
+                 r.terms["log_prior"].copy())
 
 
 class UncertaintyObjective:
@@ -112,39 +139,76 @@ class UncertaintyObjective:
         return self.bind(obj)(q)
 
 
+class MaxSuccess:
+    name = "max_success"
+
+    def __init__(self, arms: QueryArms) -> None:
+        self.arms = arms
+
+    def query(self, obj: torch.Tensor, size: np.ndarray, seed: int) -> Query:
+        t0 = time.perf_counter()
+        a = self.arms
+        r = a.map.plan(obj, size, seed, a.success_objective)
+        value = float(r.value[0])
+        return result_query(self.name, r, squash(value, a.config.squash_base) + a.config.success_offset, time.perf_counter() - t0)
+
+
+class MaxUncertainty:
+    name = "max_uncertainty"
+
+    def __init__(self, arms: QueryArms) -> None:
+        self.arms = arms
+        self.objective = UncertaintyObjective(arms.model)
+
+    def query(self, obj: torch.Tensor, size: np.ndarray, seed: int) -> Query:
+        t0 = time.perf_counter()
+        a = self.arms
+        r = a.map.plan(obj, size, seed, self.objective, a.config.uncertainty_max_evaluations)
+        value = float(r.value[0])
+        return result_query(self.name, r, value + a.config.uncertainty_offset, time.perf_counter() - t0)
+
+
+class Explore:
+    name = "explore"
+
+    def __init__(self, arms: QueryArms) -> None:
+        self.arms = arms
+
+    def query(self, obj: torch.Tensor, size: np.ndarray, seed: int) -> Query:
+        t0 = time.perf_counter()
+        a, cfg = self.arms, self.arms.config
+        lo, hi = a.map.bounds(size)
+        samples = np.clip(a.map.prior_starts(obj, cfg.explore_samples, seed), lo, hi)
+        with torch.no_grad(), one_thread():
+            v = a.success_objective(torch.from_numpy(samples), obj.detach().to(torch.float64))
+        lpr, lps = v.terms["log_prior"].numpy(), v.terms["log_p_success"].numpy()
+        order = np.argsort(lpr, kind="stable")  # the least likely first
+        k = int(order[0])
+        q, value = samples[k], float(-lpr[k])
+        reward = squash(value, cfg.squash_base) + cfg.explore_offset
+        return Query(self.name, q, reward, value, float(v.terms["log_p_success"][k]), float(lpr[k]), time.perf_counter() - t0,
+                     samples[order].copy(), -lpr[order], lps[order].copy(), lpr[order].copy())
+
+
 class QueryArms:
-    """The three arms over one model (always its current weights)."""
+    """Every arm of the registry over one model (always its current weights), made when first played."""
 
     def __init__(self, model: GraspModel, map_config: MapConfig | None = None, config: ArmConfig | None = None) -> None:
         self.model = model
         self.config = config or ArmConfig()
         self.map = MapPlanner(model, map_config)
         self.success_objective = self.map.objective  # the planner's own objective (its pessimism too)
-        self.uncertainty_objective = UncertaintyObjective(model)
+        self._arms: dict[str, object] = {}
+
+    def arm(self, name: str):
+        if name not in self._arms:
+            spec = registry.spec(name)
+            if spec.needs_ensemble and self.model.n_members < 2:
+                raise ParameterError("arm", f"{name} needs an ensemble model (train --ensemble K with K >= 2); this one is "
+                                            "one network")
+            self._arms[name] = registry.load(name)(self)
+        return self._arms[name]
 
     def query(self, arm: str, obj: torch.Tensor, size: np.ndarray, seed: int) -> Query:
         """Plan the query of ``arm`` for the object input ``obj`` (1, F) of size ``size`` (3,) [m]."""
-        t0 = time.perf_counter()
-        cfg = self.config
-        if arm == "max_success":
-            r = self.map.plan(obj, size, seed, self.success_objective)
-            value = float(r.value[0])
-            reward = squash(value, cfg.squash_base) + cfg.success_offset
-        elif arm == "max_uncertainty":
-            r = self.map.plan(obj, size, seed, self.uncertainty_objective, cfg.uncertainty_max_evaluations)
-            value = float(r.value[0])
-            reward = value + cfg.uncertainty_offset
-        elif arm == "explore":
-            lo, hi = self.map.bounds(size)
-            samples = np.clip(self.map.prior_starts(obj, cfg.explore_samples, seed), lo, hi)
-            with torch.no_grad(), one_thread():
-                v = self.success_objective(torch.from_numpy(samples), obj.detach().to(torch.float64))
-            lpr = v.terms["log_prior"].numpy()
-            k = int(np.argmin(lpr))
-            q, value = samples[k], float(-lpr[k])
-            reward = squash(value, cfg.squash_base) + cfg.explore_offset
-            return Query(arm, q, reward, value, float(v.terms["log_p_success"][k]), float(lpr[k]), time.perf_counter() - t0)
-        else:
-            raise ParameterError("arm", f"must be one of {', '.join(ARMS)}, got {arm!r}")
-        return Query(arm, r.q[0].copy(), reward, value, float(r.terms["log_p_success"][0]), float(r.terms["log_prior"][0]),
-                     time.perf_counter() - t0)
+        return self.arm(arm).query(obj, size, seed)

@@ -1,4 +1,5 @@
-"""Algorithm 1 of the paper: active grasp learning, one linear loop (CleanRL style).
+"""Algorithm 1 of the paper: active grasp learning, one linear loop (CleanRL style), with the
+paper's recipe or the ensemble recipe (:mod:`activegrasp.active.recipes`).
 
     for each round r of N:
         for each of its M queries t:             (a new random training object every 5 queries)
@@ -10,7 +11,9 @@
         standardisation frozen; the initial model's held-out grasps never enter)
         checkpoint
 
-Colliding queries are stored and count as failures (no re-planning), as in the authors' pipeline.
+Paper recipe: colliding queries are stored and count as failures (no re-planning), as in the
+authors' pipeline. Ensemble recipe: the oracle runs the first collision-free alternative of each
+query; a query with none is stored but is not a label; rewards come with the labels.
 The driver plans; labels come back in job order; everything random comes from the run's seed, so
 the data and the model do not depend on the number of workers. Killed at any moment and run again,
 the run continues from the last committed query: the bandit is rebuilt by replaying the stored
@@ -33,9 +36,11 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from activegrasp.active.arms import ARMS, ArmConfig, QueryArms
-from activegrasp.active.bandit import STRATEGIES, Bandit
+from activegrasp.active import registry
+from activegrasp.active.arms import ArmConfig, QueryArms
+from activegrasp.active.bandit import Bandit
 from activegrasp.active.oracle import Oracle
+from activegrasp.active.recipes import recipe as get_recipe
 from activegrasp.active.run_folder import RunFolder, RunFolderError
 from activegrasp.data.store import GraspStore, open_for_reading, read_table
 from activegrasp.errors import ParameterError
@@ -52,7 +57,8 @@ from activegrasp.training.data import file_sha256, load_grasp_data
 from activegrasp.training.heads import HeadData, HeadUpdateConfig, update_heads
 from activegrasp.types import Preshape
 
-KEY_OBJECT, KEY_SCENE, KEY_UPDATE = 0xB10C, 0x5CE7E, 0x0DA7E
+KEY_OBJECT, KEY_SCENE, KEY_UPDATE, KEY_REPLAY, KEY_PROBE = 0xB10C, 0x5CE7E, 0x0DA7E, 0x4E91A, 0x940BE
+N_PROBE = 256
 
 
 @dataclass(frozen=True)
@@ -73,8 +79,18 @@ class ActiveConfig:
     objects_dir: str | None = None
     arms: ArmConfig = field(default_factory=ArmConfig)
     map: MapConfig = field(default_factory=MapConfig)
+    recipe: str = "paper"
+    arm_names: tuple[str, ...] | None = None  # None: the recipe's (paper: its three; ensemble: every registered arm)
 
     def __post_init__(self) -> None:
+        rec = get_recipe(self.recipe)
+        if self.arm_names is None:
+            object.__setattr__(self, "arm_names", registry.names() if rec.all_arms else registry.PAPER_ARMS)
+        object.__setattr__(self, "arm_names", tuple(self.arm_names))
+        for a in self.arm_names:
+            registry.spec(a)  # an unknown arm is refused here
+        if not self.arm_names:
+            raise ParameterError("arm_names", "names no arm")
         for k in ("rounds", "queries_per_round", "full_update_every", "epochs", "batch_size", "object_every"):
             v = getattr(self, k)
             if not isinstance(v, int) or v < 1:
@@ -83,10 +99,17 @@ class ActiveConfig:
             raise ParameterError("rounds", f"x queries_per_round is {self.rounds * self.queries_per_round}; at most 1000000")
         if not (math.isfinite(self.lr) and self.lr > 0):
             raise ParameterError("lr", f"must be a positive finite number, got {self.lr}")
-        if self.strategy not in STRATEGIES:
-            raise ParameterError("strategy", f"must be one of {', '.join(STRATEGIES)}, got {self.strategy!r}")
+        if self.strategy not in registry.strategies():
+            raise ParameterError("strategy", f"must be one of {', '.join(registry.strategies())}, got {self.strategy!r}")
+        alone = registry.arm_alone(self.strategy)
+        if alone is not None and alone not in self.arm_names:
+            raise ParameterError("strategy", f"{self.strategy!r} plays {alone}, not one of this run's arms ({', '.join(self.arm_names)})")
         if not self.objects:
             raise ParameterError("objects", "selects no object")
+
+    @property
+    def recipe_settings(self):
+        return get_recipe(self.recipe)
 
     @property
     def setup(self):
@@ -150,9 +173,12 @@ def run_active(config: ActiveConfig, model_path: str | Path, data_paths: list[st
     runs the encoder and the head updates (cpu or cuda); the queries are planned on the CPU in float64."""
     t_start = time.perf_counter()
     device = resolve_device(device)
+    rec = config.recipe_settings
+    delayed = rec.reward == "surprise"
     N, M, K = config.rounds, config.queries_per_round, config.full_update_every
     init_model, info, identity, run, feats, (heur_q, heur_y, heur_obj) = _start_run(config, model_path, data_paths, out, device)
     prior_data = info["config"].get("prior_data", "success")
+    probe = _probe(config, heur_q, heur_obj)
 
     with GraspStore.open(run.file("active.h5"), identity) as store:
         n_done = store.n_grasps
@@ -162,17 +188,24 @@ def run_active(config: ActiveConfig, model_path: str | Path, data_paths: list[st
             raise RunFolderError(f"{run.path}: {n_done} queries stored but {k} round checkpoints; the folder was damaged")
         model = load_model(run.checkpoint(k), device)[0] if k else init_model
         rows = _stored_rows(run.file("active.h5"), with_voxels=True) if n_done else {}
-        bandit = Bandit(config.strategy, config.ucb_c, config.seed)
+        bandit = Bandit(config.strategy, config.ucb_c, config.seed, arms=config.arm_names)
         log_lines = []
+        paid = 0  # delayed rewards: queries [0, paid) have been paid
         for t in range(n_done):
             row = {c: rows[c][t] for c in ("round", "object", "arm", "reward", "objective", "p_success", "log_prior")}
-            if row["arm"] == "":  # a query whose scene was lost with its worker: no arm was pulled
-                continue
-            if bandit.select() != row["arm"]:
-                raise RunFolderError(f"{run.path}: stored query {t} does not replay (arm {row['arm']}); the folder was damaged")
-            log_lines.append(_log_line(t, row, bandit.scores(), bandit.counts, config.strategy, rows["label"][t], rows["feasible"][t]))
-            bandit.update(row["arm"], float(row["reward"]))
+            if row["arm"] != "":  # "": a query whose scene was lost with its worker: no arm was pulled
+                if bandit.select() != row["arm"]:
+                    raise RunFolderError(f"{run.path}: stored query {t} does not replay (arm {row['arm']}); the folder was damaged")
+                log_lines.append(_log_line(t, row, bandit.scores(), bandit.counts, config.strategy, rows["label"][t], rows["feasible"][t]))
+                if delayed:
+                    bandit.pend(row["arm"])
+                else:
+                    bandit.update(row["arm"], float(row["reward"]))
+            if delayed and (t + 1) % M == 0:  # a finished round: its rewards were paid at its end
+                _pay(bandit, rows["arm"][t + 1 - M : t + 1], rows["reward"][t + 1 - M : t + 1])
+                paid = t + 1
         _rewrite_jsonl(run.file("bandit.jsonl"), log_lines)
+        _rewrite_jsonl(run.file("updates.jsonl"), [x for x in _read_jsonl(run.file("updates.jsonl")) if x["round"] < k])
         scene_obj = {}  # active scene row -> object input, for the updates
         if n_done:
             kept = np.flatnonzero(rows["fault"] != "worker_died")
@@ -188,6 +221,7 @@ def run_active(config: ActiveConfig, model_path: str | Path, data_paths: list[st
             jobs = [config.job(t) for t in todo]
             seen = oracle.observe(jobs) if jobs else []
             planned, lost = [], {}
+            earlier = _round_queries(rows, r * M, max(n_done, r * M), config, model) if n_done > r * M else {}
             for t, job, seen_t in zip(todo, jobs, seen, strict=True):
                 if isinstance(seen_t, WorkerDied):  # its scene killed the worker twice: recorded, no arm pulled
                     lost[t] = job
@@ -196,12 +230,13 @@ def run_active(config: ActiveConfig, model_path: str | Path, data_paths: list[st
                 arm = bandit.select()
                 scores, counts = bandit.scores(), dict(bandit.counts)
                 query = arms.query(arm, features(obs), obs.size, job.streams.planner % (2**31))
-                bandit.update(arm, query.reward)
-                object_T_palm, joints = pose_from_config(query.q)
-                world_T_palm = obs.world_T_object @ object_T_palm
-                p = Preshape(world_T_palm, joints, query.q, arm, grasp_type(world_T_palm))
-                planned.append((t, job, srow, obs, query, p, scores, counts))
-            outcomes = oracle.label([job for _, job, *_ in planned], [(p.world_T_palm, p.joints) for *_, p, _, _ in planned]) if planned else []
+                if delayed:
+                    bandit.pend(arm)
+                else:
+                    bandit.update(arm, query.reward)
+                order = _candidate_order(query, earlier.setdefault(t // config.object_every, []), model, rec)
+                planned.append((t, job, srow, obs, query, order, scores, counts))
+            outcomes = _label(oracle, planned, rec) if planned else []
             by_query = {item[0]: (item, out_) for item, out_ in zip(planned, outcomes, strict=True)}
             with open(run.file("bandit.jsonl"), "a") as log:
                 for t in todo:  # in query order, so the store and the log are the same for any worker count
@@ -211,12 +246,19 @@ def run_active(config: ActiveConfig, model_path: str | Path, data_paths: list[st
                         row["scene_row"] = store.n_scenes
                         store.append_scene(lost_scene_row(lost[t], object_set=""), [row])
                         continue
-                    (t, job, srow, obs, query, p, scores, counts), out_ = by_query[t]
+                    (t, job, srow, obs, query, order, scores, counts), (index, out_) = by_query[t]
                     if isinstance(out_, WorkerDied):  # the trial killed its worker twice: a recorded loss
-                        out_ = TrialOutcome(label=False, feasible=False, fault="worker_died", grasp_type=p.grasp_type)
-                    active = {"arm": query.arm, "round": r, "query": t, "reward": query.reward, "objective": query.objective,
-                              "log_p_success": query.log_p_success, "log_prior": query.log_prior,
-                              "p_success": query.p_success, "model_hash": mhash}
+                        out_ = TrialOutcome(label=False, feasible=False, fault="worker_died", grasp_type="")
+                    chosen = query.choose(order[index] if index >= 0 else order[0])
+                    reward = query.reward
+                    if delayed:  # the label's surprise under the model that planned it; no label, no reward
+                        reward = abs(float(out_.label) - chosen.p_success) if out_.feasible and index >= 0 else 0.0
+                    p = _preshape(obs, chosen)
+                    if not out_.grasp_type:
+                        out_.grasp_type = p.grasp_type
+                    active = {"arm": query.arm, "round": r, "query": t, "reward": reward, "objective": chosen.objective,
+                              "log_p_success": chosen.log_p_success, "log_prior": chosen.log_prior,
+                              "p_success": chosen.p_success, "model_hash": mhash}
                     row = grasp_row(t, 0, p, out_, query.time_s, active)
                     row["scene_row"] = store.n_scenes
                     store.append_scene(srow, [row])
@@ -226,21 +268,25 @@ def run_active(config: ActiveConfig, model_path: str | Path, data_paths: list[st
                                                    row["label"], row["feasible"])) + "\n")
                     log.flush()
             n_done = (r + 1) * M
+            rows = _stored_rows(run.file("active.h5"))
+            if delayed and paid < n_done:  # (a round stored in full before a kill was paid in the replay)
+                _pay(bandit, rows["arm"][max(paid, r * M) : n_done], rows["reward"][max(paid, r * M) : n_done])
+                paid = n_done
 
             # ---- update the heads: this round's queries, or every K-th round all heuristic + active data
-            rows = _stored_rows(run.file("active.h5"))
             full = (r + 1) % K == 0
-            sel = np.arange(n_done) if full else np.arange(r * M, n_done)
-            sel = sel[rows["fault"][sel] != "worker_died"]  # a lost trial has no label to learn from
-            obj = torch.cat([scene_obj[int(i)] for i in sel])
-            q, y = rows["config"][sel], rows["label"][sel]
-            if full:
-                q, y = np.concatenate([heur_q, q]), np.concatenate([heur_y, y])
-                obj = torch.cat([heur_obj, obj])
-            _update(model, q, obj, y, r, config, prior_data, device)
+            usable = rows["fault"] != "worker_died"  # a lost trial has no label to learn from
+            if rec.collision_check:
+                usable &= rows["feasible"] == 1  # a query with no free grasp is not a label
+            new = np.arange(r * M, n_done)[usable[r * M : n_done]]
+            old = np.arange(r * M)[usable[: r * M]]
+
+            log_entry = _update_round(model, r, full, config, prior_data, device, probe, _grasps(rows, scene_obj, new, heur_obj),
+                                      _grasps(rows, scene_obj, old, heur_obj), (heur_q, heur_y, heur_obj))
+            _append_jsonl(run.file("updates.jsonl"), log_entry)
             save_model(run.checkpoint(r + 1), model, {**info["config"], "active": identity["config"]},
                        info["datasets"], {"round": r + 1, "n_active": n_done, "update": "full" if full else "round",
-                                          "n_update_grasps": int(len(y))})
+                                          "n_update_grasps": int(log_entry["n_grasps"])})
             if not quiet:
                 print(f"round {r + 1}/{N}: {bandit.summary()}", file=sys.stderr, flush=True)
 
@@ -248,11 +294,74 @@ def run_active(config: ActiveConfig, model_path: str | Path, data_paths: list[st
     if k < N or not run.file("final.pt").is_file():
         save_model(run.file("final.pt"), model, {**info["config"], "active": identity["config"]}, info["datasets"],
                    {"rounds": N, "n_active": N * M})
-    summary = summarise_run(rows, config)
+    summary = summarise_run(rows, config, model=init_model)
     run.write_json("arms.json", summary["arms"])
     run.write_json("rounds.json", summary["per_round"])
+    summary["updates"] = summarise_updates(_read_jsonl(run.file("updates.jsonl")))
     summary.update({"out": str(run.path), "final_model": str(run.file("final.pt")), "wall_time_s": time.perf_counter() - t_start})
     return summary
+
+
+def _grasps(rows: dict, scene_obj: dict, idx: np.ndarray, like: torch.Tensor) -> tuple:
+    """(q, y, object inputs) of the stored queries ``idx``."""
+    obj = torch.cat([scene_obj[int(i)] for i in idx]) if len(idx) else like[:0]
+    return rows["config"][idx], rows["label"][idx], obj
+
+
+def _pay(bandit: Bandit, arms: np.ndarray, rewards: np.ndarray) -> None:
+    """A round's delayed rewards, in query order (lost queries pulled no arm)."""
+    for a, rw in zip(arms, rewards, strict=True):
+        if a != "":
+            bandit.update(str(a), float(rw))
+
+
+def _preshape(obs, query) -> Preshape:
+    object_T_palm, joints = pose_from_config(query.q)
+    world_T_palm = obs.world_T_object @ object_T_palm
+    return Preshape(world_T_palm, joints, query.q, query.arm, grasp_type(world_T_palm))
+
+
+def _standardised(q: np.ndarray, model: GraspModel) -> np.ndarray:
+    return (np.asarray(q, dtype=np.float64) - model.q_mean.cpu().double().numpy()) / model.q_std.cpu().double().numpy()
+
+
+def _round_queries(rows: dict, start: int, stop: int, config: ActiveConfig, model: GraspModel) -> dict[int, list]:
+    """The standardised configurations of a resumed round's stored queries, by object block."""
+    out: dict[int, list] = {}
+    for t in range(start, stop):
+        if rows["arm"][t] != "":
+            out.setdefault(t // config.object_every, []).append(_standardised(rows["config"][t], model))
+    return out
+
+
+def _candidate_order(query, earlier: list, model: GraspModel, rec) -> list[int]:
+    """The alternatives the oracle tries, in order: the arm's ranking, those nearer than the recipe's
+    ``min_distance`` to an earlier query on this object in the round moved last; the first one is
+    remembered for the queries after it (paper recipe: the arm's best alone)."""
+    if query.candidates is None or rec.n_candidates <= 1:
+        earlier.append(_standardised(query.q, model))
+        return [0]
+    idx = list(range(min(rec.n_candidates, len(query.candidates))))
+    if rec.min_distance > 0 and earlier:
+        z = _standardised(query.candidates[idx], model)
+        d = np.sqrt(((z[:, None, :] - np.asarray(earlier)[None]) ** 2).mean(-1)).min(1)
+        idx = [i for i, di in zip(idx, d, strict=True) if di >= rec.min_distance] + \
+              [i for i, di in zip(idx, d, strict=True) if di < rec.min_distance]
+    earlier.append(_standardised(query.candidates[idx[0]], model))
+    return idx
+
+
+def _label(oracle: Oracle, planned: list, rec) -> list[tuple[int, object]]:
+    """(index into each query's candidate order, outcome) of the round's planned queries."""
+    jobs = [item[1] for item in planned]
+    if not rec.collision_check:
+        outs = oracle.label(jobs, [((p := _preshape(item[3], item[4])).world_T_palm, p.joints) for item in planned])
+        return [(0, o) for o in outs]
+    lists = []
+    for _, _, _, obs, query, order, _, _ in planned:
+        lists.append([((p := _preshape(obs, query.choose(i))).world_T_palm, p.joints) for i in order])
+    outs = oracle.label_first_free(jobs, lists)
+    return [(-1, o) if isinstance(o, WorkerDied) else o for o in outs]
 
 
 def _start_run(config: ActiveConfig, model_path, data_paths: list[str], out, device: torch.device, **marks):
@@ -260,6 +369,10 @@ def _start_run(config: ActiveConfig, model_path, data_paths: list[str], out, dev
     refused, a damaged dataset before the folder is made. Returns the initial model, its checkpoint info,
     the run's identity, the folder, the frozen encoder's features and the heuristic training split."""
     init_model, info = load_model(model_path, device)
+    need = [a for a in config.arm_names if registry.spec(a).needs_ensemble]
+    if need and init_model.n_members < 2 and not marks.get("control"):
+        raise ParameterError("arms", f"{', '.join(need)} need an ensemble model and {model_path} is one network; train it with "
+                                     "--ensemble K (K >= 2), or leave those arms out (--arms, or --recipe paper)")
     identity = {**marks, "config": json.loads(json.dumps(dataclasses.asdict(config))),
                 "initial_model_weights": model_hash(init_model),  # the weights, not the file's timings
                 "heuristic_data_sha256": [file_sha256(Path(p)) for p in data_paths]}
@@ -296,6 +409,77 @@ def _update(model: GraspModel, q: np.ndarray, obj: torch.Tensor, y: np.ndarray, 
         update_heads(model, _head_data(q, obj, y, prior_data, device), upd)
 
 
+def _cat(*parts: tuple) -> tuple:
+    return (np.concatenate([p[0] for p in parts]), np.concatenate([p[1] for p in parts]), torch.cat([p[2] for p in parts]))
+
+
+def _predict(model: GraspModel, q: np.ndarray, obj: torch.Tensor, device) -> np.ndarray:
+    if len(q) == 0:
+        return np.zeros(0)
+    with torch.no_grad(), one_thread():
+        return model.p_success(torch.from_numpy(np.asarray(q, dtype=np.float32)).to(device), obj.to(device)).cpu().numpy()
+
+
+def _probe(config: ActiveConfig, heur_q: np.ndarray, heur_obj: torch.Tensor) -> tuple[np.ndarray, torch.Tensor]:
+    """A fixed set of the heuristic training split's grasps (seeded) on which every update's change is logged."""
+    rng = np.random.default_rng(child_seed(config.seed, KEY_PROBE))
+    idx = np.sort(rng.choice(len(heur_q), size=min(N_PROBE, len(heur_q)), replace=False))
+    return heur_q[idx], heur_obj[torch.from_numpy(idx)]
+
+
+def _update_round(model: GraspModel, r: int, full: bool, config: ActiveConfig, prior_data: str, device, probe: tuple,
+                  new: tuple, old: tuple, heur: tuple) -> dict:
+    """Round ``r``'s update of the heads, by the recipe; ``new`` / ``old`` are this round's and the
+    earlier rounds' labels, ``heur`` the initial model's heuristic training split (each (q, y, obj)).
+    Returns the update's log line: what it trained on and how much it moved the predictions on the
+    round's labels and on the fixed probe set (mean |delta p|)."""
+    rec = config.recipe_settings
+    before_new, before_probe = _predict(model, new[0], new[2], device), _predict(model, probe[0], probe[1], device)
+    if rec.full_schedule == "constant":  # the paper's: E epochs at the constant rate
+        q, y, obj = _cat(heur, old, new) if full else new
+        _update(model, q, obj, y, r, config, prior_data, device)
+        n_replay = 0
+    else:
+        if full:
+            q, y, obj = _cat(heur, old, new)
+            n_replay = 0
+            upd = HeadUpdateConfig(epochs=rec.full_epochs, lr=rec.full_lr, prior_lr=rec.full_lr, batch_size=128,
+                                   prior_batch_size=64, schedule="step", bootstrap=True,
+                                   seed=child_seed(config.seed, KEY_UPDATE, r) % (2**63))
+        else:
+            pool = _cat(heur, old)
+            n_replay = min(len(pool[0]), rec.replay * len(new[0]))
+            rng = np.random.default_rng(child_seed(config.seed, KEY_REPLAY, r))
+            pick = np.sort(rng.choice(len(pool[0]), size=n_replay, replace=False))
+            q, y, obj = _cat(new, (pool[0][pick], pool[1][pick], pool[2][torch.from_numpy(pick)]))
+            upd = HeadUpdateConfig(epochs=rec.round_epochs, lr=rec.round_lr, prior_lr=rec.round_lr, batch_size=16,
+                                   prior_batch_size=16, schedule="constant", seed=child_seed(config.seed, KEY_UPDATE, r) % (2**63))
+        with one_thread():
+            update_heads(model, _head_data(q, obj, y, prior_data, device), upd)
+    after_new, after_probe = _predict(model, new[0], new[2], device), _predict(model, probe[0], probe[1], device)
+    y_new = np.asarray(new[1], dtype=float)
+    return {"round": r, "update": "full" if full else "round", "n_grasps": int(len(y)), "n_new": int(len(y_new)),
+            "n_replay": int(n_replay),
+            "new_abs_dp_mean": float(np.abs(after_new - before_new).mean()) if len(y_new) else None,
+            "new_abs_error_before": float(np.abs(y_new - before_new).mean()) if len(y_new) else None,
+            "new_abs_error_after": float(np.abs(y_new - after_new).mean()) if len(y_new) else None,
+            "probe_abs_dp_mean": float(np.abs(after_probe - before_probe).mean()) if len(before_probe) else None}
+
+
+def summarise_updates(lines: list[dict]) -> dict:
+    """Per kind of update: how many, and their mean change of the predictions (new labels, probe)."""
+    out = {}
+    for kind in ("round", "full"):
+        xs = [x for x in lines if x["update"] == kind]
+        if xs:
+            def mean(key, xs=xs):
+                v = [x[key] for x in xs if x.get(key) is not None]
+                return float(np.mean(v)) if v else None
+            out[kind] = {"n": len(xs), "new_abs_dp_mean": mean("new_abs_dp_mean"), "probe_abs_dp_mean": mean("probe_abs_dp_mean"),
+                         "new_abs_error_before": mean("new_abs_error_before"), "new_abs_error_after": mean("new_abs_error_after")}
+    return out
+
+
 KEY_CONTROL = 0xC0A7
 
 
@@ -315,18 +499,25 @@ def run_control(config: ActiveConfig, model_path: str | Path, data_paths: list[s
     prior_data = info["config"].get("prior_data", "success")
     k = run.completed_checkpoints()
     model = load_model(run.checkpoint(k), device)[0] if k else init_model
+    heur = (heur_q, heur_y, heur_obj)
+    empty = (heur_q[:0], heur_y[:0], heur_obj[:0])
+    probe = _probe(config, heur_q, heur_obj)
+    _rewrite_jsonl(run.file("updates.jsonl"), [x for x in _read_jsonl(run.file("updates.jsonl")) if x["round"] < k])
     for r in range(k, N):
         full = (r + 1) % K == 0
-        if full:
-            sel = np.arange(len(heur_y))
+        if full:  # the training split alone
+            new = empty
         else:
             rng = np.random.default_rng(child_seed(config.seed, KEY_CONTROL, r))
             sel = np.sort(rng.choice(len(heur_y), size=min(M, len(heur_y)), replace=False))
-        _update(model, heur_q[sel], heur_obj[torch.from_numpy(sel)], heur_y[sel], r, config, prior_data, device)
+            new = (heur_q[sel], heur_y[sel], heur_obj[torch.from_numpy(sel)])
+        entry = _update_round(model, r, full, config, prior_data, device, probe, new, empty, heur)
+        _append_jsonl(run.file("updates.jsonl"), entry)
         save_model(run.checkpoint(r + 1), model, {**info["config"], "control": identity["config"]}, info["datasets"],
-                   {"round": r + 1, "n_active": 0, "update": "full" if full else "round", "n_update_grasps": int(len(sel))})
+                   {"round": r + 1, "n_active": 0, "update": "full" if full else "round", "n_update_grasps": entry["n_grasps"]})
         if not quiet:
-            print(f"control round {r + 1}/{N}: {'full' if full else 'round'} update on {len(sel)} grasps", file=sys.stderr, flush=True)
+            print(f"control round {r + 1}/{N}: {'full' if full else 'round'} update on {entry['n_grasps']} grasps", file=sys.stderr,
+                  flush=True)
     if k < N or not run.file("final.pt").is_file():
         save_model(run.file("final.pt"), model, {**info["config"], "control": identity["config"]}, info["datasets"],
                    {"rounds": N, "n_active": 0})
@@ -349,6 +540,24 @@ def _stored_rows(path: Path, with_voxels: bool = False) -> dict[str, np.ndarray]
     return g
 
 
+def _read_jsonl(path: Path) -> list[dict]:
+    if not path.is_file():
+        return []
+    out = []
+    for line in path.read_text().splitlines():
+        try:
+            out.append(json.loads(line))
+        except ValueError:  # a line cut by a kill: the round is redone
+            break
+    return out
+
+
+def _append_jsonl(path: Path, line: dict) -> None:
+    with open(path, "a") as f:
+        f.write(json.dumps(line) + "\n")
+        f.flush()
+
+
 def _rewrite_jsonl(path: Path, lines: list[dict]) -> None:
     tmp = path.with_name(path.name + ".tmp")
     with open(tmp, "w") as f:
@@ -357,29 +566,51 @@ def _rewrite_jsonl(path: Path, lines: list[dict]) -> None:
     os.replace(tmp, path)
 
 
-def summarise_run(rows: dict[str, np.ndarray], config: ActiveConfig) -> dict:
-    """Paper Table I per arm (mean reward, mean query time, pulls) plus each arm's query success, and
-    the per-round pulls and successes. For the uncertainty arm: how often its optimum sits on the kink
-    of g (|p - 0.5| < 0.01) and how often f is saturated (sigmoid(log prior) > 0.99)."""
+def near_duplicates(rows: dict[str, np.ndarray], config: ActiveConfig, q_mean: np.ndarray, q_std: np.ndarray,
+                    threshold: float = 0.25) -> np.ndarray:
+    """(N,) whether each query lies within ``threshold`` (RMS over the 14 standardised dimensions) of
+    an earlier query on the same object in the same round."""
+    z = (rows["config"] - q_mean) / q_std
+    out = np.zeros(len(z), dtype=bool)
+    block = rows["query"] // config.object_every
+    for t in range(len(z)):
+        prev = [u for u in range(t) if rows["round"][u] == rows["round"][t] and block[u] == block[t] and rows["arm"][u] != ""]
+        if prev and rows["arm"][t] != "":
+            out[t] = np.sqrt(((z[prev] - z[t]) ** 2).mean(-1)).min() < threshold
+    return out
+
+
+def summarise_run(rows: dict[str, np.ndarray], config: ActiveConfig, model: GraspModel | None = None) -> dict:
+    """Paper Table I per arm (mean reward, mean query time, pulls) plus each arm's query success, its
+    reward range, colliding queries and (with ``model``) near-duplicate queries, and the per-round pulls
+    and successes. For the uncertainty arm: how often its optimum sits on the kink of g (|p - 0.5| <
+    0.01) and how often f is saturated (sigmoid(log prior) > 0.99)."""
     arm, label = rows["arm"], rows["label"].astype(int)
+    dup = (near_duplicates(rows, config, model.q_mean.cpu().numpy(), model.q_std.cpu().numpy())
+           if model is not None and len(arm) else np.zeros(len(arm), dtype=bool))
     out = {}
-    for a in ARMS:
+    for a in config.arm_names:
         sel = arm == a
         out[a] = {"pulls": int(sel.sum()),
                   "mean_reward": float(rows["reward"][sel].mean()) if sel.any() else None,
+                  "reward_range": [float(rows["reward"][sel].min()), float(rows["reward"][sel].max())] if sel.any() else None,
                   "mean_query_time_s": float(rows["plan_time"][sel].mean()) if sel.any() else None,
                   "median_query_time_s": float(np.median(rows["plan_time"][sel])) if sel.any() else None,
                   "query_success_rate": float(label[sel].mean()) if sel.any() else None,
                   "mean_predicted_success": float(rows["p_success"][sel].mean()) if sel.any() else None,
-                  "infeasible": int((rows["feasible"][sel] == 0).sum())}
+                  "infeasible": int((rows["feasible"][sel] == 0).sum()),
+                  "near_duplicates": int(dup[sel].sum())}
     u = arm == "max_uncertainty"
-    if u.any():
+    if u.any() and "max_uncertainty" in out:
         out["max_uncertainty"]["at_kink_share"] = float(np.mean(np.abs(rows["p_success"][u] - 0.5) < 0.01))
         out["max_uncertainty"]["prior_saturated_share"] = float(np.mean(rows["log_prior"][u] > math.log(99)))
     per_round = []
     for r in sorted(set(rows["round"].tolist())):
         s = rows["round"] == r
-        per_round.append({"round": int(r), **{f"{a}_pulls": int((arm[s] == a).sum()) for a in ARMS},
-                          **{f"{a}_successes": int(label[s & (arm == a)].sum()) for a in ARMS}})
+        per_round.append({"round": int(r), **{f"{a}_pulls": int((arm[s] == a).sum()) for a in config.arm_names},
+                          **{f"{a}_successes": int(label[s & (arm == a)].sum()) for a in config.arm_names}})
+    pulled = arm != ""
     return {"arms": out, "per_round": per_round, "n_queries": int(len(arm)), "query_success_rate": float(label.mean()),
-            "strategy": config.strategy}
+            "strategy": config.strategy, "recipe": config.recipe,
+            "infeasible_share": float(np.mean(rows["feasible"][pulled] == 0)) if pulled.any() else None,
+            "near_duplicate_share": float(np.mean(dup[pulled])) if pulled.any() else None}

@@ -2,7 +2,9 @@
 
 The loop asks an oracle for two things, each a batch in job order: ``observe(jobs)`` (settle each
 scene and look at it: the scene's stored row and the observation the planner sees) and
-``label(jobs, preshapes)`` (run each grasp trial: its outcome). :class:`SimOracle` does both in
+``label(jobs, preshapes)`` (run each grasp trial: its outcome); the ensemble recipe asks
+``label_first_free(jobs, candidate_lists)`` instead (check each query's ranked alternatives for
+collisions in its scene and run the first free one: its index, or -1, and the outcome). :class:`SimOracle` does both in
 the workers of an executor, so labelling runs in parallel while the driver holds the model; a
 unit test hands the loop a fake oracle instead and runs it in milliseconds.
 """
@@ -25,6 +27,22 @@ class Oracle(Protocol):
 
     def label(self, jobs: Sequence[SceneJob], preshapes: Sequence[tuple[np.ndarray, np.ndarray]]) -> list[Any]: ...
 
+    def label_first_free(self, jobs: Sequence[SceneJob],
+                         candidates: Sequence[Sequence[tuple[np.ndarray, np.ndarray]]]) -> list[Any]: ...
+
+
+def first_free(trial, settled, candidates) -> tuple[int, Any]:
+    """(index, outcome) of the first collision-free candidate run from ``settled``; (-1, an infeasible
+    outcome naming the last reason) when every one collides."""
+    from activegrasp.sim.trial import TrialOutcome
+
+    reason = "no candidate"
+    for i, (T, joints) in enumerate(candidates):
+        reason = trial.check_collision(T, joints)
+        if not reason:
+            return i, trial.run(settled, T, joints)
+    return -1, TrialOutcome(label=False, feasible=False, infeasible_reason=f"all {len(candidates)} alternatives: {reason}")
+
 
 class ActiveWorker:
     """Runs the oracle's tasks in one process: ``("observe", job)`` and ``("label", job, T, joints)``.
@@ -44,6 +62,8 @@ class ActiveWorker:
             return scene_row(observed, self.scenes.full_grid(observed)), observed.obs
         world, trial = self.scenes.world(job.object_name)
         settled = world.settle(job.streams.placement)
+        if kind == "label_first_free":
+            return first_free(trial, settled, task[2])
         return trial.run(settled, task[2], task[3])
 
 
@@ -70,3 +90,6 @@ class SimOracle:
 
     def label(self, jobs, preshapes):
         return list(self._ex.map([("label", j, T, q) for j, (T, q) in zip(jobs, preshapes, strict=True)]))
+
+    def label_first_free(self, jobs, candidates):
+        return list(self._ex.map([("label_first_free", j, list(c)) for j, c in zip(jobs, candidates, strict=True)]))

@@ -7,7 +7,7 @@ from pathlib import Path
 
 from activegrasp.cli import _args
 
-HELP = "active grasp learning (UCB bandit over three query arms, online updates), resumable"
+HELP = "active grasp learning (UCB bandit over the query arms, online updates), resumable"
 
 
 def add_arguments(p) -> None:
@@ -22,7 +22,16 @@ def add_arguments(p) -> None:
     p.add_argument("--epochs", type=pi, default=5, help="E epochs per update (default 5)")
     p.add_argument("--lr", type=_args.positive_float, default=1e-5, help="learning rate of the updates (default 1e-5)")
     p.add_argument("--batch-size", type=pi, default=16, help="batch of the updates (default 16)")
-    p.add_argument("--strategy", default="ucb", choices=["ucb", "round-robin", "random", "success", "uncertainty", "explore"])
+    from activegrasp.active import registry
+
+    p.add_argument("--recipe", default="ensemble", choices=["ensemble", "paper"],
+                   help="ensemble (default: collision-checked diverse queries, rewards from the labels' surprise, "
+                        "updates that learn, every registered arm; needs an ensemble model for bald and thompson) or "
+                        "paper (the paper's method exactly; --epochs, --lr and --batch-size are its update's)")
+    p.add_argument("--arms", default=None, help="comma-separated arms (default: the recipe's); registered: "
+                                                + ", ".join(registry.names()))
+    p.add_argument("--strategy", default="ucb", choices=list(registry.strategies()),
+                   help="ucb (default), round-robin, random, or one arm alone")
     p.add_argument("--ucb-c", type=_args.nonneg_float, default=math.sqrt(2), help="UCB exploration constant (default sqrt 2)")
     p.add_argument("--squash-base", type=_args.positive_float, default=None, help="reward squash 1/(1+base^-x) (default: ArmConfig)")
     p.add_argument("--success-offset", type=_args.finite_float, default=0.35)
@@ -41,17 +50,24 @@ def run(args) -> dict:
     arms = ArmConfig(**({"squash_base": args.squash_base} if args.squash_base else {}), success_offset=args.success_offset,
                      uncertainty_offset=args.uncertainty_offset, explore_offset=args.explore_offset)
     objects_dir = str(Path(args.objects_dir).resolve()) if args.objects_dir else None
+    arm_names = None
+    if args.arms is not None:
+        arm_names = tuple(a.strip() for a in args.arms.split(","))
+        if not all(arm_names) or len(set(arm_names)) != len(arm_names):
+            from activegrasp.errors import InputError
+
+            raise InputError(f"--arms {args.arms!r}: give distinct arm names separated by single commas")
     config = ActiveConfig(objects=_args.selected_objects(args), rounds=args.rounds, queries_per_round=args.queries_per_round,
                           full_update_every=args.full_update_every, epochs=args.epochs, lr=args.lr, batch_size=args.batch_size,
                           strategy=args.strategy, ucb_c=args.ucb_c, object_every=args.object_every, seed=args.seed,
-                          objects_dir=objects_dir, arms=arms, map=_args.map_config(args))
+                          objects_dir=objects_dir, arms=arms, map=_args.map_config(args), recipe=args.recipe, arm_names=arm_names)
     with SimOracle(config.setup, workers=args.workers, cache_dir=args.cache_dir, backend=_args.backend(args)) as oracle:
         return run_active(config, args.model, args.data, args.out, oracle, quiet=args.quiet, device=args.device)
 
 
 def human(r: dict) -> str:
-    lines = [f"active run {r['out']}: {r['n_queries']} queries ({r['strategy']}), query success {r['query_success_rate']:.1%}, "
-             f"final model {r['final_model']}",
+    lines = [f"active run {r['out']}: {r['n_queries']} queries ({r['recipe']} recipe, {r['strategy']}), query success "
+             f"{r['query_success_rate']:.1%}, {r['infeasible_share'] or 0:.1%} without a free grasp, final model {r['final_model']}",
              f"  {'arm':16s} {'pulls':>6s} {'mean reward':>12s} {'query time [s]':>15s} {'success':>8s}"]
     for a, s in r["arms"].items():
         if s["pulls"]:

@@ -38,9 +38,13 @@ class Recipe:
 
 RECIPES = {
     "paper": Recipe("paper", 1, 0.0, 0, "the paper's method exactly: one classifier network, MAP over log p(success) + "
-                    "0.5 log p(q | z) from 16 prior samples"),
+                    "0.5 log p(q | z) from 16 prior samples; active learning with the paper's three arms, their own "
+                    "rewards and offsets, colliding queries labelled failures, updates of 5 epochs at 1e-5"),
     "ensemble": Recipe("ensemble", 5, 1.0, 0, "5 bootstrap classifier members on the shared encoder and prior; plans "
-                       "maximise the members' lower confidence bound sigmoid(mean - 1 std of their logits) + 0.5 log p(q | z)"),
+                       "maximise the members' lower confidence bound sigmoid(mean - 1 std of their logits) + 0.5 log p(q | z); "
+                       "active learning with collision-checked, diverse queries, rewards from the labels' surprise, updates "
+                       "that learn (1e-3 with replay; full updates on the passive schedule) and every registered arm, BALD "
+                       "and Thompson among them"),
 }
 DEFAULT_RECIPE = "ensemble"
 

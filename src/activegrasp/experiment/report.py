@@ -195,13 +195,19 @@ def _comparison(runs_a: list[tuple[int | None, dict]], runs_b: list[tuple[int | 
     return paired_difference(a, b, alpha=ALPHA)
 
 
+def _other_recipe(name: str) -> str:
+    from activegrasp.experiment.config import RECIPES
+
+    return " ".join(f"(The other recipe, `{k}`: {r.description}; `--recipe {k}`.)" for k, r in RECIPES.items() if k != name)
+
+
 def _statistics_intro(rep: _Report) -> None:
     exp = rep.exp
     recipe = exp.get("recipe_settings") or {}
     rep.md += [f"# activegrasp experiment: scale `{exp['scale']}`, recipe `{exp.get('recipe', 'paper')}`, seed {exp['seed']}, "
                f"{exp['seeds']} learning seed(s)", "",
                f"**Recipe `{exp.get('recipe', 'paper')}`:** {recipe.get('description', '')}. Every model of this experiment "
-               "is trained and planned with these settings.", "",
+               "is trained and planned with these settings. " + _other_recipe(exp.get("recipe", "paper")), "",
                "Simulated reproduction of Lu, Van der Merwe and Hermans (IROS 2020). The paper's numbers are from a real "
                "robot (40 attempts per method); ours are simulated.", "",
                "**Statistics.** The poses of one object are not independent trials: the model sees almost the same input in "
@@ -303,7 +309,8 @@ def _success_section(rep: _Report, set_name: str, by_method: dict[str, list]) ->
         ax.plot(xs, ys, "o-", label=f"{m} (mean {p.mean():.2f} vs {y.mean():.2f})")
     ax.set_xlabel("predicted p(success)")
     ax.set_ylabel("observed success")
-    ax.legend(fontsize=7)
+    if ax.get_legend_handles_labels()[0]:  # no model executed a grasp here: an empty plot, no legend
+        ax.legend(fontsize=7)
     ax.set_title(f"calibration, {set_name}", fontsize=9)
     rep.save(fig, f"calibration_{set_name}.png", f"Calibration of the models, {set_name}")
 
@@ -453,15 +460,16 @@ def _ablation_section(rep: _Report, evals: dict) -> None:
         res = rep.result(f) if f.is_file() else None
         test = _comparison([(0, res)], ucb) if res and ucb else None
         rows.append((rec["strategy"], rec["arms"], res, test))
+    names = list(dict.fromkeys(a for _, arms, _, _ in rows for a in arms))  # every arm any run played, in order
     rep.md += [f"## Bandit ablations (seed 0, {SECONDARY_SET} test set)", "",
                "Active learning from the same initial model with another query strategy in place of UCB; the difference "
                "from the UCB model on the same scenes, with its interval over objects and the sign-flip test.", "",
-               "| strategy | pulls (max success / max uncertainty / explore) | query success | test success [95 % CI over objects] | "
-               "− UCB [points] | p |", "|---|---|---|---|---|---|"]
+               f"| strategy | pulls ({' / '.join(a.replace('_', ' ') for a in names)}) | query success | "
+               "test success [95 % CI over objects] | − UCB [points] | p |", "|---|---|---|---|---|---|"]
     for name, arms, res, test in rows:
-        pulls = " / ".join(str(arms.get(a, {}).get("pulls", 0)) for a in PAPER["arms"])
-        n_q = sum(arms.get(a, {}).get("pulls", 0) for a in PAPER["arms"])
-        q_succ = sum(arms.get(a, {}).get("pulls", 0) * (arms.get(a, {}).get("query_success_rate") or 0) for a in PAPER["arms"])
+        pulls = " / ".join(str(arms.get(a, {}).get("pulls", 0)) for a in names)
+        n_q = sum(arms.get(a, {}).get("pulls", 0) for a in arms)
+        q_succ = sum(arms[a].get("pulls", 0) * (arms[a].get("query_success_rate") or 0) for a in arms)
         o = res["overall"] if res else None
         diff = (f"{100 * test['difference']:+.1f} [{100 * test['ci95'][0]:+.1f}, {100 * test['ci95'][1]:+.1f}]"
                 if test and np.isfinite(test["ci95"][0]) else "-")
@@ -469,6 +477,38 @@ def _ablation_section(rep: _Report, evals: dict) -> None:
         p_str = f"{test['p_value']:.3g}" if test else "-"
         rep.md.append(f"| {name} | {pulls} | {_pct(q_succ / n_q) if n_q else '-'} | {rate} | {diff} | {p_str} |")
     rep.md.append("")
+
+
+def arm_table(arms: dict) -> list[str]:
+    """Markdown rows of an ``arms.json`` (any registered arm; the paper's figures beside its own three)."""
+    out = ["| arm | pulls | mean reward [range] | mean query time [s] | query success | no free grasp | near-duplicates | "
+           "paper: reward / time [s] / pulls |", "|---|---|---|---|---|---|---|---|"]
+    for a, s in arms.items():
+        pr = PAPER["arms"].get(a)
+        rng = s.get("reward_range")
+        out.append(f"| {a} | {s['pulls']} | {_num(s['mean_reward'])}" + (f" [{rng[0]:.2f}, {rng[1]:.2f}]" if rng else "")
+                   + f" | {_num(s['mean_query_time_s'])} | {_pct(s['query_success_rate'])} | {s.get('infeasible', '-')} | "
+                   f"{s.get('near_duplicates', '-')} | " + (f"{pr[0]} / {pr[1]} / {pr[2]}" if pr else "-") + " |")
+    return out
+
+
+def update_table(ups: list[dict]) -> list[str]:
+    """How much the updates moved the model: mean |delta p| on the round's new labels and on a fixed probe
+    set of heuristic grasps, and the error on the new labels before and after, per kind of update."""
+    out = ["| update | n | grasps each (mean) | mean abs change of p: new labels | probe set | "
+           "abs error on new labels: before → after |", "|---|---|---|---|---|---|"]
+    for kind in ("round", "full"):
+        xs = [x for x in ups if x["update"] == kind]
+        if not xs:
+            continue
+
+        def m(key, xs=xs):
+            v = [x[key] for x in xs if x.get(key) is not None]
+            return float(np.mean(v)) if v else None
+
+        out.append(f"| {kind} | {len(xs)} | {m('n_grasps'):.0f} | {_num(m('new_abs_dp_mean'))} | {_num(m('probe_abs_dp_mean'))} | "
+                   f"{_num(m('new_abs_error_before'))} → {_num(m('new_abs_error_after'))} |")
+    return out
 
 
 def _bandit_section(rep: _Report) -> None:
@@ -479,14 +519,10 @@ def _bandit_section(rep: _Report) -> None:
         if not (run / "arms.json").is_file():
             continue
         arms = _load(run / "arms.json")
-        rep.md += [f"## Bandit statistics, {run.name} (paper Table I)", "",
-                   "| arm | pulls | mean reward | mean query time [s] | query success | paper: reward / time [s] / pulls |",
-                   "|---|---|---|---|---|---|"]
-        for a, s in arms.items():
-            pr = PAPER["arms"][a]
-            rep.md.append(f"| {a} | {s['pulls']} | {_num(s['mean_reward'])} | {_num(s['mean_query_time_s'])} | "
-                          f"{_pct(s['query_success_rate'])} | {pr[0]} / {pr[1]} / {pr[2]} |")
-        rep.md.append("")
+        rep.md += [f"## Bandit statistics, {run.name} (paper Table I)", "", *arm_table(arms), ""]
+        ups = _load_lines(run / "updates.jsonl")
+        if ups:
+            rep.md += update_table(ups) + [""]
         log = _load_lines(run / "bandit.jsonl")
         if log:
             fig, axes = rep.plt.subplots(1, 2, figsize=(9, 3.2))

@@ -192,6 +192,7 @@ class _Experiment:
         from activegrasp.active import ActiveConfig
 
         changes.setdefault("objects_dir", self.train_dir)
+        changes.setdefault("recipe", self.config.recipe)
         return ActiveConfig(objects=self.train_objects, rounds=self.sz.rounds, queries_per_round=self.sz.queries_per_round,
                             full_update_every=self.sz.full_update_every, seed=self.seed_of(k), map=self.map_config, **changes)
 
@@ -364,7 +365,7 @@ class _Experiment:
         L = self.layout
         objects, objects_dir = self.test_sets[SECONDARY_SET]
         acfg0 = self.active_config(0)
-        for strategy in self.sz.ablations:
+        for strategy in self.ablation_strategies():
             run_dir = L.run_dir(f"ablation_{strategy}", 0)
 
             def ablation(strategy=strategy, run_dir=run_dir) -> dict:
@@ -378,9 +379,14 @@ class _Experiment:
 
             self.stage(L.ablation_stage(strategy), ablation, kind="ablation", test_set=SECONDARY_SET)
 
+    def ablation_strategies(self) -> tuple[str, ...]:
+        """The scale's ablations, and with the ensemble recipe (at the scales that ablate) its new arms alone."""
+        extra = ("bald", "thompson") if self.config.recipe == "ensemble" and len(self.sz.ablations) > 1 else ()
+        return (*self.sz.ablations, *extra)
+
     def runs_with_queries(self) -> dict[str, Path]:
         runs = {self.layout.learn_stage("active", k): self.layout.run_dir("active", k) for k in range(self.folder.seeds)}
-        runs.update({self.layout.ablation_stage(s): self.layout.run_dir(f"ablation_{s}", 0) for s in self.sz.ablations})
+        runs.update({self.layout.ablation_stage(s): self.layout.run_dir(f"ablation_{s}", 0) for s in self.ablation_strategies()})
         return runs
 
     def entropy(self) -> None:
@@ -412,7 +418,6 @@ class _Experiment:
         arm (the paper's Fig. 5); skipped, and said so, without a GL backend."""
 
         def pictures_stage() -> dict:
-            from activegrasp.active import ARMS
             from activegrasp.active.loop import _stored_rows
             from activegrasp.models import load_model
             from activegrasp.pictures import preshape_picture
@@ -442,7 +447,7 @@ class _Experiment:
                 written.append(name)
             rows = _stored_rows(self.layout.run_dir("active", 0) / "active.h5")
             acfg0 = self.active_config(0)
-            for arm in ARMS:
+            for arm in acfg0.arm_names:
                 hits = [t for t in range(len(rows["arm"])) if rows["arm"][t] == arm]
                 if not hits:
                     continue
@@ -493,7 +498,8 @@ def _summary(info: dict) -> dict:
 
 
 def _train_summary(s: dict) -> dict:
-    return {k: s.get(k) for k in ("model", "heldout.roc_auc", "heldout.ece", "n_train_grasps", "curves_png")}
+    return {k: s.get(k) for k in ("model", "kind", "n_members", "heldout.roc_auc", "heldout.ece", "heldout.member_roc_auc_mean",
+                                  "heldout.bald_mean", "n_train_grasps", "curves_png")}
 
 
 def _eval_summary(r: dict) -> dict:

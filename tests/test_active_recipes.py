@@ -1,0 +1,256 @@
+"""The two recipes of the active learner (issue 19): Algorithm 1's update rule, updates that move the
+model, the prior's update, collision-checked and diverse queries, rewards on one scale, the arm
+registry, and a resume with delayed rewards. Fake oracle: no physics."""
+
+import json
+import time
+
+import h5py
+import numpy as np
+import pytest
+import torch
+
+from activegrasp.active import ActiveConfig, registry, run_active, run_control
+from activegrasp.active.arms import Query
+from activegrasp.active.loop import _candidate_order
+from activegrasp.active.recipes import recipe
+from activegrasp.models import load_model
+from activegrasp.planning.map_inference import MapConfig
+from test_active import FakeOracle, _same_run
+
+
+def _cfg(**kw):
+    base = {"objects": ("a", "b", "c"), "rounds": 4, "queries_per_round": 4, "full_update_every": 2, "epochs": 1, "seed": 1,
+            "map": MapConfig(n_starts=3, max_iter=5), "recipe": "ensemble"}
+    return ActiveConfig(**{**base, **kw})
+
+
+def _rows(run_dir):
+    with h5py.File(run_dir / "active.h5", "r") as f:
+        g = f["grasps"]
+        return {k: g[k][:] for k in ("arm", "label", "feasible", "reward", "round", "world_T_palm", "config")}
+
+
+def _updates(run_dir):
+    return [json.loads(x) for x in (run_dir / "updates.jsonl").read_text().splitlines()]
+
+
+def _n_split(tiny_model, tiny_dataset):
+    from activegrasp.active.loop import _Features, _training_split
+    from activegrasp.training.data import load_grasp_data
+
+    model, info = load_model(tiny_model[0])
+    return len(_training_split(load_grasp_data([str(tiny_dataset)]), info, _Features(model))[1])
+
+
+@pytest.fixture(scope="module")
+def ensemble_run(tiny_model, tiny_dataset, tmp_path_factory):
+    out = tmp_path_factory.mktemp("recipes") / "ens"
+    r = run_active(_cfg(), tiny_model[0], [str(tiny_dataset)], out, FakeOracle(), quiet=True)
+    return out, r
+
+
+@pytest.mark.parametrize("name", ["paper", "ensemble"])
+def test_algorithm_1_update_rule(name, tiny_model, tiny_dataset, tmp_path):
+    """Which rounds train on what, and on how many grasps: round updates on the round's labels (ensemble:
+    plus 4 replayed per label), every K-th round on the training split and every label so far."""
+    out = tmp_path / name
+    run_active(_cfg(recipe=name), tiny_model[0], [str(tiny_dataset)], out, FakeOracle(), quiet=True)
+    n_split = _n_split(tiny_model, tiny_dataset)
+    rows = _rows(out)
+    usable = rows["feasible"] == 1 if name == "ensemble" else np.ones(len(rows["arm"]), dtype=bool)
+    ups = _updates(out)
+    assert [u["update"] for u in ups] == ["round", "full", "round", "full"] and [u["round"] for u in ups] == [0, 1, 2, 3]
+    for u in ups:
+        r = u["round"]
+        labels_now = int(usable[r * 4 : (r + 1) * 4].sum())
+        labels_so_far = int(usable[: (r + 1) * 4].sum())
+        assert u["n_new"] == labels_now
+        if u["update"] == "full":
+            assert u["n_grasps"] == n_split + labels_so_far and u["n_replay"] == 0
+        elif name == "paper":
+            assert u["n_grasps"] == labels_now and u["n_replay"] == 0
+        else:
+            assert u["n_replay"] == min(4 * labels_now, n_split + int(usable[: r * 4].sum()))
+            assert u["n_grasps"] == labels_now + u["n_replay"]
+        ckpt = torch.load(out / "checkpoints" / f"round_{r + 1:04d}.pt", weights_only=True)
+        assert json.loads(ckpt["metrics"])["n_update_grasps"] == u["n_grasps"]
+
+
+def test_updates_move_the_model_where_the_new_labels_are(ensemble_run):
+    out, r = ensemble_run
+    ups = _updates(out)
+    assert all(u["probe_abs_dp_mean"] > 1e-3 for u in ups)
+    rounds = [u for u in ups if u["update"] == "round" and u["n_new"]]
+    assert rounds and all(u["new_abs_dp_mean"] > 1e-3 for u in rounds)
+    assert np.mean([u["new_abs_error_after"] for u in rounds]) < np.mean([u["new_abs_error_before"] for u in rounds])
+    assert r["updates"]["round"]["n"] == 2 and r["updates"]["full"]["n"] == 2
+
+
+def test_the_paper_updates_barely_move_the_model(tiny_model, tiny_dataset, tmp_path):
+    """What issue 19 found, now logged: lr 1e-5 moves the predictions a hundred times less."""
+    out = tmp_path / "paper"
+    run_active(_cfg(recipe="paper"), tiny_model[0], [str(tiny_dataset)], out, FakeOracle(), quiet=True)
+    paper = np.mean([u["probe_abs_dp_mean"] for u in _updates(out)])
+    assert paper < 0.01
+
+
+def test_the_prior_update_changes_the_prior(ensemble_run, tiny_model):
+    out, _ = ensemble_run
+    init, _ = load_model(tiny_model[0])
+    final, _ = load_model(out / "final.pt")
+    q = init.q_mean + torch.randn(32, 14, generator=torch.Generator().manual_seed(0)) * init.q_std
+    obj = torch.randn(1, 103, generator=torch.Generator().manual_seed(1))
+    with torch.no_grad():
+        assert (init.log_prior(q, obj) - final.log_prior(q, obj)).abs().mean() > 1e-3
+    for k in ("prior.mean.weight", "classifier.fuse1.weight"):
+        assert not torch.equal(init.state_dict()[k], final.state_dict()[k]), k
+
+
+def test_queries_are_collision_checked_and_labels_match_arms_json(ensemble_run):
+    out, r = ensemble_run
+    rows = _rows(out)
+    free = rows["feasible"] == 1
+    assert np.all(rows["world_T_palm"][free][:, 0, 3] <= 0.05)  # the fake oracle's collision rule
+    assert np.all(rows["reward"][~free] == 0)  # no free grasp: no label, no reward
+    arms = json.loads((out / "arms.json").read_text())
+    arm = rows["arm"].astype(str)
+    for a, s in arms.items():
+        sel = arm == a
+        assert s["pulls"] == int(sel.sum())
+        if sel.any():
+            assert s["query_success_rate"] == pytest.approx(rows["label"][sel].mean())
+            assert s["infeasible"] == int((~free[sel]).sum())
+
+
+def test_rewards_of_every_arm_share_one_scale(ensemble_run):
+    out, r = ensemble_run
+    rows = _rows(out)
+    assert set(rows["arm"].astype(str)) <= set(registry.names())
+    assert np.all((rows["reward"] >= 0) & (rows["reward"] <= 1))
+    free = rows["feasible"] == 1
+    log = [json.loads(x) for x in (out / "bandit.jsonl").read_text().splitlines()]
+    p = np.array([x["p_success"] for x in log])
+    np.testing.assert_allclose(rows["reward"][free], np.abs(rows["label"][free] - p[free]), atol=1e-6)  # the label's surprise
+
+
+def test_near_duplicates_go_last():
+    class M:
+        q_mean, q_std = torch.zeros(14), torch.ones(14)
+
+    cands = np.zeros((4, 14))
+    cands[1] += 0.1  # near the first
+    cands[2] += 2.0
+    cands[3] += 3.0
+    q = Query("max_success", cands[0], 0.0, 0.0, 0.0, 0.0, 0.0, cands, np.zeros(4), np.zeros(4), np.zeros(4))
+    earlier = [np.zeros(14)]  # an earlier query of the round on this object sat at the first candidate
+    assert _candidate_order(q, earlier, M(), recipe("ensemble")) == [2, 3, 0, 1]
+    assert np.allclose(earlier[-1], cands[2])
+    assert _candidate_order(q, [], M(), recipe("paper")) == [0]
+
+
+def test_delayed_rewards_resume_mid_round_to_the_same_run(tiny_model, tiny_dataset, tmp_path):
+    cfg = _cfg(rounds=3)
+    ref = tmp_path / "ref"
+    run_active(cfg, tiny_model[0], [str(tiny_dataset)], ref, FakeOracle(), quiet=True)
+
+    class Dies(FakeOracle):
+        def label_first_free(self, jobs, candidates):
+            if self.labelled >= 4:
+                raise KeyboardInterrupt
+            return super().label_first_free(jobs, candidates)
+
+    cut = tmp_path / "cut"
+    with pytest.raises(KeyboardInterrupt):
+        run_active(cfg, tiny_model[0], [str(tiny_dataset)], cut, Dies(), quiet=True)
+    run_active(cfg, tiny_model[0], [str(tiny_dataset)], cut, FakeOracle(), quiet=True)
+    _same_run(ref, cut)
+    assert _updates(ref) == _updates(cut)
+
+
+def test_delayed_rewards_resume_after_a_round_stored_but_not_updated(tiny_model, tiny_dataset, tmp_path, monkeypatch):
+    """Killed between a round's last stored query and its checkpoint: its rewards are paid once."""
+    import activegrasp.active.loop as loop
+
+    cfg = _cfg(rounds=3)
+    ref = tmp_path / "ref"
+    run_active(cfg, tiny_model[0], [str(tiny_dataset)], ref, FakeOracle(), quiet=True)
+    real = loop._update_round
+    calls = {"n": 0}
+
+    def dies(*a, **kw):
+        calls["n"] += 1
+        if calls["n"] == 2:
+            raise KeyboardInterrupt
+        return real(*a, **kw)
+
+    monkeypatch.setattr(loop, "_update_round", dies)
+    cut = tmp_path / "cut"
+    with pytest.raises(KeyboardInterrupt):
+        run_active(cfg, tiny_model[0], [str(tiny_dataset)], cut, FakeOracle(), quiet=True)
+    monkeypatch.setattr(loop, "_update_round", real)
+    run_active(cfg, tiny_model[0], [str(tiny_dataset)], cut, FakeOracle(), quiet=True)
+    _same_run(ref, cut)
+
+
+class ConstantArm:
+    """A registered test arm: the mean of the prior (no optimisation)."""
+
+    name = "const_test_arm"
+
+    def __init__(self, arms):
+        self.arms = arms
+
+    def query(self, obj, size, seed):
+        t0 = time.perf_counter()
+        q = self.arms.model.q_mean.cpu().double().numpy().copy()
+        lo, hi = self.arms.map.bounds(size)
+        q = np.clip(q, lo, hi)
+        with torch.no_grad():
+            v = self.arms.success_objective(torch.from_numpy(q)[None], obj.detach().double())
+        return Query(self.name, q, 0.5, float(v.value[0]), float(v.terms["log_p_success"][0]), float(v.terms["log_prior"][0]),
+                     time.perf_counter() - t0)
+
+
+def test_a_new_arm_in_the_registry_is_played_and_reported(tiny_model, tiny_dataset, tmp_path):
+    from activegrasp.errors import ParameterError
+    from activegrasp.experiment.report import arm_table
+
+    registry.register(registry.ArmSpec("const_test_arm", "constant", "test_active_recipes:ConstantArm", False, "a test arm"))
+    try:
+        cfg = _cfg(rounds=2)
+        assert "const_test_arm" in cfg.arm_names and "constant" in registry.strategies()
+        out = tmp_path / "run"
+        r = run_active(cfg, tiny_model[0], [str(tiny_dataset)], out, FakeOracle(), quiet=True)
+        assert r["arms"]["const_test_arm"]["pulls"] >= 1  # UCB plays every arm once
+        table = "\n".join(arm_table(json.loads((out / "arms.json").read_text())))
+        assert "const_test_arm" in table
+        alone = run_active(_cfg(rounds=1, strategy="constant"), tiny_model[0], [str(tiny_dataset)], tmp_path / "alone",
+                           FakeOracle(), quiet=True)
+        assert alone["arms"]["const_test_arm"]["pulls"] == 4
+        with pytest.raises(ParameterError, match="bytes"):
+            registry.register(registry.ArmSpec("a_name_longer_than_16", "long", "x:Y", False, ""))
+    finally:
+        registry.unregister("const_test_arm")
+
+
+def test_ensemble_arms_need_an_ensemble(tiny_dataset, tmp_path):
+    from activegrasp.errors import ParameterError
+    from activegrasp.models import GraspModel, save_model
+
+    torch.manual_seed(0)
+    m = GraspModel(1)
+    m.set_normalisation(torch.randn(30, 14), torch.rand(4, 3))
+    save_model(tmp_path / "one.pt", m, {}, [], {})
+    with pytest.raises(ParameterError, match="need an ensemble"):
+        run_active(_cfg(), tmp_path / "one.pt", [str(tiny_dataset)], tmp_path / "run", FakeOracle(), quiet=True)
+    assert not (tmp_path / "run").exists()
+
+
+def test_the_control_follows_the_ensemble_schedule(tiny_model, tiny_dataset, tmp_path):
+    run_control(_cfg(), tiny_model[0], [str(tiny_dataset)], tmp_path / "ctl", quiet=True)
+    ups = _updates(tmp_path / "ctl")
+    n_split = _n_split(tiny_model, tiny_dataset)
+    assert [u["update"] for u in ups] == ["round", "full", "round", "full"]
+    assert all(u["n_grasps"] == n_split for u in ups if u["update"] == "full")
+    assert all(u["n_new"] == 4 and u["n_replay"] == min(16, n_split) for u in ups if u["update"] == "round")

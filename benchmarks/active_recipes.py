@@ -23,7 +23,7 @@ from activegrasp.planning.config import MapConfig
 from activegrasp.rng import child_seed
 from activegrasp.sim.objects import ObjectRegistry
 
-MODELS = {"paper": "initial_k1_s0.pt", "ensemble": "initial_k5_s0.pt"}
+MODELS = {"paper": "initial_k1_s0.pt", "ensemble": "initial_k5_s0.pt"}  # the recipes' kinds of model
 ABLATIONS = ("bald", "thompson", "success")
 """The ensemble recipe's runs with one arm alone in place of UCB (the same scenes, seed and initial model)."""
 TEST_SETS = ("builtin", "novel")

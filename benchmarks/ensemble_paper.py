@@ -23,12 +23,10 @@ from pathlib import Path
 import numpy as np
 
 from activegrasp.evaluation.evaluate import EvalConfig, evaluate
-from activegrasp.experiment.config import SCALE_PRESETS
 from activegrasp.planning.config import MapConfig
 from activegrasp.rng import child_seed
-from activegrasp.sim.objects import ObjectRegistry
 from activegrasp.training import TrainConfig, train_model
-from passive_paper import heuristic_sets, load_log, stage_logger
+from passive_paper import load_log, start
 
 PLANNERS = {  # name -> (members, bootstrap, MapConfig changes)
     "one_network_map": (1, False, {}),
@@ -45,13 +43,7 @@ MODELS = ("passive", "initial")
 
 
 def run(out, ycb, cache, seeds="3", ae_epochs="10", encoders="1"):
-    out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
-    sz = SCALE_PRESETS["paper"]
-    reg = ObjectRegistry.default(ycb, cache_dir=cache)
-    log = load_log(out)
-    stage = stage_logger(out, log)
-    sets = heuristic_sets(out, cache, log, stage)
+    out, sz, reg, log, stage, sets = start(out, ycb, cache)
     enc = out / "encoder.pt"
     if not enc.exists():
         tc = TrainConfig(epochs=sz.epochs, ae_epochs=int(ae_epochs), seed=child_seed(0, 0x1EA2, 0) % (2**31), ensemble=1)
@@ -146,6 +138,12 @@ def summarise(out_dir: str, out: str) -> None:
             continue
         res["ensemble_minus_one_network"][f"{set_name}/{method}/{planner}"] = paired_difference(
             {k: bool(v["success"]) for k, v in scenes.items()}, {k: bool(v["success"]) for k, v in base.items()})
+    res["bootstrap_minus_no_bootstrap"] = {}
+    for (set_name, method, planner), scenes in sorted(groups.items()):
+        nb = groups.get((set_name, method, planner.replace("ensemble_", "ensemblenb_")))
+        if planner.startswith("ensemble_") and nb is not None:
+            res["bootstrap_minus_no_bootstrap"][f"{set_name}/{method}/{planner}"] = paired_difference(
+                {k: bool(v["success"]) for k, v in scenes.items()}, {k: bool(v["success"]) for k, v in nb.items()})
     # where the spread comes from: head seeds (one encoder) against encoder seeds (head seed 0)
     res["spread"] = {}
     for (set_name, method, planner), scenes in sorted(groups.items()):

@@ -67,14 +67,18 @@ def heuristic_sets(out: Path, cache, log: dict, stage) -> list[str]:
     return sets
 
 
-def run(out, ycb, cache):
+def start(out, ycb, cache):
+    """The run folder, the paper scale, the object registry (with ``ycb``), the log, its stage runner and
+    the 10 heuristic sets (collected unless present)."""
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    sz = SCALE_PRESETS["paper"]
-    reg = ObjectRegistry.default(ycb, cache_dir=cache)
     log = load_log(out)
     stage = stage_logger(out, log)
-    sets = heuristic_sets(out, cache, log, stage)
+    return out, SCALE_PRESETS["paper"], ObjectRegistry.default(ycb, cache_dir=cache), log, stage, heuristic_sets(out, cache, log, stage)
+
+
+def run(out, ycb, cache):
+    out, sz, reg, log, stage, sets = start(out, ycb, cache)
     seed0 = child_seed(0, 0x1EA2, 0) % (2**31)
     tc = TrainConfig(epochs=sz.epochs, ae_epochs=sz.ae_epochs, seed=seed0, heldout_fraction=0.2, ensemble=1)
     if not (out / "initial.pt").exists():

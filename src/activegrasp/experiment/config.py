@@ -82,9 +82,9 @@ SCALE_PRESETS = {
                         4, 1, 3, 6, 2, 1, map_starts=4, map_iter=10, ablations=("round-robin",),
                         novel_objects=("novel_can_00", "novel_plate_01"), poses_large=1, prior_weights=(0.0, 0.5)),
     # make demo's: a few minutes on 2 cores
-    "small": ScaleConfig(None, None, 1, 3, 10, 5, 30, 4, 6, 8, 3, 3,
+    "small": ScaleConfig(None, None, 1, 12, 10, 5, 50, 8, 6, 8, 3, 3,
                          novel_objects=("novel_box_00", "novel_can_01", "novel_bar_00", "novel_plate_01"), poses_large=2,
-                         objects_per_set=44),
+                         objects_per_set=44, prior_weights=(0.5,)),
     # the paper's sizes: 10 sets of 924 grasps (9,240; the paper 8,988: 132 objects x 1 scene x 7 grasps,
     # each object of the 216 in about 6 sets), 128 x 16 queries, 25 poses per paper test object and
     # method (200 attempts per method, the paper 40), 5 poses of every novel and mesh object, 5 seeds

@@ -66,7 +66,8 @@ class TrainConfig:
     ensemble: int = 5
     """classifier members on the shared frozen encoder and prior; 1: the paper's one network."""
     bootstrap: bool = True
-    """each member of an ensemble fits its own bootstrap resample of the training grasps."""
+    """each member of an ensemble fits its own bootstrap resample of the training grasps (else all of
+    them, members differing by their initialisation and batch order; measured against each other in the README)."""
     seed: int = 0
     device: str = "cpu"
 

@@ -112,9 +112,11 @@ class MapObjective:
 
         def value(q: torch.Tensor) -> ObjectiveValue:
             logits, lpr = h.member_logits(q), h.log_prior(q)
-            u = ensemble_uncertainty(logits)
             lps = ensemble_log_p_success(logits)
-            terms = {"log_p_success": lps, "log_prior": lpr, "bald": u["bald"], "spread": u["spread"]}
+            terms = {"log_p_success": lps, "log_prior": lpr}
+            if not torch.is_grad_enabled() or not q.requires_grad:  # the reported terms: not in the optimiser's loop
+                u = ensemble_uncertainty(logits)
+                terms.update(bald=u["bald"], spread=u["spread"])
             s = lps
             if kappa > 0 and logits.shape[0] > 1:
                 s = terms["log_p_lcb"] = lcb_log_p_success(logits, kappa)

@@ -56,6 +56,19 @@ def _make_dying_runner():
     return DyingRunner(7)
 
 
+class RaisingRunner(FakeRunner):
+    """A fake runner that raises the package's own ParameterError on job 3."""
+
+    def run(self, job: int) -> tuple[int, int, int]:
+        if job == 3:
+            raise ParameterError("grasps_per_scene", "must be positive, got -3")
+        return super().run(job)
+
+
+def _make_raising_runner():
+    return RaisingRunner(7)
+
+
 @pytest.mark.parametrize("workers", [1, 2])
 def test_results_come_in_job_order(workers):
     jobs = list(range(25))[::-1]
@@ -98,6 +111,57 @@ def test_a_job_that_kills_its_worker_is_yielded_as_worker_died_and_the_rest_run(
         assert [r[0] for i, r in enumerate(out) if i != 5] == [j * j + 7 for j in range(12) if j != 5]
         with pytest.raises(TooManyDeaths, match="3 jobs in a row"):  # 100, 101, 102: the machine, not a job
             list(ex.map(range(98, 110)))
+
+
+def _wait_until_broken(pool, timeout: float = 30.0) -> None:
+    import time
+
+    t0 = time.monotonic()
+    while not pool._broken:  # the pool's own flag, set by its management thread once it saw the death
+        assert time.monotonic() - t0 < timeout, "the pool never noticed its dead worker"
+        time.sleep(0.02)
+
+
+def test_a_pool_whose_worker_died_while_idle_is_replaced_at_the_next_map():
+    import signal
+
+    from activegrasp.pipeline import executor
+
+    with LocalExecutor(_make_runner, 2) as ex:
+        first = list(ex.map(range(4)))
+        os.kill(first[0][1], signal.SIGKILL)  # between two maps, as the OOM killer would between two stages
+        _wait_until_broken(executor._POOLS[2])  # deterministic: the next submit meets a broken pool
+        second = list(ex.map(range(8)))
+        assert ex.restarts == 1 and [r[0] for r in second] == [j * j + 7 for j in range(8)]
+        assert first[0][1] not in {r[1] for r in second}
+        third = list(ex.map(range(3)))  # and the new pool stays in service
+    assert [r[0] for r in third] == [7, 8, 11]
+
+
+def test_a_worker_raising_parameter_error_reports_that_error_and_the_pool_survives():
+    with LocalExecutor(_make_raising_runner, 2) as ex:
+        with pytest.raises(ParameterError, match="grasps_per_scene must be positive") as info:
+            list(ex.map(range(6)))
+        assert info.value.param == "grasps_per_scene" and ex.restarts == 0
+        assert [r[0] for r in ex.map([4, 5])] == [23, 32]
+
+
+def test_every_error_a_worker_may_raise_pickles():
+    import inspect
+    import pickle
+
+    from activegrasp import errors
+    from activegrasp.active.run_folder import RunFolderError
+    from activegrasp.pipeline.executor import TooManyDeaths
+
+    classes = [c for _, c in inspect.getmembers(errors, inspect.isclass) if issubclass(c, Exception)]
+    classes += [RunFolderError, TooManyDeaths]
+    for cls in classes:
+        exc = cls("param_name", "is wrong") if cls is ParameterError else cls("something went wrong")
+        back = pickle.loads(pickle.dumps(exc))
+        assert type(back) is cls and str(back) == str(exc) and back.args == exc.args
+    back = pickle.loads(pickle.dumps(ParameterError("workers", "must be positive")))
+    assert (back.param, back.problem) == ("workers", "must be positive")
 
 
 def test_one_worker_runs_here_on_the_given_runner():

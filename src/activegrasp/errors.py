@@ -45,3 +45,6 @@ class ParameterError(InputError):
         self.param = param
         self.problem = problem
         super().__init__(f"{param} {problem}")
+
+    def __reduce__(self):  # pickles (a worker that raises it reports it, not a broken pool): rebuilt from both parts
+        return (type(self), (self.param, self.problem))

@@ -235,11 +235,17 @@ class LocalExecutor:
         done = 0
         alone = False  # after a worker died: the first unfinished job runs by itself
         deaths = 0  # jobs in a row whose process died alone
+        broken_at_submit = 0  # pools found broken before this map's jobs reached them, in a row
         while done < len(jobs):
-            with single_thread_env():  # the pool spawns its processes inside submit: they inherit this
-                futures = [_pool(self.workers).submit(_run, self._key, self._blob, job)
-                           for job in jobs[done:done + 1 if alone else len(jobs)]]
+            futures, submitting = [], True
             try:
+                # submission inside the recovery: a pool that broke while idle (a worker killed between two
+                # maps) raises BrokenProcessPool here, at submit, and is replaced like one that broke mid-map
+                with single_thread_env():  # the pool spawns its processes inside submit: they inherit this
+                    pool = _pool(self.workers)
+                    for job in jobs[done:done + 1 if alone else len(jobs)]:
+                        futures.append(pool.submit(_run, self._key, self._blob, job))
+                submitting, broken_at_submit = False, 0
                 for f in futures:
                     result = f.result()
                     check_interrupt()
@@ -250,6 +256,11 @@ class LocalExecutor:
             except BrokenProcessPool:
                 _drop_pool(self.workers)
                 self.restarts += 1
+                if submitting:  # it broke before these jobs ran (a worker died while idle): not their fault
+                    broken_at_submit += 1
+                    if broken_at_submit >= MAX_DEATHS_IN_A_ROW:
+                        raise TooManyDeaths(f"new worker pools broke {broken_at_submit} times before a job ran; giving up") from None
+                    continue
                 if alone:  # it ran by itself and its process died again: that job kills its worker
                     deaths += 1
                     if deaths >= MAX_DEATHS_IN_A_ROW:

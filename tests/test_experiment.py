@@ -20,7 +20,7 @@ def test_the_experiment_finishes_every_stage(tiny_experiment):
     assert {(v["test_set"], v["method"]) for v in evals} == {(s, m) for s in ("builtin", "novel")
                                                               for m in ("heuristic", "initial", "passive", "active", "control")}
     meta = json.loads((out / "experiment.json").read_text())
-    assert meta["format_version"] == 4 and set(meta["provenance"]) == {"package_version", "git_commit", "git_dirty"}
+    assert meta["format_version"] == 4 and set(meta["provenance"]) == {"package_version", "git_commit", "git_dirty", "src_tree"}
     assert json.loads((out / "experiment.json").read_text())["config"]["scale"] == "tiny"
 
 
@@ -44,7 +44,7 @@ def test_the_report_has_every_section_with_numbers(tiny_experiment):
 def test_a_finished_experiment_is_not_redone_and_other_settings_are_refused(tiny_experiment, tmp_path):
     out, r, _ = tiny_experiment
     work = {p: p.stat().st_mtime_ns for p in out.rglob("*") if p.is_file() and p.suffix in (".h5", ".pt", ".json")
-            and p.parent.name != "figures"}
+            and p.parent.name != "figures" and p.name != "report.json"}  # the report is written anew, like report.md
     again = last_json(run("experiment", "--scale", "tiny", "--out", str(out), "--quiet", "--json"))
     assert again["stages"] == r["stages"]
     assert {p: p.stat().st_mtime_ns for p in work} == work  # no dataset, model or result was written again

@@ -45,7 +45,15 @@ from activegrasp.active.run_folder import RunFolder, RunFolderError
 from activegrasp.data.store import GraspStore, open_for_reading, read_table
 from activegrasp.errors import ParameterError
 from activegrasp.geometry.grasp import grasp_type, pose_from_config
-from activegrasp.models.grasp_model import GraspModel, load_model, resolve_device, save_model
+from activegrasp.models.grasp_model import (
+    ENCODER_DIR,
+    GraspModel,
+    find_encoder,
+    load_model,
+    model_encoder_digest,
+    resolve_device,
+    save_model,
+)
 from activegrasp.pipeline.executor import WorkerDied
 from activegrasp.pipeline.jobs import SceneJob
 from activegrasp.pipeline.rows import grasp_row, lost_grasp_row, lost_scene_row
@@ -53,6 +61,7 @@ from activegrasp.planning.map_inference import MapConfig, one_thread
 from activegrasp.planning.model_planner import ObjectFeatures
 from activegrasp.rng import child_seed
 from activegrasp.sim.trial import TrialOutcome
+from activegrasp.timing import PartTimes
 from activegrasp.training.data import file_sha256, load_grasp_data
 from activegrasp.training.heads import HeadData, HeadUpdateConfig, update_heads
 from activegrasp.types import Preshape
@@ -179,6 +188,7 @@ def run_active(config: ActiveConfig, model_path: str | Path, data_paths: list[st
     init_model, info, identity, run, feats, (heur_q, heur_y, heur_obj) = _start_run(config, model_path, data_paths, out, device)
     prior_data = info["config"].get("prior_data", "success")
     probe = _probe(config, heur_q, heur_obj)
+    times, store_dir = PartTimes(), encoder_store(run, init_model)
 
     with GraspStore.open(run.file("active.h5"), identity) as store:
         n_done = store.n_grasps
@@ -219,7 +229,8 @@ def run_active(config: ActiveConfig, model_path: str | Path, data_paths: list[st
             mhash = model_hash(model)
             todo = list(range(max(n_done, r * M), (r + 1) * M))
             jobs = [config.job(t) for t in todo]
-            seen = oracle.observe(jobs) if jobs else []
+            with times("perception"):  # the scenes settle in simulation, then the camera sees them
+                seen = oracle.observe(jobs) if jobs else []
             planned, lost = [], {}
             earlier = _round_queries(rows, r * M, max(n_done, r * M), config, model) if n_done > r * M else {}
             for t, job, seen_t in zip(todo, jobs, seen, strict=True):
@@ -229,14 +240,16 @@ def run_active(config: ActiveConfig, model_path: str | Path, data_paths: list[st
                 srow, obs = seen_t
                 arm = bandit.select()
                 scores, counts = bandit.scores(), dict(bandit.counts)
-                query = arms.query(arm, features(obs), obs.size, job.streams.planner % (2**31))
+                with times("planning"):
+                    query = arms.query(arm, features(obs), obs.size, job.streams.planner % (2**31))
                 if delayed:
                     bandit.pend(arm)
                 else:
                     bandit.update(arm, query.reward)
                 order = _candidate_order(query, earlier.setdefault(t // config.object_every, []), model, rec)
                 planned.append((t, job, srow, obs, query, order, scores, counts))
-            outcomes = _label(oracle, planned, rec) if planned else []
+            with times("simulation"):
+                outcomes = _label(oracle, planned, rec) if planned else []
             by_query = {item[0]: (item, out_) for item, out_ in zip(planned, outcomes, strict=True)}
             with open(run.file("bandit.jsonl"), "a") as log:
                 for t in todo:  # in query order, so the store and the log are the same for any worker count
@@ -281,25 +294,35 @@ def run_active(config: ActiveConfig, model_path: str | Path, data_paths: list[st
             new = np.arange(r * M, n_done)[usable[r * M : n_done]]
             old = np.arange(r * M)[usable[: r * M]]
 
-            log_entry = _update_round(model, r, full, config, prior_data, device, probe, _grasps(rows, scene_obj, new, heur_obj),
-                                      _grasps(rows, scene_obj, old, heur_obj), (heur_q, heur_y, heur_obj))
+            with times("training"):
+                log_entry = _update_round(model, r, full, config, prior_data, device, probe, _grasps(rows, scene_obj, new, heur_obj),
+                                          _grasps(rows, scene_obj, old, heur_obj), (heur_q, heur_y, heur_obj))
             _append_jsonl(run.file("updates.jsonl"), log_entry)
-            save_model(run.checkpoint(r + 1), model, {**info["config"], "active": identity["config"]},
-                       info["datasets"], {"round": r + 1, "n_active": n_done, "update": "full" if full else "round",
-                                          "n_update_grasps": int(log_entry["n_grasps"])})
+            with times("saving"):
+                save_model(run.checkpoint(r + 1), model, {**info["config"], "active": identity["config"]},
+                           info["datasets"], {"round": r + 1, "n_active": n_done, "update": "full" if full else "round",
+                                              "n_update_grasps": int(log_entry["n_grasps"])}, encoder_store=store_dir)
             if not quiet:
                 print(f"round {r + 1}/{N}: {bandit.summary()}", file=sys.stderr, flush=True)
 
     rows = _stored_rows(run.file("active.h5"))
     if k < N or not run.file("final.pt").is_file():
         save_model(run.file("final.pt"), model, {**info["config"], "active": identity["config"]}, info["datasets"],
-                   {"rounds": N, "n_active": N * M})
+                   {"rounds": N, "n_active": N * M}, encoder_store=store_dir)
     summary = summarise_run(rows, config, model=init_model)
     run.write_json("arms.json", summary["arms"])
     run.write_json("rounds.json", summary["per_round"])
     summary["updates"] = summarise_updates(_read_jsonl(run.file("updates.jsonl")))
-    summary.update({"out": str(run.path), "final_model": str(run.file("final.pt")), "wall_time_s": time.perf_counter() - t_start})
+    summary.update({"out": str(run.path), "final_model": str(run.file("final.pt")), "wall_time_s": time.perf_counter() - t_start,
+                    "time_parts_s": times.as_dict()})
     return summary
+
+
+def encoder_store(run: RunFolder, model: GraspModel) -> Path:
+    """The ``encoders/`` folder in which a run's checkpoints name their frozen encoder: the one of the folder
+    above that already holds it (an experiment's), else the run's own."""
+    found = find_encoder(run.file("final.pt"), model_encoder_digest(model))
+    return found.parent if found is not None else run.path / ENCODER_DIR
 
 
 def _grasps(rows: dict, scene_obj: dict, idx: np.ndarray, like: torch.Tensor) -> tuple:
@@ -502,6 +525,7 @@ def run_control(config: ActiveConfig, model_path: str | Path, data_paths: list[s
     heur = (heur_q, heur_y, heur_obj)
     empty = (heur_q[:0], heur_y[:0], heur_obj[:0])
     probe = _probe(config, heur_q, heur_obj)
+    times, store_dir = PartTimes(), encoder_store(run, init_model)
     _rewrite_jsonl(run.file("updates.jsonl"), [x for x in _read_jsonl(run.file("updates.jsonl")) if x["round"] < k])
     for r in range(k, N):
         full = (r + 1) % K == 0
@@ -511,18 +535,22 @@ def run_control(config: ActiveConfig, model_path: str | Path, data_paths: list[s
             rng = np.random.default_rng(child_seed(config.seed, KEY_CONTROL, r))
             sel = np.sort(rng.choice(len(heur_y), size=min(M, len(heur_y)), replace=False))
             new = (heur_q[sel], heur_y[sel], heur_obj[torch.from_numpy(sel)])
-        entry = _update_round(model, r, full, config, prior_data, device, probe, new, empty, heur)
+        with times("training"):
+            entry = _update_round(model, r, full, config, prior_data, device, probe, new, empty, heur)
         _append_jsonl(run.file("updates.jsonl"), entry)
-        save_model(run.checkpoint(r + 1), model, {**info["config"], "control": identity["config"]}, info["datasets"],
-                   {"round": r + 1, "n_active": 0, "update": "full" if full else "round", "n_update_grasps": entry["n_grasps"]})
+        with times("saving"):
+            save_model(run.checkpoint(r + 1), model, {**info["config"], "control": identity["config"]}, info["datasets"],
+                       {"round": r + 1, "n_active": 0, "update": "full" if full else "round", "n_update_grasps": entry["n_grasps"]},
+                       encoder_store=store_dir)
         if not quiet:
             print(f"control round {r + 1}/{N}: {'full' if full else 'round'} update on {entry['n_grasps']} grasps", file=sys.stderr,
                   flush=True)
     if k < N or not run.file("final.pt").is_file():
         save_model(run.file("final.pt"), model, {**info["config"], "control": identity["config"]}, info["datasets"],
-                   {"rounds": N, "n_active": 0})
+                   {"rounds": N, "n_active": 0}, encoder_store=store_dir)
     return {"out": str(run.path), "final_model": str(run.file("final.pt")), "rounds": N,
-            "n_training_split_grasps": int(len(heur_y)), "wall_time_s": time.perf_counter() - t_start}
+            "n_training_split_grasps": int(len(heur_y)), "wall_time_s": time.perf_counter() - t_start,
+            "time_parts_s": times.as_dict()}
 
 
 def _stored_rows(path: Path, with_voxels: bool = False) -> dict[str, np.ndarray]:

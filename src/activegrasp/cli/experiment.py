@@ -24,6 +24,10 @@ def add_arguments(p) -> None:
     p.add_argument("--recipe", default="ensemble", choices=["ensemble", "paper"],
                    help="how the models are made and planned with: ensemble (default: 5 bootstrap classifier members, plans "
                         "on their lower confidence bound) or paper (the paper's method exactly: one network, MAP)")
+    p.add_argument("--part", default=None,
+                   help="run one part of the experiment into --out: seed-K (the heuristic data and evaluation, seed K's models, "
+                        "active run, control, evaluations, label efficiency), ablations or variance; merge the parts with "
+                        "activegrasp report --merge (default: every part, in one folder)")
     p.add_argument("--cache-dir", default=None, help="where convex decompositions are cached")
     _args.device(p)
     _args.common(p, workers=True)
@@ -42,7 +46,7 @@ def run(args) -> dict:
         test_objects = tuple(names)
     config = ExperimentConfig(scale=args.scale, seed=args.seed, seeds=args.seeds,
                               objects_dir=str(Path(args.objects_dir).resolve()) if args.objects_dir else None,
-                              test_objects=test_objects, poses=args.poses, recipe=args.recipe,
+                              test_objects=test_objects, poses=args.poses, recipe=args.recipe, part=args.part,
                               train_objects_dir=str(Path(args.train_objects_dir).resolve()) if args.train_objects_dir else None)
     runtime = Runtime(args.workers, _args.backend(args), args.device, args.cache_dir, args.quiet)
     return run_experiment(config, args.out, runtime=runtime)

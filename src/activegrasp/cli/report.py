@@ -1,22 +1,43 @@
-"""``activegrasp report``: write report.md and report.html for an experiment folder."""
+"""``activegrasp report``: write report.md and report.html for an experiment folder, or merge the parts of
+one experiment (``experiment --part``) into one records folder and report them together."""
 
 from __future__ import annotations
 
 from activegrasp.cli import _args
 
-HELP = "write report.md and report.html (figures beside them) for an experiment folder"
+HELP = "write report.md and report.html (figures beside them) for an experiment folder, or merge its parts (--merge)"
 
 
 def add_arguments(p) -> None:
-    p.add_argument("folder", help="an experiment folder (activegrasp experiment --out)")
+    p.add_argument("folder", nargs="?", default=None, help="an experiment folder (activegrasp experiment --out)")
+    p.add_argument("--merge", nargs="+", default=None, metavar="PART",
+                   help="experiment part folders (activegrasp experiment --part) to merge into --out: their records, not their models")
+    p.add_argument("--out", default=None, help="with --merge: the merged records folder (new, or an earlier merge of these parts)")
     _args.common(p, with_seed=False)
 
 
 def run(args) -> dict:
+    from activegrasp.errors import InputError
     from activegrasp.experiment.report import write_report
 
-    return write_report(args.folder)
+    if args.merge is None:
+        if args.folder is None or args.out is not None:
+            raise InputError("give an experiment folder, or --merge PART ... --out DIR")
+        return write_report(args.folder)
+    if args.folder is not None or args.out is None:
+        raise InputError("--merge takes the part folders after it and needs --out DIR (no folder before it)")
+    from activegrasp.experiment.merge import merge_parts
+    from activegrasp.experiment.report import check_report_outputs
+
+    check_report_outputs(__import__("pathlib").Path(args.out))
+    merged = merge_parts(args.merge, args.out)
+    return {**write_report(args.out), "merged": merged}
 
 
 def human(r: dict) -> str:
-    return f"report: {r['report_html']} and {r['report_md']} ({len(r['figures'])} figures)"
+    head = ""
+    if "merged" in r:
+        m = r["merged"]
+        head = (f"merged {len(m['parts'])} parts ({', '.join(p['part'] for p in m['parts'])}): {m['stages']} stages, "
+                f"{m['files_copied']} record files into {m['out']}\n")
+    return head + f"report: {r['report_html']} and {r['report_md']} ({len(r['figures'])} figures)"

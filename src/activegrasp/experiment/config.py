@@ -49,6 +49,14 @@ RECIPES = {
 DEFAULT_RECIPE = "ensemble"
 
 
+STUDY_PARTS = ("ablations", "variance")
+"""The parts of an experiment besides its seed chains (``seed-K``: the heuristic data and evaluation, seed K's
+models, active run, control, their evaluations, label efficiency, and for seed 0 the prior sweep and the
+pictures): ``ablations`` (the bandit ablations from the seed-0 initial model) and ``variance`` (the seed spread's
+sources around the seed-0 passive model). A part rebuilds what it needs of another (the heuristic data, the
+seed-0 models, the seeds' encoders) from the same seeds; the merge checks that they came out the same."""
+
+
 @dataclass(frozen=True)
 class ScaleConfig:
     """Sizes of every stage."""
@@ -103,8 +111,14 @@ class ExperimentConfig:
     poses: int | None = None  # poses per object of every test set (default: the scale's)
     train_objects_dir: str | None = None  # mesh objects: the training set instead of the built-in catalogue
     recipe: str = DEFAULT_RECIPE
+    part: str | None = None  # None: the whole experiment; else one part of it (PARTS), merged later by `activegrasp report --merge`
 
     def __post_init__(self) -> None:
+        if self.part is not None:
+            ok = self.part in STUDY_PARTS or (self.part.startswith("seed-") and self.part[5:].isdigit()
+                                              and str(int(self.part[5:])) == self.part[5:])
+            if not ok:
+                raise ParameterError("part", f"must be seed-K (K from 0 to seeds - 1), {' or '.join(STUDY_PARTS)}, got {self.part!r}")
         if self.recipe not in RECIPES:
             raise ParameterError("recipe", f"must be one of {', '.join(RECIPES)}, got {self.recipe!r}")
         if self.scale not in SCALES:
@@ -115,6 +129,10 @@ class ExperimentConfig:
             raise ParameterError("poses", f"must be an integer from 1 to 1000, got {self.poses!r}")
         if self.test_objects is not None and self.objects_dir is None:
             raise ParameterError("test_objects", "names objects of --objects-dir; give --objects-dir too")
+        if self.part is not None and self.part.startswith("seed-") and int(self.part[5:]) >= self.n_seeds:
+            raise ParameterError("part", f"{self.part} names a seed past the experiment's {self.n_seeds} (seed-0 to seed-{self.n_seeds - 1})")
+        if self.part == "variance" and self.n_seeds < 2:
+            raise ParameterError("part", "variance varies each source over the seeds: it needs 2 seeds or more")
         if self.train_objects_dir is not None and self.train_objects_dir == self.objects_dir:
             raise ParameterError("train_objects_dir", "is the --objects-dir test set: train on other objects than those tested")
 

@@ -55,6 +55,12 @@ class Layout:
         return self.root / "observations"
 
     @property
+    def encoders(self) -> Path:
+        """Every frozen encoder of the experiment's checkpoints, stored once and named by its digest
+        (:func:`activegrasp.models.grasp_model.save_model`); the checkpoints hold only their heads."""
+        return self.root / "encoders"
+
+    @property
     def models_dir(self) -> Path:
         return self.root / "models"
 
@@ -139,6 +145,11 @@ class Layout:
     @property
     def report_html(self) -> Path:
         return self.root / "report.html"
+
+    @property
+    def report_json(self) -> Path:
+        """Every number of the report, machine-readable."""
+        return self.root / "report.json"
 
 
 def records(stages: dict, kind: str) -> list[dict]:

@@ -81,6 +81,14 @@ def _is_report_md(p: Path) -> bool:
         return False
 
 
+def _is_report_json(p: Path) -> bool:
+    try:
+        d = json.loads(p.read_text())
+    except (OSError, ValueError, UnicodeDecodeError):
+        return False
+    return isinstance(d, dict) and {"experiment", "success", "differences"} <= set(d)
+
+
 def _is_report_html(p: Path) -> bool:
     try:
         with open(p, "rb") as f:
@@ -101,6 +109,7 @@ def check_report_outputs(out: Path) -> None:
     """The report's files in ``out`` are absent or were written by this command."""
     check_output(out / "report.md", "report", "a report", _is_report_md)
     check_output(out / "report.html", "report", "a report", _is_report_html)
+    check_output(out / "report.json", "report", "a report", _is_report_json)
     for f in (out / "figures").glob("*.png") if (out / "figures").is_dir() else []:
         check_output(f, "report", "a figure", is_png)
 
@@ -145,6 +154,7 @@ class _Report:
         self.images: list[tuple[str, str]] = []
         self.pngs: dict[str, bytes] = {}  # written at the end, once every file read was good
         self._results: dict[Path, dict] = {}
+        self.data: dict = {"experiment": self.exp, "success": {}, "differences": {}}  # report.json: every number shown
 
     def result(self, path: Path) -> dict:
         if path not in self._results:
@@ -180,6 +190,16 @@ def _pooled(runs: list[tuple[int | None, dict]]) -> dict:
             obj.append(s["object"])
             seed.append(-1 if k is None else k)
     return cluster_rate(succ, obj, seed)
+
+
+def _rate_json(pooled: dict, rates: list) -> dict:
+    return {"success_rate": pooled["success_rate"], "ci95_objects": list(pooled["ci95_objects"]), "n": pooled["n"],
+            "effective_n": pooled["effective_n"], "design_effect": pooled["design_effect"], "per_seed": [float(x) for x in rates]}
+
+
+def _difference_json(c: dict) -> dict:
+    return {k: (list(c[k]) if k == "ci95" else [float(x) for x in c[k]] if k == "per_seed" else c[k])
+            for k in ("difference", "ci95", "per_seed", "wins", "losses", "p_value", "verdict", "n_objects") if k in c}
 
 
 def _ci(lo_hi) -> str:
@@ -233,6 +253,7 @@ def _success_section(rep: _Report, set_name: str, by_method: dict[str, list]) ->
         spread = f"{100 * np.mean(rates):.1f} ± {100 * np.std(rates):.1f}" if len(rates) > 1 else "-"
         r0 = runs[0][1]["overall"]
         deff = "-" if pooled["design_effect"] is None else f"{pooled['design_effect']:.1f}"
+        rep.data["success"].setdefault(set_name, {})[m] = _rate_json(pooled, rates)
         md.append(f"| {m} | {_pct(pooled['success_rate'])} {_ci(pooled['ci95_objects'])} | "
                   f"{', '.join(f'{100 * x:.1f}' for x in rates)} | {spread} | {pooled['n']} ({pooled['effective_n']:.0f}) | "
                   f"{deff} | {_pct(r0['side']['success_rate'])} / {_pct(r0['overhead']['success_rate'])} | "
@@ -248,6 +269,7 @@ def _success_section(rep: _Report, set_name: str, by_method: dict[str, list]) ->
                "| comparison | difference per seed [points] | mean [95 % CI over objects x seeds] | wins / losses (scenes) | "
                "p (sign flip) | verdict |", "|---|---|---|---|---|---|"]
         for a, b, c in rows:
+            rep.data["differences"].setdefault(set_name, {})[f"{a} - {b}"] = _difference_json(c)
             d = 100 * np.array(c["per_seed"])
             ci = "-" if not np.isfinite(c["ci95"][0]) else f"[{100 * c['ci95'][0]:+.1f}, {100 * c['ci95'][1]:+.1f}]"
             md.append(f"| {a} − {b} | {', '.join(f'{x:+.1f}' for x in d)} | {100 * c['difference']:+.1f} {ci} | "
@@ -313,6 +335,38 @@ def _success_section(rep: _Report, set_name: str, by_method: dict[str, list]) ->
         ax.legend(fontsize=7)
     ax.set_title(f"calibration, {set_name}", fontsize=9)
     rep.save(fig, f"calibration_{set_name}.png", f"Calibration of the models, {set_name}")
+
+
+def _pooled_section(rep: _Report, evals: dict) -> None:
+    """The headline: every method and the paired differences over the objects of every test set at once
+    (86 objects at paper scale with the YCB meshes resolve what the paper's 8 cannot)."""
+    if len(evals) < 2:
+        return
+    by_method: dict[str, list] = {}
+    for by_m in evals.values():
+        for m, runs in by_m.items():
+            by_method.setdefault(m, []).extend(runs)
+    present = [m for m in METHODS if by_method.get(m)]
+    n_obj = sum(len(by_m[next(iter(by_m))][0][1]["objects"]) for by_m in evals.values())
+    md = rep.md
+    md += [f"## Pooled over every test set ({', '.join(evals)}: {n_obj} objects)", "",
+           "| method | success over objects x seeds [95 % CI] | attempts (effective) |", "|---|---|---|"]
+    for m in present:
+        pooled = _pooled(by_method[m])
+        rep.data["success"].setdefault("pooled", {})[m] = _rate_json(pooled, [])
+        md.append(f"| {m} | {_pct(pooled['success_rate'])} {_ci(pooled['ci95_objects'])} | {pooled['n']} ({pooled['effective_n']:.0f}) |")
+    md.append("")
+    rows = [(a, b, _comparison(by_method[a], by_method[b])) for a, b in COMPARISONS if by_method.get(a) and by_method.get(b)]
+    rows = [r for r in rows if r[2]]
+    if rows:
+        md += ["| comparison (pooled) | mean [95 % CI over objects x seeds] | wins / losses (scenes) | objects | p (sign flip) | verdict |",
+               "|---|---|---|---|---|---|"]
+        for a, b, c in rows:
+            rep.data["differences"].setdefault("pooled", {})[f"{a} - {b}"] = _difference_json(c)
+            ci = "-" if not np.isfinite(c["ci95"][0]) else f"[{100 * c['ci95'][0]:+.1f}, {100 * c['ci95'][1]:+.1f}]"
+            md.append(f"| {a} − {b} | {100 * c['difference']:+.1f} {ci} | {c['wins']} / {c['losses']} | {c['n_objects']} | "
+                      f"{c['p_value']:.3g} | {c['verdict']} |")
+        md.append("")
 
 
 def _label_section(rep: _Report, evals: dict) -> None:
@@ -562,15 +616,44 @@ def _training_section(rep: _Report) -> None:
         rep.md += [f"![training curves](figures/{name})", ""]
 
 
+STUDY_KINDS = ("variance", "sweep", "ablation")
+"""Stage kinds outside the experiment's core (every seed's models, active run, control, evaluations, label efficiency)."""
+
+
 def _stages_section(rep: _Report) -> None:
-    total = sum(v.get("wall_time_s", 0) or 0 for v in rep.stages.values())
+    from activegrasp.timing import PARTS
+
+    stages = rep.stages
+    total = sum(v.get("wall_time_s", 0) or 0 for v in stages.values())
+    core = sum(v.get("wall_time_s", 0) or 0 for v in stages.values() if v.get("kind") not in STUDY_KINDS)
     by_kind: dict[str, float] = {}
-    for v in rep.stages.values():
+    for v in stages.values():
         by_kind[v.get("kind", "-")] = by_kind.get(v.get("kind", "-"), 0.0) + (v.get("wall_time_s", 0) or 0)
-    rep.md += ["## Stages", "", f"Total wall time {total / 3600:.2f} h: " + ", ".join(
-        f"{k} {t / 60:.1f} min" for k, t in sorted(by_kind.items(), key=lambda kv: -kv[1])) + ".", "",
-        "| stage | wall time [s] |", "|---|---|"]
-    rep.md += [f"| {k} | {v.get('wall_time_s', '-')} |" for k, v in rep.stages.items()]
+    parts = _load(rep.layout.meta).get("parts")
+    rep.data["stage_times"] = {"total_s": round(total, 1), "core_s": round(core, 1), "by_kind_s": {k: round(t, 1) for k, t in by_kind.items()},
+                               "stages": {k: {"kind": v.get("kind"), "wall_time_s": v.get("wall_time_s"), "part": v.get("part"),
+                                              "time_parts_s": v.get("time_parts_s"), "worker_time_s": v.get("worker_time_s")}
+                                          for k, v in stages.items()}, "parts": parts}
+    rep.md += ["## Stages", "", f"Total wall time {total / 3600:.2f} h (the core, without the variance runs, the sweep and the "
+               f"ablations: {core / 60:.0f} min): " + ", ".join(
+                   f"{k} {t / 60:.1f} min" for k, t in sorted(by_kind.items(), key=lambda kv: -kv[1])) + ".", ""]
+    if parts:
+        rep.md += [f"Merged from {len(parts)} parts, each run in its own folder (the stages that two parts both ran, such as "
+                   "the heuristic data, are counted once above; each part's own total is its wall time):", "",
+                   "| part | stages | wall time [min] | commit |", "|---|---|---|---|"]
+        rep.md += [f"| {p['part']} | {p['stages']} | {p['wall_time_s'] / 60:.1f} | "
+                   f"{(p.get('provenance') or {}).get('git_commit') or '-'}{' (dirty)' if (p.get('provenance') or {}).get('git_dirty') else ''} |"
+                   for p in parts]
+        rep.md.append("")
+    rep.md += ["Parts of the driver's wall time (simulation: trials and settling in workers or the oracle; perception: observing "
+               "the scenes; planning; training; saving checkpoints). An evaluation's workers plan and simulate side by side: "
+               "its planning column is their summed planning seconds, not wall time.", "",
+               "| stage | kind | wall time [s] | " + " | ".join(PARTS) + " |", "|---|---|---|" + "---|" * len(PARTS)]
+    for k, v in stages.items():
+        tp = v.get("time_parts_s") or {}
+        wt = v.get("worker_time_s") or {}
+        cells = [f"{tp[p]:.0f}" if p in tp else (f"({wt[p]:.0f})" if p in wt else "") for p in PARTS]
+        rep.md.append(f"| {k} | {v.get('kind', '-')} | {v.get('wall_time_s', '-')} | " + " | ".join(cells) + " |")
     rep.md.append("")
 
 
@@ -583,6 +666,7 @@ def _write_report(out: Path) -> dict:
     _statistics_intro(rep)
     for set_name, by_method in evals.items():
         _success_section(rep, set_name, by_method)
+    _pooled_section(rep, evals)
     _label_section(rep, evals)
     _variance_section(rep, evals)
     _sweep_section(rep, evals)
@@ -597,9 +681,23 @@ def _write_report(out: Path) -> dict:
         with atomic_path(figs / name) as tmp:
             tmp.write_bytes(data)
     write_text_atomic(rep.layout.report_md, "\n".join(rep.md))
+    write_text_atomic(rep.layout.report_json, json.dumps(_finite(rep.data), indent=1, sort_keys=True, default=str))
     write_text_atomic(rep.layout.report_html, _html("\n".join(rep.md)))
-    return {"report_md": str(rep.layout.report_md), "report_html": str(rep.layout.report_html),
+    return {"report_md": str(rep.layout.report_md), "report_html": str(rep.layout.report_html), "report_json": str(rep.layout.report_json),
             "figures": [n for n, _ in rep.images]}
+
+
+def _finite(x):
+    """JSON without NaN (an interval not judged is null)."""
+    if isinstance(x, float):
+        return x if math.isfinite(x) else None
+    if isinstance(x, dict):
+        return {k: _finite(v) for k, v in x.items()}
+    if isinstance(x, list | tuple):
+        return [_finite(v) for v in x]
+    if isinstance(x, np.generic):
+        return _finite(x.item())
+    return x
 
 
 def _html(md: str) -> str:

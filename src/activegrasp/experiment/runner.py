@@ -166,7 +166,7 @@ class _Experiment:
             return self.folder.stages[name]
         self.say(f"{name} ...")
         t0 = time.perf_counter()
-        record = {**what, **fn()}
+        record = {**fn(), **what}  # what the stage is wins over its summary's own keys
         record["wall_time_s"] = round(time.perf_counter() - t0, 2)
         self.folder.finish(name, record)
         self.say(f"{name} done in {record['wall_time_s']:.0f} s")
@@ -201,21 +201,34 @@ class _Experiment:
         self.folder.open()
         self.sets = self.heuristic_data()
         self.initial_sets = [str(p) for p in self.sets[: self.sz.initial_sets]]
-        for k in range(self.folder.seeds):
+        part, seeds = self.config.part, range(self.folder.seeds)
+        chains = list(seeds) if part is None else [int(part[5:])] if part.startswith("seed-") else []
+        if part == "ablations":  # the ablations start from the seed-0 initial model: rebuilt from its seed
+            self.learning(0, methods=("initial",))
+        if part == "variance":  # around the seed-0 passive model, with every seed's encoder
+            for k in seeds:
+                self.learning(k, methods=("initial", "passive") if k == 0 else ("initial",))
+        for k in chains:
             self.learning(k)
-        for set_name in self.test_sets:
-            self.evaluations(set_name)
-        for k in range(self.folder.seeds):
-            self.label_efficiency(k)
-        self.variance()
-        self.sweep()
-        self.ablations()
-        self.entropy()
-        self.pictures()
+        if chains:
+            for set_name in self.test_sets:
+                self.evaluations(set_name, chains)
+            for k in chains:
+                self.label_efficiency(k)
+        if part in (None, "variance"):
+            self.variance()
+        if 0 in chains:
+            self.sweep()
+        if part in (None, "ablations"):
+            self.ablations()
+        if chains or part == "ablations":
+            self.entropy(chains)
+        if 0 in chains:
+            self.pictures()
         from activegrasp.experiment.report import write_report
 
         report = write_report(self.layout.root)
-        return {"out": str(self.layout.root), "stages": self.folder.stages, "report": report}
+        return {"out": str(self.layout.root), "part": part, "stages": self.folder.stages, "report": report}
 
     def heuristic_data(self) -> list[Path]:
         from activegrasp.collect import CollectConfig, collect
@@ -243,8 +256,9 @@ class _Experiment:
         order = np.random.default_rng(child_seed(self.config.seed, 0x0B5E7) % (2**31)).permutation(len(objs))
         return tuple(objs[order[(i * k + j) % len(objs)]] for j in range(k))
 
-    def learning(self, k: int) -> None:
-        """Seed ``k``'s initial and passive models, its active run and its no-query control."""
+    def learning(self, k: int, methods: tuple[str, ...] = LEARNED) -> None:
+        """Seed ``k``'s initial and passive models, its active run and its no-query control (``methods``: the
+        first of these only, for a part that needs them)."""
         from activegrasp.active import SimOracle, run_active, run_control
         from activegrasp.training import TrainConfig, train_model
 
@@ -253,11 +267,15 @@ class _Experiment:
         initial, passive = L.model("initial", k), L.model("passive", k)
         tc = TrainConfig(epochs=self.sz.epochs, ae_epochs=self.sz.ae_epochs, ensemble=self.recipe.ensemble, seed=self.seed_of(k), heldout_fraction=0.2,
                          device=self.rt.device)
-        self.stage(L.learn_stage("initial", k), lambda: _train_summary(train_model(self.initial_sets, initial, tc, quiet=True)),
+        self.stage(L.learn_stage("initial", k), lambda: _train_summary(train_model(self.initial_sets, initial, tc, quiet=True, encoder_store=L.encoders)),
                    kind="learn", method="initial", seed_index=k)
+        if "passive" not in methods:
+            return
         self.stage(L.learn_stage("passive", k), lambda: _train_summary(
-            train_model([str(p) for p in self.sets], passive, tc, encoder=str(initial), quiet=True)),
+            train_model([str(p) for p in self.sets], passive, tc, encoder=str(initial), quiet=True, encoder_store=L.encoders)),
             kind="learn", method="passive", seed_index=k)
+        if "active" not in methods:
+            return
         acfg = self.active_config(k)
 
         def active() -> dict:  # the seed-0 run's observations are kept: the ablations query the same scenes
@@ -269,11 +287,12 @@ class _Experiment:
                                                                      quiet=True, device=self.rt.device),
                    kind="learn", method="control", seed_index=k)
 
-    def evaluations(self, set_name: str) -> None:
-        """Every method on one test set, the same scenes for all."""
+    def evaluations(self, set_name: str, seeds) -> None:
+        """Every method of ``seeds`` on one test set, the same scenes for all (the heuristic planner in every
+        part: the merge checks that its records agree)."""
         objects, objects_dir = self.test_sets[set_name]
         poses = self.config.poses_of(set_name)
-        runs = [("heuristic", None)] + [(m, k) for m in LEARNED for k in range(self.folder.seeds)]
+        runs = [("heuristic", None)] + [(m, k) for m in LEARNED for k in seeds]
         for method, k in runs:
             model = None if k is None else str(self.layout.model(method, k))
             out = self.layout.eval_file(set_name, method, k)
@@ -308,7 +327,8 @@ class _Experiment:
                 extra = L.label_extra_data(k, n_extra)
                 _subset_dataset(self.sets[self.sz.initial_sets:], n_extra, child_seed(self.config.seed, 0x5AB, k, n_extra) % (2**31), extra)
                 model = L.label_model(k, n_extra)
-                train_model([*self.initial_sets, str(extra)], model, tc, encoder=str(L.model("initial", k)), quiet=True)
+                train_model([*self.initial_sets, str(extra)], model, tc, encoder=str(L.model("initial", k)), quiet=True,
+                            encoder_store=L.encoders)
                 return self.evaluate(objects, objects_dir, poses, str(model), L.label_file("passive", k, n_extra))
 
             self.stage(L.label_stage("passive", k, n_extra), passive_n, kind="label", method="passive", seed_index=k,
@@ -336,7 +356,7 @@ class _Experiment:
                                          seed=self.seed_of(0 if source == "encoder" else k))
                         encoder = L.model("initial", k if source == "encoder" else 0)
                         model.parent.mkdir(exist_ok=True)
-                        train_model([str(p) for p in self.sets], model, tc, encoder=str(encoder), quiet=True)
+                        train_model([str(p) for p in self.sets], model, tc, encoder=str(encoder), quiet=True, encoder_store=L.encoders)
                         return self.evaluate(objects, objects_dir, poses, str(model), out)
                     if source == "planner":
                         return self.evaluate(objects, objects_dir, poses, base, out, planner_seed=k)
@@ -384,15 +404,16 @@ class _Experiment:
         extra = ("bald", "thompson") if self.config.recipe == "ensemble" and len(self.sz.ablations) > 1 else ()
         return (*self.sz.ablations, *extra)
 
-    def runs_with_queries(self) -> dict[str, Path]:
-        runs = {self.layout.learn_stage("active", k): self.layout.run_dir("active", k) for k in range(self.folder.seeds)}
-        runs.update({self.layout.ablation_stage(s): self.layout.run_dir(f"ablation_{s}", 0) for s in self.ablation_strategies()})
+    def runs_with_queries(self, chains) -> dict[str, Path]:
+        runs = {self.layout.learn_stage("active", k): self.layout.run_dir("active", k) for k in chains}
+        if self.config.part in (None, "ablations"):
+            runs.update({self.layout.ablation_stage(s): self.layout.run_dir(f"ablation_{s}", 0) for s in self.ablation_strategies()})
         return runs
 
-    def entropy(self) -> None:
+    def entropy(self, chains) -> None:
         from activegrasp.evaluation.entropy import entropy_table, read_configs
 
-        runs = self.runs_with_queries()
+        runs = self.runs_with_queries(chains)
 
         def entropy_stage() -> dict:
             import numpy as np
@@ -494,16 +515,23 @@ def _subset_dataset(sources: list[Path], n_grasps: int, seed: int, out: Path) ->
 
 
 def _summary(info: dict) -> dict:
-    return {k: info[k] for k in ("path", "n_scenes", "n_grasps", "n_success", "n_infeasible", "success_rate")}
+    return {k: info[k] for k in ("path", "n_scenes", "n_grasps", "n_success", "n_infeasible", "success_rate")} | \
+        {"time_parts_s": {"simulation": info["wall_time_s"]}}  # trials, their perception and the heuristic, in the workers
 
 
 def _train_summary(s: dict) -> dict:
-    return {k: s.get(k) for k in ("model", "kind", "n_members", "heldout.roc_auc", "heldout.ece", "heldout.member_roc_auc_mean",
-                                  "heldout.bald_mean", "n_train_grasps", "curves_png")}
+    out = {k: s.get(k) for k in ("model", "n_members", "heldout.roc_auc", "heldout.ece", "heldout.member_roc_auc_mean",
+                                 "heldout.bald_mean", "n_train_grasps", "curves_png", "encoder")}
+    out["model_kind"] = s.get("kind")
+    out["time_parts_s"] = {"training": round(s["autoencoder_time_s"] + s["heads_time_s"], 2), "saving": round(s["saving_time_s"], 2)}
+    out["autoencoder_time_s"] = round(s["autoencoder_time_s"], 2)
+    return out
 
 
 def _eval_summary(r: dict) -> dict:
     o = r["overall"]
     return {"successes": o["successes"], "n": o["n"], "success_rate": o["success_rate"], "ci95": o["ci95"],
             "ci95_objects": o["ci95_objects"], "effective_n": o["effective_n"], "design_effect": o["design_effect"],
-            "n_objects": o["n_objects"], "results_file": r.get("results_file")}
+            "n_objects": o["n_objects"], "results_file": r.get("results_file"),
+            # the workers plan and simulate side by side: their planning seconds, summed (not wall time)
+            "worker_time_s": {"planning": round(r["plan_time_s"]["mean"] * o["n"], 2)}}

@@ -24,7 +24,11 @@ size vector are standardised with statistics fixed at training time (stored in t
 the log prior includes the Jacobian of that standardisation, so it is a density over raw q.
 
 Checkpoints are a plain dict of tensors, strings and numbers written with ``torch.save`` and read with
-``torch.load(..., weights_only=True)``: no arbitrary objects are ever unpickled.
+``torch.load(..., weights_only=True)``: no arbitrary objects are ever unpickled. A checkpoint holds its
+frozen encoder (7.6 M of the model's 7.8 M parameters, 30 MB) or, when saved with an ``encoder_store``,
+names it by its digest: the encoder is then written once to ``encoders/encoder_<digest>.pt`` and found
+there again, beside the checkpoint or in a folder above it (an active run's 128 round checkpoints
+share one encoder: 1 MB each instead of 31 MB).
 """
 
 from __future__ import annotations
@@ -52,10 +56,16 @@ from activegrasp.models.networks import (
 from activegrasp.outputs import atomic_path
 
 MODEL_FORMAT = "activegrasp.model"
-MODEL_FORMAT_VERSION = 3
+MODEL_FORMAT_VERSION = 4
 """2: angles of the grasp frame (see :mod:`activegrasp.geometry.grasp`), floored standardisation.
-3: ``kind`` and ``n_members``, the classifier stacked as an ensemble; version 2 loads as an ensemble of one."""
-READABLE_VERSIONS = (2, 3)
+3: ``kind`` and ``n_members``, the classifier stacked as an ensemble; version 2 loads as an ensemble of one.
+4: the frozen encoder may be named by its digest (``encoder``) and stored once in an ``encoders/`` folder."""
+READABLE_VERSIONS = (2, 3, 4)
+ENCODER_FORMAT = "activegrasp.encoder"
+ENCODER_DIR = "encoders"
+ENCODER_SEARCH_LEVELS = 3
+"""How many folders above a checkpoint's own are searched for ``encoders/`` (run/checkpoints/x.pt finds
+the experiment's root)."""
 KINDS = ("network", "ensemble")
 STD_FLOOR_SHARE = 0.05
 
@@ -250,12 +260,85 @@ class ObjectHeads:
         return torch.logsumexp(self.const - 0.5 * (z**2).sum(-1), dim=-1)
 
 
-def save_model(path: str | os.PathLike, model: GraspModel, config: dict, datasets: list[dict], metrics: dict) -> None:
-    """Write a checkpoint atomically (weights, resolved config, training data hashes, metrics, the code's provenance)."""
+def _encoder_state(state: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
+    return {k[len("encoder."):]: v.detach().cpu() for k, v in state.items() if k.startswith("encoder.")}
+
+
+def encoder_digest(encoder_state: dict[str, torch.Tensor]) -> str:
+    """blake2b digest (32 hex) of an encoder's weights: names, dtypes, shapes and bytes, in name order."""
+    import hashlib
+
+    h = hashlib.blake2b(digest_size=16)
+    for k in sorted(encoder_state):
+        v = encoder_state[k].detach().cpu().contiguous()
+        h.update(f"{k}:{v.dtype}:{tuple(v.shape)};".encode())
+        h.update(v.numpy().tobytes() if v.dtype != torch.bfloat16 else v.float().numpy().tobytes())
+    return h.hexdigest()
+
+
+def model_encoder_digest(model: GraspModel) -> str:
+    """The digest that names ``model``'s frozen encoder."""
+    return encoder_digest(_encoder_state(model.state_dict()))
+
+
+def encoder_file(store: str | os.PathLike, digest: str) -> Path:
+    return Path(store) / f"encoder_{digest}.pt"
+
+
+def _write_encoder(store: Path, digest: str, enc: dict[str, torch.Tensor]) -> None:
+    target = encoder_file(store, digest)
+    if target.is_file():  # content-addressed: the same name is the same weights
+        return
+    store.mkdir(parents=True, exist_ok=True)
+    with atomic_path(target) as tmp:
+        torch.save({"format": ENCODER_FORMAT, "format_version": 1, "digest": digest, "state_dict": enc}, tmp)
+
+
+def find_encoder(checkpoint: str | os.PathLike, digest: str) -> Path | None:
+    """``encoders/encoder_<digest>.pt`` beside ``checkpoint`` or up to ``ENCODER_SEARCH_LEVELS`` folders above it."""
+    folder = Path(checkpoint).resolve().parent
+    for d in [folder, *list(folder.parents)[:ENCODER_SEARCH_LEVELS]]:
+        f = encoder_file(d / ENCODER_DIR, digest)
+        if f.is_file():
+            return f
+    return None
+
+
+def _read_encoder(checkpoint: Path, digest: str) -> dict[str, torch.Tensor]:
+    f = find_encoder(checkpoint, digest)
+    if f is None:
+        raise ModelError(f"{checkpoint} names its frozen encoder {digest[:12]}, which is in no {ENCODER_DIR}/ folder beside it "
+                         f"or up to {ENCODER_SEARCH_LEVELS} folders above it; copy the whole run or experiment folder with it, "
+                         "or save the model with its encoder (activegrasp train)")
+    try:
+        blob = torch.load(f, map_location="cpu", weights_only=True)
+    except Exception as exc:
+        raise ModelError(f"{f} is not an activegrasp encoder ({type(exc).__name__})") from None
+    sd = blob.get("state_dict") if isinstance(blob, dict) and blob.get("format") == ENCODER_FORMAT else None
+    if not isinstance(sd, dict) or not all(isinstance(v, torch.Tensor) for v in sd.values()) or encoder_digest(sd) != digest:
+        raise ModelError(f"{f} is damaged: its weights do not have the digest {digest[:12]} that {checkpoint.name} names")
+    return {f"encoder.{k}": v for k, v in sd.items()}
+
+
+def save_model(path: str | os.PathLike, model: GraspModel, config: dict, datasets: list[dict], metrics: dict,
+               encoder_store: str | os.PathLike | None = None) -> None:
+    """Write a checkpoint atomically (weights, resolved config, training data hashes, metrics, the code's provenance).
+    ``encoder_store``: a folder (``.../encoders``) in which the frozen encoder is written once, named by its
+    digest; the checkpoint then names it instead of holding it (None: the checkpoint holds it, one file)."""
     from activegrasp.provenance import provenance
 
     p = Path(path)
     p.parent.mkdir(parents=True, exist_ok=True)
+    state = {k: v.detach().cpu() for k, v in model.state_dict().items()}
+    extra = {}
+    if encoder_store is not None:
+        enc = _encoder_state(state)
+        digest = encoder_digest(enc)
+        _write_encoder(Path(encoder_store), digest, enc)
+        state = {k: v for k, v in state.items() if not k.startswith("encoder.")}
+        extra["encoder"] = digest
+        if find_encoder(p, digest) is None:
+            raise ParameterError("encoder_store", f"{encoder_store} is not an {ENCODER_DIR}/ folder beside {p} or above it")
     blob = {
         "format": MODEL_FORMAT,
         "format_version": MODEL_FORMAT_VERSION,
@@ -265,13 +348,16 @@ def save_model(path: str | os.PathLike, model: GraspModel, config: dict, dataset
         "datasets": json.dumps(datasets),
         "metrics": json.dumps(metrics, sort_keys=True),
         "provenance": json.dumps(provenance(), sort_keys=True),
-        "state_dict": {k: v.detach().cpu() for k, v in model.state_dict().items()},
+        "state_dict": state,
+        **extra,
     }
     with atomic_path(p) as tmp:  # removed if interrupted: never a half-written model
         torch.save(blob, tmp)
 
 
-def read_checkpoint(path: str | os.PathLike) -> dict:
+def read_checkpoint(path: str | os.PathLike, need_encoder: bool = True) -> dict:
+    """The checkpoint's entries, checked; with its named encoder read in (``need_encoder`` False: only
+    whether the file itself is an activegrasp model)."""
     p = Path(path)
     if not p.is_file():
         raise ModelError(f"model {p} does not exist")
@@ -296,6 +382,14 @@ def read_checkpoint(path: str | os.PathLike) -> dict:
     sd = blob.get("state_dict")
     if not isinstance(sd, dict) or not all(isinstance(v, torch.Tensor) for v in sd.values()):
         raise ModelError(f"{p} is damaged: it holds no weights")
+    if "encoder" in blob:  # named by its digest: stored once in an encoders/ folder
+        digest = blob["encoder"]
+        if ver < 4 or not isinstance(digest, str) or not re.fullmatch(r"[0-9a-f]{32}", digest):
+            raise ModelError(f"{p} is damaged: its 'encoder' entry is not an encoder digest")
+        if any(k.startswith("encoder.") for k in sd):
+            raise ModelError(f"{p} is damaged: it both holds and names its encoder")
+        if need_encoder:
+            sd = blob["state_dict"] = {**_read_encoder(p, digest), **sd}
     bad = next((k for k, v in sd.items() if v.is_floating_point() and not torch.isfinite(v).all()), None)
     if bad is not None:
         raise ModelError(f"{p} holds non-finite weights ({bad}); it cannot plan or be trained further")
@@ -342,5 +436,6 @@ def load_model(path: str | os.PathLike, device: str | torch.device = "cpu") -> t
         raise ModelError(f"{path} does not hold the weights of this model: {str(exc).splitlines()[0]}") from None
     model.to(device).eval()
     info = {k: json.loads(blob[k]) for k in ("config", "datasets", "metrics")}
-    info.update({"kind": blob["kind"], "n_members": blob["n_members"], "format_version": blob["format_version"]})
+    info.update({"kind": blob["kind"], "n_members": blob["n_members"], "format_version": blob["format_version"],
+                 "encoder": blob.get("encoder") or model_encoder_digest(model)})
     return model, info

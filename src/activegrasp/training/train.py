@@ -33,6 +33,7 @@ from activegrasp.errors import DatasetError, InputError, ModelError, ParameterEr
 from activegrasp.models.grasp_model import (
     GraspModel,
     load_model,
+    model_encoder_digest,
     read_checkpoint,
     resolve_device,
     save_model,
@@ -125,7 +126,7 @@ SIDE_FILES = (".curves.csv", ".curves.png", ".metrics.json")
 
 def _is_model(p: Path) -> bool:
     try:
-        read_checkpoint(p)
+        read_checkpoint(p, need_encoder=False)
         return True
     except ModelError:
         return False
@@ -143,8 +144,9 @@ def check_model_output(out: Path) -> None:
 
 
 def train_model(data_paths: list[str], out: str | Path, config: TrainConfig, encoder: str | None = None,
-                quiet: bool = False) -> dict:
-    """Train and save a grasp model; returns the JSON summary (metrics with plain keys)."""
+                quiet: bool = False, encoder_store: str | Path | None = None) -> dict:
+    """Train and save a grasp model; returns the JSON summary (metrics with plain keys). ``encoder_store``:
+    the ``encoders/`` folder in which the frozen encoder is stored once, named by its digest (None: in the checkpoint)."""
     from tqdm import tqdm
 
     t_start = time.perf_counter()
@@ -172,6 +174,7 @@ def train_model(data_paths: list[str], out: str | Path, config: TrainConfig, enc
     # ---- encoder: reuse or pre-train as a shape-completion autoencoder, then freeze
     model = GraspModel(config.ensemble).to(device)
     ae_curve: list[dict] = []
+    t_ae = time.perf_counter()
     if encoder:
         enc_model, _ = load_model(encoder, device)
         model.encoder.load_state_dict(enc_model.encoder.state_dict())
@@ -181,6 +184,7 @@ def train_model(data_paths: list[str], out: str | Path, config: TrainConfig, enc
         model.encoder.load_state_dict(ae.encoder.state_dict())
     for p in model.encoder.parameters():
         p.requires_grad_(False)
+    ae_time = time.perf_counter() - t_ae
     # ---- standardisation, fixed here once and kept by every later update
     model.set_normalisation(torch.from_numpy(data.configs[tr]).to(device), torch.from_numpy(data.sizes[train_scenes]).to(device))
     t0 = time.perf_counter()
@@ -205,7 +209,9 @@ def train_model(data_paths: list[str], out: str | Path, config: TrainConfig, enc
     cfg["heldout_objects_resolved"] = held_objs
     cfg["train_objects"] = train_objs
     cfg["encoder_from"] = str(Path(encoder).resolve()) if encoder else None
-    save_model(out, model, cfg, data.sources, metrics)
+    t_save = time.perf_counter()
+    save_model(out, model, cfg, data.sources, metrics, encoder_store=encoder_store)
+    save_time = time.perf_counter() - t_save
     stem = out.with_suffix("")
     _write_curves(stem.with_name(stem.name + ".curves.csv"), curve, ae_curve)
     plot = _plot_curves(stem.with_name(stem.name + ".curves.png"), curve, ae_curve)
@@ -221,6 +227,9 @@ def train_model(data_paths: list[str], out: str | Path, config: TrainConfig, enc
         "n_members": model.n_members,
         "encoder_time_per_scene_s": encode_time,
         "heads_time_s": heads_time,
+        "autoencoder_time_s": ae_time if not encoder else 0.0,
+        "saving_time_s": save_time,
+        "encoder": model_encoder_digest(model),
         "wall_time_s": time.perf_counter() - t_start,
         "device": str(device),
         "datasets": data.sources,

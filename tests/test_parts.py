@@ -10,6 +10,7 @@ import re
 import shutil
 
 import pytest
+
 from conftest import last_json, run_cli
 
 pytestmark = pytest.mark.xdist_group("parts")  # one worker builds the parts once

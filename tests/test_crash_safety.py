@@ -20,7 +20,7 @@ import torch
 
 from activegrasp.data.store import open_for_reading, read_table
 from activegrasp.errors import DatasetError
-from activegrasp.models.grasp_model import load_model
+from activegrasp.models.grasp_model import encoder_digest, load_model
 from conftest import last_json
 from conftest import run_cli as run
 from test_active import ACTIVE_ARGS, _same_run
@@ -45,6 +45,8 @@ def _readable(folder: Path) -> int:
         if p.suffix == ".h5":
             with open_for_reading(p) as f:
                 read_table(f, "grasps")
+        elif p.suffix == ".pt" and p.parent.name == "encoders":  # an encoder stored once: whole, with its digest
+            assert encoder_digest(torch.load(p, weights_only=True)["state_dict"]) == p.stem.removeprefix("encoder_"), p
         elif p.suffix == ".pt":
             load_model(p)
         elif p.suffix == ".json":

@@ -20,7 +20,7 @@ def test_the_experiment_finishes_every_stage(tiny_experiment):
     assert {(v["test_set"], v["method"]) for v in evals} == {(s, m) for s in ("builtin", "novel")
                                                               for m in ("heuristic", "initial", "passive", "active", "control")}
     meta = json.loads((out / "experiment.json").read_text())
-    assert meta["format_version"] == 4 and set(meta["provenance"]) == {"package_version", "git_commit", "git_dirty", "src_tree"}
+    assert meta["format_version"] == 5 and set(meta["provenance"]) == {"package_version", "git_commit", "git_dirty", "src_tree"}
     assert json.loads((out / "experiment.json").read_text())["config"]["scale"] == "tiny"
 
 

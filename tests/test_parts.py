@@ -29,10 +29,13 @@ def parts(tmp_path_factory):
 def test_a_seed_part_runs_its_own_chain_and_nothing_of_the_others(parts):
     root, out = parts
     s1 = out["seed-1"]["stages"]
-    for name in ("heuristic_set_00", "initial_s1", "passive_s1", "active_s1", "control_s1", "eval_builtin_heuristic",
+    for name in ("heuristic_set_00", "initial_s0", "initial_s1", "passive_s1", "active_s1", "control_s1", "eval_builtin_heuristic",
                  "eval_novel_active_s1", "label_passive_s1_n18", "entropy"):
         assert name in s1, name
-    assert not any(k.endswith("_s0") or k.startswith(("ablation", "variance", "sweep")) for k in s1), sorted(s1)
+    # of seed 0 only the initial model, whose frozen encoder every seed shares (rebuilt here from its seed)
+    assert not any((k.endswith("_s0") and k != "initial_s0") or k.startswith(("ablation", "variance", "sweep")) for k in s1), sorted(s1)
+    assert s1["initial_s0"]["encoder"] == out["seed-0"]["stages"]["initial_s0"]["encoder"] == s1["initial_s1"]["encoder"]
+    assert s1["initial_s1"]["autoencoder_time_s"] == 0.0
     assert "pictures" in out["seed-0"]["stages"] and "sweep_novel_active_s0_w0" in out["seed-0"]["stages"]
     assert s1["initial_s1"]["kind"] == "learn" and s1["initial_s1"]["model_kind"] == "ensemble"
     for name in ("heuristic_set_03", "eval_novel_heuristic"):  # the same stage in two parts: the same outcome

@@ -13,11 +13,12 @@ PRIOR_WEIGHTS = (0.0, 0.1, 0.5, 1.0, 2.0)
 test set): log p(q | z) is often +14 to +31 against log p(success) near -0.5, so the prior term can
 decide a plan on its own."""
 EXPERIMENT_FORMAT = "activegrasp.experiment"
-EXPERIMENT_FORMAT_VERSION = 4
+EXPERIMENT_FORMAT_VERSION = 5
 """2: test sets builtin / novel / meshes (every object of --objects-dir), the no-query control, evaluations
 in eval/<set>/, stage records that say what they are. 3: the 216-object training catalogue, each heuristic
 set on its own share of it, the low-object pinch, table stops in the trial. 4: recipes (model kind and
-planner). Older folders are refused (rerun into a new one)."""
+planner). 5: one frozen encoder per experiment (seed 0's; the variance stage trains its own for the encoder
+source), checkpoints that name their encoder, parts. Older folders are refused (rerun into a new one)."""
 TEST_OBJECTS_YCB = ("001_chips_can", "019_pitcher_base", "021_bleach_cleanser", "004_sugar_box", "006_mustard_bottle",
                     "073-a_lego_duplo", "053_mini_soccer_ball", "025_mug")
 """The paper's 8 test objects as named in the YCB layout."""

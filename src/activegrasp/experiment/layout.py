@@ -20,7 +20,8 @@ TEST_SETS = ("builtin", "novel", "meshes")
 of families and instances not in training); meshes: every object of --objects-dir (e.g. the YCB meshes)."""
 VARIANCE_SOURCES = ("encoder", "heads", "planner", "scenes")
 """What the seed spread of a model's success is made of, each varied alone around the seed-0 passive model:
-the autoencoder's seed (heads seed 0), the heads' seed (encoder of seed 0), the planner's start seed (the same
+the autoencoder's seed (an encoder of its own per variant, heads seed 0; the learning seeds share seed 0's
+encoder, so their spread holds no encoder share), the heads' seed (encoder of seed 0), the planner's start seed (the same
 model and scenes), the test scenes (the same model)."""
 SECONDARY_SET = "novel"
 """The test set of the label-efficiency curve and the seed-0 studies (prior-weight sweep, bandit ablations): the
@@ -129,6 +130,10 @@ class Layout:
     # ---- where the seed spread comes from: one source varied at a time (seed-0 passive model)
     def variance_file(self, source: str, k: int) -> Path:
         return self.root / "variance" / f"{source}_v{k}.json"
+
+    def variance_encoder_model(self, k: int) -> Path:
+        """The initial model whose encoder (its own, of seed k) the encoder source's variant k uses."""
+        return self.root / "variance" / f"initial_encoder_v{k}.pt"
 
     def variance_model(self, source: str, k: int) -> Path:
         return self.root / "variance" / f"passive_{source}_v{k}.pt"

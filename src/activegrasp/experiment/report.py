@@ -431,8 +431,9 @@ def _variance_section(rep: _Report, evals: dict) -> None:
     rep.md += [f"## Where the seed spread comes from ({SECONDARY_SET} test set, passive model)", "",
                "Each source varied alone around the seed-0 passive model (variant 0 is that model): the autoencoder's seed "
                "(heads of seed 0), the heads' seed (encoder of seed 0), the planner's start seed (same model and scenes), "
-               "the test scenes (same model); the first row varies all of them (the learning seeds). Share: the source's "
-               "variance over the learning seeds' (sources are not additive: each also holds the evaluation's noise).", "",
+               "the test scenes (same model); the first row varies the learning seed (heads, planner and update seeds; the "
+               "learning seeds share one frozen encoder, so the encoder row is a source the seeds do not hold). Share: the "
+               "source's variance over the learning seeds' (sources are not additive: each also holds the evaluation's noise).", "",
                "| source | success per variant [%] | mean ± std [points] | share of the seeds' variance |", "|---|---|---|---|"]
     for source, v in rates.items():
         v = np.array(v) * 100

@@ -2,7 +2,8 @@
 
     1. heuristic data: 10 sets on the training objects                      heuristic/set_NN.h5
     2. for each learning seed k:
-         initial model on sets 0-4                                          models/initial_sK.pt
+         initial model on sets 0-4 (the frozen encoder is seed 0's, one per
+           experiment: seed k > 0 trains only its heads on it)              models/initial_sK.pt
          passive "more data" model on all 10 sets (the initial model's
            frozen encoder, so the two differ only in what the heads saw)    models/passive_sK.pt
          active learning from the initial model (its training split for
@@ -15,7 +16,8 @@
        label efficiency, every seed: the active round checkpoints, and
        passive models given the same numbers of extra heuristic grasps      label_efficiency/
        the seed spread's sources, each varied alone around the seed-0
-       passive model (encoder seed, heads seed, planner seed, test scenes)   variance/
+       passive model (encoder seed: encoders of their own, the seeds share
+       one; heads seed, planner seed, test scenes)                         variance/
        the prior weight of the MAP objective swept for the passive and
        active models (seed 0)                                                sweep/*.json
        bandit ablations: active learning from the seed-0 initial model with
@@ -205,9 +207,8 @@ class _Experiment:
         chains = list(seeds) if part is None else [int(part[5:])] if part.startswith("seed-") else []
         if part == "ablations":  # the ablations start from the seed-0 initial model: rebuilt from its seed
             self.learning(0, methods=("initial",))
-        if part == "variance":  # around the seed-0 passive model, with every seed's encoder
-            for k in seeds:
-                self.learning(k, methods=("initial", "passive") if k == 0 else ("initial",))
+        if part == "variance":  # around the seed-0 passive model
+            self.learning(0, methods=("initial", "passive"))
         for k in chains:
             self.learning(k)
         if chains:
@@ -267,7 +268,11 @@ class _Experiment:
         initial, passive = L.model("initial", k), L.model("passive", k)
         tc = TrainConfig(epochs=self.sz.epochs, ae_epochs=self.sz.ae_epochs, ensemble=self.recipe.ensemble, seed=self.seed_of(k), heldout_fraction=0.2,
                          device=self.rt.device)
-        self.stage(L.learn_stage("initial", k), lambda: _train_summary(train_model(self.initial_sets, initial, tc, quiet=True, encoder_store=L.encoders)),
+        if k > 0:  # one encoder per experiment (seed 0's): the seeds differ in their heads, and a part rebuilds it
+            self.learning(0, methods=("initial",))
+        shared = None if k == 0 else str(L.model("initial", 0))
+        self.stage(L.learn_stage("initial", k), lambda: _train_summary(train_model(self.initial_sets, initial, tc, encoder=shared, quiet=True,
+                                                                                   encoder_store=L.encoders)),
                    kind="learn", method="initial", seed_index=k)
         if "passive" not in methods:
             return
@@ -354,8 +359,12 @@ class _Experiment:
                         model = L.variance_model(source, k)
                         tc = TrainConfig(epochs=self.sz.epochs, ae_epochs=self.sz.ae_epochs, ensemble=self.recipe.ensemble, heldout_fraction=0.2, device=self.rt.device,
                                          seed=self.seed_of(0 if source == "encoder" else k))
-                        encoder = L.model("initial", k if source == "encoder" else 0)
+                        encoder = L.model("initial", 0)
                         model.parent.mkdir(exist_ok=True)
+                        if source == "encoder":  # an encoder of its own: the initial model of seed k as it would be alone
+                            encoder = L.variance_encoder_model(k)
+                            train_model(self.initial_sets, encoder, dataclasses.replace(tc, seed=self.seed_of(k)), quiet=True,
+                                        encoder_store=L.encoders)
                         train_model([str(p) for p in self.sets], model, tc, encoder=str(encoder), quiet=True, encoder_store=L.encoders)
                         return self.evaluate(objects, objects_dir, poses, str(model), out)
                     if source == "planner":

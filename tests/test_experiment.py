@@ -115,6 +115,45 @@ def test_the_reports_numbers_are_the_evaluations(tiny_experiment):
             assert cells[4].startswith(f"{n} (")
 
 
+def test_report_json_holds_the_numbers_the_markdown_shows(tiny_experiment):
+    """report.json beside report.md: every success rate, interval and paired difference of the tables, per
+    test set and pooled over all of them, and the stage times."""
+    out, _, _ = tiny_experiment
+    md = (out / "report.md").read_text()
+    rep = json.loads((out / "report.json").read_text())
+    assert set(rep["success"]) == {"builtin", "novel", "pooled"} and set(rep["differences"]) == {"builtin", "novel", "pooled"}
+    for set_name in ("builtin", "novel"):
+        rows = _success_rows(md, set_name)
+        for method, cells in rows.items():
+            j = rep["success"][set_name][method]
+            lo, hi = j["ci95_objects"]
+            assert cells[1] == f"{100 * j['success_rate']:.1f} % [{100 * lo:.0f}, {100 * hi:.0f}]", (set_name, method)
+            assert cells[4].startswith(f"{j['n']} (")
+    tables = {}  # "### Which differences survive (set, ...)" and the pooled table: comparison -> cells
+    current = None
+    for line in md.splitlines():
+        if line.startswith("### Which differences survive ("):
+            current = line.split("(")[1].split(",")[0]
+        elif line.startswith("| comparison (pooled)"):
+            current = "pooled"
+        elif line.startswith("#"):
+            current = None
+        elif line.startswith("| ") and " − " in line.split("|")[1] and current:
+            cells = [c.strip() for c in line.strip("|").split("|")]
+            tables.setdefault(current, {})[cells[0].replace(" − ", " - ")] = cells
+    assert set(tables) == {"builtin", "novel", "pooled"}
+    for set_name, rows in tables.items():
+        assert set(rows) == set(rep["differences"][set_name]), set_name
+        for comp, cells in rows.items():
+            d = rep["differences"][set_name][comp]
+            mean = cells[1] if set_name == "pooled" else cells[2]
+            assert mean.startswith(f"{100 * d['difference']:+.1f}"), (set_name, comp, cells)
+            assert cells[-1] == d["verdict"] and cells[-2] == f"{d['p_value']:.3g}"
+            assert f"{d['wins']} / {d['losses']}" in cells
+    st = rep["stage_times"]
+    assert st["total_s"] >= st["core_s"] > 0 and set(st["stages"]) == set(json.loads((out / "stages.json").read_text()))
+
+
 def test_a_stage_renamed_in_the_layout_cannot_break_the_report(tiny_experiment, tmp_path, monkeypatch):
     """The report reads the stages' records and the layout's paths, never file or key names: renaming every
     stage key, and moving the evaluations to where a changed layout puts them, gives the same report."""

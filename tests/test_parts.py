@@ -97,6 +97,25 @@ def test_merged_parts_give_one_report_with_both_seeds(parts, tmp_path):
     assert again["merged"]["stages"] == r["merged"]["stages"]  # merging again into the same folder is allowed
 
 
+def test_a_merged_records_folder_merges_again_with_parts_run_later(parts, tmp_path):
+    """A split run across sessions: the committed records folder of the parts run so far, merged with a
+    part run later, gives what merging all the parts at once gives."""
+    root, _ = parts
+    first = tmp_path / "first"
+    run_cli("report", "--merge", str(root / "seed-0"), "--out", str(first))
+    both = tmp_path / "both"
+    r = last_json(run_cli("report", "--merge", str(first), str(root / "seed-1"), "--out", str(both), "--json"))
+    direct = tmp_path / "direct"
+    run_cli("report", "--merge", str(root / "seed-0"), str(root / "seed-1"), "--out", str(direct))
+    assert [p["part"] for p in r["merged"]["parts"]] == ["seed-0", "seed-1"]
+    sa, sb = json.loads((both / "stages.json").read_text()), json.loads((direct / "stages.json").read_text())
+    assert sa == sb
+    ja, jb = json.loads((both / "report.json").read_text()), json.loads((direct / "report.json").read_text())
+    assert ja["success"] == jb["success"] and ja["differences"] == jb["differences"]
+    p = run_cli("report", "--merge", str(first), str(root / "seed-0"), "--out", str(tmp_path / "again"), check=False)
+    assert p.returncode == 2 and "two inputs hold the same part (seed-0)" in p.stderr
+
+
 def _copy(src, dst, edit):
     shutil.copytree(src, dst, ignore=shutil.ignore_patterns("*.pt", "*.h5", "observations"))
     edit(dst)

@@ -6,7 +6,7 @@ merge checks that every part came from the same settings and the same code (pack
 commit), that the stages two parts both ran (the heuristic data and evaluation, the seed-0 models that
 the studies rebuild) came out the same, and copies the parts' records, not their models, observations
 or datasets, into one records folder whose report covers them all. That folder is small: it is what a
-run commits.
+run commits, and it can be merged again with parts run later (a split run across sessions or machines).
 """
 
 from __future__ import annotations
@@ -64,7 +64,7 @@ def merge_parts(parts: list[str | Path], out: str | Path) -> dict:
         metas.append(meta)
     base = {k: v for k, v in metas[0]["config"].items() if k != "part"}
     code = metas[0].get("provenance", {})
-    names = []
+    names: list[list[str]] = []  # the parts each input holds: itself, or those an earlier merge holds
     for f, meta in zip(folders, metas, strict=True):
         cfg = meta["config"]
         diff = sorted(k for k in set(base) | set(cfg) if k != "part" and base.get(k) != cfg.get(k))
@@ -76,17 +76,23 @@ def merge_parts(parts: list[str | Path], out: str | Path) -> dict:
             raise InputError(f"part {f} came from other code (commit {prov.get('git_commit')}, src tree {prov.get('src_tree')}, version "
                              f"{prov.get('package_version')}) than {folders[0]} (commit {code.get('git_commit')}, src tree "
                              f"{code.get('src_tree')}); rerun it on the same code")
-        names.append(cfg.get("part") or "all")
-    if len(set(names)) != len(names):
-        raise InputError(f"two parts are the same part ({', '.join(sorted({n for n in names if names.count(n) > 1}))})")
-    if MERGED_PART in names:
-        raise InputError("a merged folder is not a part: merge the part folders themselves")
+        if cfg.get("part") == MERGED_PART:  # an earlier merge (a committed records folder): its parts join this one
+            inner = meta.get("parts")
+            if not isinstance(inner, list) or not inner or not all(isinstance(x, dict) and isinstance(x.get("part"), str) for x in inner):
+                raise InputError(f"{f / 'experiment.json'} is a merge that names no parts; merge its part folders instead")
+            names.append([x["part"] for x in inner])
+        else:
+            names.append([cfg.get("part") or "all"])
+    flat = [n for ns in names for n in ns]
+    if len(set(flat)) != len(flat):
+        raise InputError(f"two inputs hold the same part ({', '.join(sorted({n for n in flat if flat.count(n) > 1}))})")
 
     stages: dict[str, dict] = {}
     origin: dict[str, str] = {}
     entropy: dict[str, dict] = {}
     part_records = []
-    for f, name in zip(folders, names, strict=True):
+    for f, meta, held in zip(folders, metas, names, strict=True):
+        name = held[0] if len(held) == 1 and meta["config"].get("part") != MERGED_PART else MERGED_PART
         st = _read(f / "stages.json") if (f / "stages.json").is_file() else {}
         for key, rec in st.items():
             if key in stages:
@@ -97,13 +103,16 @@ def merge_parts(parts: list[str | Path], out: str | Path) -> dict:
                     raise InputError(f"stage {key} came out differently in part {f} ({name}) and part {origin[key]} "
                                      f"({bad[0]}: {b.get(bad[0])!r} vs {a.get(bad[0])!r}); the parts do not reproduce each other")
                 continue
-            stages[key], origin[key] = {**rec, "part": name}, str(f)
+            stages[key], origin[key] = ({**rec, "part": name} if name != MERGED_PART else rec), str(f)
         if (f / "entropy.json").is_file():
             for key, val in _read(f / "entropy.json").items():
                 entropy.setdefault(key, val)
-        part_records.append({"part": name, "folder": str(f.resolve()), "provenance": metas[names.index(name)].get("provenance"),
-                             "wall_time_s": round(sum(float(r.get("wall_time_s") or 0) for r in st.values()), 1),
-                             "stages": len(st)})
+        if name == MERGED_PART:
+            part_records.extend(meta["parts"])
+        else:
+            part_records.append({"part": name, "folder": str(f.resolve()), "provenance": meta.get("provenance"),
+                                 "wall_time_s": round(sum(float(r.get("wall_time_s") or 0) for r in st.values()), 1),
+                                 "stages": len(st)})
 
     config = {**base, "part": MERGED_PART}
     owned = OwnedFolder(out, "experiment.json", EXPERIMENT_FORMAT, EXPERIMENT_FORMAT_VERSION, "activegrasp report --merge", key="config")

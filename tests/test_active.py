@@ -359,17 +359,21 @@ def test_the_active_command_killed_and_resumed(real_run, tiny_model, tiny_datase
 
 
 def test_full_updates_see_only_the_initial_models_training_split(tiny_model, tiny_dataset):
-    """The tiny model holds out jar_00: the full updates' heuristic grasps are the other objects' feasible ones."""
-    from activegrasp.active.loop import _Features, _training_split
+    """The tiny model holds out jar_00: the full updates' heuristic grasps are the other objects' feasible ones,
+    and the held-out split (which the teach recipe's full updates watch) is jar_00's."""
+    from activegrasp.active.loop import _Features, _splits
     from activegrasp.models.grasp_model import load_model
     from activegrasp.training.data import load_grasp_data
 
     model, info = load_model(tiny_model[0])
     heur = load_grasp_data([str(tiny_dataset)])
-    q, y, obj = _training_split(heur, info, _Features(model))
+    (q, y, obj), (hq, hy, hobj) = _splits(heur, info, _Features(model))
     keep = (heur.grasp_object != "jar_00") & heur.feasible
     assert len(y) == int(keep.sum()) == tiny_model[1]["n_train_grasps"] and 0 < len(y) < len(heur.labels)
     assert np.array_equal(q, heur.configs[keep]) and np.array_equal(y, heur.labels[keep]) and obj.shape == (len(y), 103)
+    held = (heur.grasp_object == "jar_00") & heur.feasible
+    assert held.any() and np.array_equal(hq, heur.configs[held]) and np.array_equal(hy, heur.labels[held])
+    assert hobj.shape == (int(held.sum()), 103)
 
 
 def test_the_no_query_control_runs_algorithm_1s_schedule_without_queries(tiny_model, tiny_dataset, tmp_path):

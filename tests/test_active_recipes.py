@@ -36,11 +36,11 @@ def _updates(run_dir):
 
 
 def _n_split(tiny_model, tiny_dataset):
-    from activegrasp.active.loop import _Features, _training_split
+    from activegrasp.active.loop import _Features, _splits
     from activegrasp.training.data import load_grasp_data
 
     model, info = load_model(tiny_model[0])
-    return len(_training_split(load_grasp_data([str(tiny_dataset)]), info, _Features(model))[1])
+    return len(_splits(load_grasp_data([str(tiny_dataset)]), info, _Features(model))[0][1])
 
 
 @pytest.fixture(scope="module")

@@ -68,6 +68,7 @@ from activegrasp.types import Preshape
 
 KEY_OBJECT, KEY_SCENE, KEY_UPDATE, KEY_REPLAY, KEY_PROBE = 0xB10C, 0x5CE7E, 0x0DA7E, 0x4E91A, 0x940BE
 N_PROBE = 256
+REPLAN_STRIDE = 7919  # a re-plan's planner seed: the query's + attempt x this (the test planner's re-plans step by 1)
 
 
 @dataclass(frozen=True)
@@ -90,9 +91,10 @@ class ActiveConfig:
     map: MapConfig = field(default_factory=MapConfig)
     recipe: str = "paper"
     arm_names: tuple[str, ...] | None = None  # None: the recipe's (paper: its three; ensemble: every registered arm)
+    recipe_changes: dict = field(default_factory=dict)  # fields of the recipe changed (an ablation), see recipes.CHANGEABLE
 
     def __post_init__(self) -> None:
-        rec = get_recipe(self.recipe)
+        rec = get_recipe(self.recipe, self.recipe_changes)
         if self.arm_names is None:
             object.__setattr__(self, "arm_names", registry.names() if rec.all_arms else registry.PAPER_ARMS)
         object.__setattr__(self, "arm_names", tuple(self.arm_names))
@@ -118,7 +120,7 @@ class ActiveConfig:
 
     @property
     def recipe_settings(self):
-        return get_recipe(self.recipe)
+        return get_recipe(self.recipe, self.recipe_changes)
 
     @property
     def setup(self):
@@ -185,7 +187,8 @@ def run_active(config: ActiveConfig, model_path: str | Path, data_paths: list[st
     rec = config.recipe_settings
     delayed = rec.reward == "surprise"
     N, M, K = config.rounds, config.queries_per_round, config.full_update_every
-    init_model, info, identity, run, feats, (heur_q, heur_y, heur_obj) = _start_run(config, model_path, data_paths, out, device)
+    init_model, info, identity, run, feats, (heur_q, heur_y, heur_obj), heldout = _start_run(config, model_path, data_paths, out,
+                                                                                              device)
     prior_data = info["config"].get("prior_data", "success")
     probe = _probe(config, heur_q, heur_obj)
     times, store_dir = PartTimes(), encoder_store(run, init_model)
@@ -250,6 +253,22 @@ def run_active(config: ActiveConfig, model_path: str | Path, data_paths: list[st
                 planned.append((t, job, srow, obs, query, order, scores, counts))
             with times("simulation"):
                 outcomes = _label(oracle, planned, rec) if planned else []
+            n_replanned = 0
+            for attempt in range(1, rec.replans + 1):  # no free alternative: planned again from new starts
+                redo = [i for i, (index, o) in enumerate(outcomes) if index < 0 and not isinstance(o, WorkerDied)]
+                if not redo:
+                    break
+                n_replanned += len(redo) if attempt == 1 else 0
+                for i in redo:
+                    t, job, srow, obs, query, order, scores, counts = planned[i]
+                    with times("planning"):
+                        again = arms.query(query.arm, features(obs), obs.size, (job.streams.planner + attempt * REPLAN_STRIDE) % (2**31))
+                    again.time_s += query.time_s
+                    order = _candidate_order(again, earlier.setdefault(t // config.object_every, []), model, rec)
+                    planned[i] = (t, job, srow, obs, again, order, scores, counts)
+                with times("simulation"):
+                    for i, o in zip(redo, _label(oracle, [planned[i] for i in redo], rec), strict=True):
+                        outcomes[i] = o
             by_query = {item[0]: (item, out_) for item, out_ in zip(planned, outcomes, strict=True)}
             with open(run.file("bandit.jsonl"), "a") as log:
                 for t in todo:  # in query order, so the store and the log are the same for any worker count
@@ -289,14 +308,16 @@ def run_active(config: ActiveConfig, model_path: str | Path, data_paths: list[st
             # ---- update the heads: this round's queries, or every K-th round all heuristic + active data
             full = (r + 1) % K == 0
             usable = rows["fault"] != "worker_died"  # a lost trial has no label to learn from
-            if rec.collision_check:
-                usable &= rows["feasible"] == 1  # a query with no free grasp is not a label
+            if rec.collision_check and not rec.learn_infeasible:
+                usable &= rows["feasible"] == 1  # a query with no free grasp is not a label (teach: a failure)
             new = np.arange(r * M, n_done)[usable[r * M : n_done]]
             old = np.arange(r * M)[usable[: r * M]]
 
             with times("training"):
                 log_entry = _update_round(model, r, full, config, prior_data, device, probe, _grasps(rows, scene_obj, new, heur_obj),
-                                          _grasps(rows, scene_obj, old, heur_obj), (heur_q, heur_y, heur_obj))
+                                          _grasps(rows, scene_obj, old, heur_obj), (heur_q, heur_y, heur_obj), heldout)
+            log_entry["replanned"] = n_replanned
+            log_entry["no_free_grasp"] = int((rows["feasible"][r * M : n_done] == 0).sum())
             _append_jsonl(run.file("updates.jsonl"), log_entry)
             with times("saving"):
                 save_model(run.checkpoint(r + 1), model, {**info["config"], "active": identity["config"]},
@@ -365,7 +386,7 @@ def _candidate_order(query, earlier: list, model: GraspModel, rec) -> list[int]:
         earlier.append(_standardised(query.q, model))
         return [0]
     idx = list(range(min(rec.n_candidates, len(query.candidates))))
-    if rec.min_distance > 0 and earlier:
+    if rec.min_distance > 0 and earlier and query.arm not in rec.on_policy:
         z = _standardised(query.candidates[idx], model)
         d = np.sqrt(((z[:, None, :] - np.asarray(earlier)[None]) ** 2).mean(-1)).min(1)
         idx = [i for i, di in zip(idx, d, strict=True) if di >= rec.min_distance] + \
@@ -403,23 +424,25 @@ def _start_run(config: ActiveConfig, model_path, data_paths: list[str], out, dev
     run = RunFolder(out)
     run.open(identity)
     feats = _Features(init_model)  # the encoder is frozen: the same for every checkpoint
-    return init_model, info, identity, run, feats, _training_split(heur, info, feats)
+    return init_model, info, identity, run, feats, *_splits(heur, info, feats)
 
 
-def _training_split(heur, info: dict, feats: _Features) -> tuple[np.ndarray, np.ndarray, torch.Tensor]:
+def _splits(heur, info: dict, feats: _Features) -> tuple[tuple, tuple]:
     """The heuristic grasps the initial model trained on (its training objects; feasible ones unless it
-    trained on infeasible grasps too): the full updates see no held-out grasp. Returns the grasps'
-    configurations, labels and object inputs. A checkpoint that does not name its training objects
-    (not made by ``activegrasp train``) has all the grasps used."""
+    trained on infeasible grasps too) and those of its held-out objects: the updates train on the first
+    and never see the second, which the ``finetune`` full updates watch. Each (configurations, labels,
+    object inputs). A checkpoint that does not name its training objects (not made by ``activegrasp
+    train``) has all the grasps in the training split and none held out."""
     cfg = info.get("config", {})
-    keep = np.ones(len(heur.labels), dtype=bool)
-    if cfg.get("train_objects"):
-        keep &= np.isin(heur.grasp_object, list(cfg["train_objects"]))
-    if not cfg.get("include_infeasible", False):
-        keep &= heur.feasible
-    idx = np.flatnonzero(keep)
-    obj = feats.of(heur.voxels, heur.sizes)[torch.from_numpy(heur.grasp_scene[idx])]
-    return heur.configs[idx], heur.labels[idx], obj
+    use = np.ones(len(heur.labels), dtype=bool) if cfg.get("include_infeasible", False) else heur.feasible.astype(bool)
+    train = np.isin(heur.grasp_object, list(cfg["train_objects"])) if cfg.get("train_objects") else np.ones(len(use), dtype=bool)
+    held = np.isin(heur.grasp_object, list(cfg.get("heldout_objects_resolved") or ())) & ~train
+    obj_all = feats.of(heur.voxels, heur.sizes)
+    out = []
+    for keep in (use & train, use & held):
+        idx = np.flatnonzero(keep)
+        out.append((heur.configs[idx], heur.labels[idx], obj_all[torch.from_numpy(heur.grasp_scene[idx])]))
+    return out[0], out[1]
 
 
 def _update(model: GraspModel, q: np.ndarray, obj: torch.Tensor, y: np.ndarray, r: int, config: ActiveConfig,
@@ -430,6 +453,11 @@ def _update(model: GraspModel, q: np.ndarray, obj: torch.Tensor, y: np.ndarray, 
                            seed=child_seed(config.seed, KEY_UPDATE, r) % (2**63))
     with one_thread():
         update_heads(model, _head_data(q, obj, y, prior_data, device), upd)
+
+
+def _reorder(split: tuple) -> tuple:
+    """(q, y, obj) -> (q, obj, y), the order of :func:`_head_data`."""
+    return split[0], split[2], split[1]
 
 
 def _cat(*parts: tuple) -> tuple:
@@ -450,25 +478,56 @@ def _probe(config: ActiveConfig, heur_q: np.ndarray, heur_obj: torch.Tensor) -> 
     return heur_q[idx], heur_obj[torch.from_numpy(idx)]
 
 
+def query_weight(n_heuristic: int, n_queries: int, rec) -> int:
+    """How many times each query counts in a full update: enough for the recipe's ``query_share`` of the
+    grasps, at most ``max_query_weight``, at least once."""
+    if n_queries == 0 or rec.query_share <= 0:
+        return 1
+    need = rec.query_share * n_heuristic / ((1.0 - rec.query_share) * n_queries)
+    return int(min(rec.max_query_weight, max(1, math.ceil(need))))
+
+
+def _heldout_loss(model: GraspModel, heldout: tuple, device) -> float | None:
+    """The classifier's log-loss on the held-out heuristic grasps (None: none held out)."""
+    if not len(heldout[0]):
+        return None
+    p = np.clip(_predict(model, heldout[0], heldout[2], device), 1e-7, 1 - 1e-7)
+    y = np.asarray(heldout[1], dtype=float)
+    return float(-(y * np.log(p) + (1 - y) * np.log(1 - p)).mean())
+
+
 def _update_round(model: GraspModel, r: int, full: bool, config: ActiveConfig, prior_data: str, device, probe: tuple,
-                  new: tuple, old: tuple, heur: tuple) -> dict:
+                  new: tuple, old: tuple, heur: tuple, heldout: tuple | None = None) -> dict:
     """Round ``r``'s update of the heads, by the recipe; ``new`` / ``old`` are this round's and the
-    earlier rounds' labels, ``heur`` the initial model's heuristic training split (each (q, y, obj)).
-    Returns the update's log line: what it trained on and how much it moved the predictions on the
-    round's labels and on the fixed probe set (mean |delta p|)."""
+    earlier rounds' labels, ``heur`` the initial model's heuristic training split and ``heldout`` its
+    held-out split (each (q, y, obj)). Returns the update's log line: what it trained on, how much it
+    moved the predictions on the round's labels and on the fixed probe set (mean |delta p|), and the
+    held-out log-loss before and after."""
     rec = config.recipe_settings
+    heldout = heldout if heldout is not None else (heur[0][:0], heur[1][:0], heur[2][:0])
     before_new, before_probe = _predict(model, new[0], new[2], device), _predict(model, probe[0], probe[1], device)
+    heldout_before = _heldout_loss(model, heldout, device)
+    weight, curve = 1, []
     if rec.full_schedule == "constant":  # the paper's: E epochs at the constant rate
         q, y, obj = _cat(heur, old, new) if full else new
         _update(model, q, obj, y, r, config, prior_data, device)
         n_replay = 0
     else:
+        held = None
         if full:
-            q, y, obj = _cat(heur, old, new)
+            queries = _cat(old, new)
+            weight = query_weight(len(heur[0]), len(queries[0]), rec)
+            q, y, obj = _cat(heur, *([queries] * weight))
             n_replay = 0
+            finetune = rec.full_schedule == "finetune"
+            if finetune and not len(heldout[0]):
+                raise ParameterError("model", "holds no held-out objects; the finetune full updates watch them (train the "
+                                              "initial model with a held-out fraction > 0)")
             upd = HeadUpdateConfig(epochs=rec.full_epochs, lr=rec.full_lr, prior_lr=rec.full_lr, batch_size=128,
-                                   prior_batch_size=64, schedule="step", bootstrap=True,
+                                   prior_batch_size=64, schedule="constant" if finetune else "step", bootstrap=True,
+                                   common=len(heur[0]) if rec.common_draws else 0, patience=rec.patience if finetune else 0,
                                    seed=child_seed(config.seed, KEY_UPDATE, r) % (2**63))
+            held = _head_data(*_reorder(heldout), prior_data, device) if finetune else None
         else:
             pool = _cat(heur, old)
             n_replay = min(len(pool[0]), rec.replay * len(new[0]))
@@ -478,11 +537,15 @@ def _update_round(model: GraspModel, r: int, full: bool, config: ActiveConfig, p
             upd = HeadUpdateConfig(epochs=rec.round_epochs, lr=rec.round_lr, prior_lr=rec.round_lr, batch_size=16,
                                    prior_batch_size=16, schedule="constant", seed=child_seed(config.seed, KEY_UPDATE, r) % (2**63))
         with one_thread():
-            update_heads(model, _head_data(q, obj, y, prior_data, device), upd)
+            curve = update_heads(model, _head_data(q, obj, y, prior_data, device), upd, held)
     after_new, after_probe = _predict(model, new[0], new[2], device), _predict(model, probe[0], probe[1], device)
     y_new = np.asarray(new[1], dtype=float)
+    kept = {h: next((row["epoch"] for row in curve if row.get(f"{h}_kept")), -1) for h in ("clf", "prior")}
     return {"round": r, "update": "full" if full else "round", "n_grasps": int(len(y)), "n_new": int(len(y_new)),
-            "n_replay": int(n_replay),
+            "n_replay": int(n_replay), "query_weight": weight,
+            "epochs_run": sum(1 for row in curve if "clf_train_loss" in row), "clf_kept_epoch": kept["clf"],
+            "prior_kept_epoch": kept["prior"], "heldout_loss_before": heldout_before,
+            "heldout_loss_after": _heldout_loss(model, heldout, device),
             "new_abs_dp_mean": float(np.abs(after_new - before_new).mean()) if len(y_new) else None,
             "new_abs_error_before": float(np.abs(y_new - before_new).mean()) if len(y_new) else None,
             "new_abs_error_after": float(np.abs(y_new - after_new).mean()) if len(y_new) else None,
@@ -517,8 +580,8 @@ def run_control(config: ActiveConfig, model_path: str | Path, data_paths: list[s
     t_start = time.perf_counter()
     device = resolve_device(device)
     N, M, K = config.rounds, config.queries_per_round, config.full_update_every
-    init_model, info, identity, run, _, (heur_q, heur_y, heur_obj) = _start_run(config, model_path, data_paths, out, device,
-                                                                               control=True)
+    init_model, info, identity, run, _, (heur_q, heur_y, heur_obj), heldout = _start_run(config, model_path, data_paths, out,
+                                                                                        device, control=True)
     prior_data = info["config"].get("prior_data", "success")
     k = run.completed_checkpoints()
     model = load_model(run.checkpoint(k), device)[0] if k else init_model
@@ -536,7 +599,7 @@ def run_control(config: ActiveConfig, model_path: str | Path, data_paths: list[s
             sel = np.sort(rng.choice(len(heur_y), size=min(M, len(heur_y)), replace=False))
             new = (heur_q[sel], heur_y[sel], heur_obj[torch.from_numpy(sel)])
         with times("training"):
-            entry = _update_round(model, r, full, config, prior_data, device, probe, new, empty, heur)
+            entry = _update_round(model, r, full, config, prior_data, device, probe, new, empty, heur, heldout)
         _append_jsonl(run.file("updates.jsonl"), entry)
         with times("saving"):
             save_model(run.checkpoint(r + 1), model, {**info["config"], "control": identity["config"]}, info["datasets"],

@@ -21,10 +21,28 @@ the same on the heuristic training split plus all queries; the paper's three arm
   data with the passive model's step schedule (``full_lr``, divided by 10 at 1/3 and 2/3 of
   ``full_epochs``), each ensemble member on its own bootstrap resample.
 * **All registered arms**, the ensemble's BALD and Thompson among them.
+
+``teach``: the ensemble recipe with updates that do no harm and queries that keep their weight (issue 25).
+
+* **Updates that do no harm.** Every full update fine-tunes the current heads (``full_lr`` constant,
+  at most ``full_epochs`` epochs) and watches the initial model's held-out split of the training
+  objects: it stops after ``patience`` epochs without a better held-out loss and keeps the best
+  weights, the weights it started from included (the classifier and the prior each on its own loss).
+* **Queries keep their weight.** In a full update each query counts up to ``max_query_weight``
+  times, so that the queries make up at least ``query_share`` of the grasps while they are few; the
+  final update is such a fine-tune, not a re-fit that forgets them.
+* **Every query a label.** A query whose alternatives all collide is planned again from new starts
+  (``replans`` times); one that still finds no free grasp is learnt as a failure, as the heuristic
+  data's colliding grasps are. The ``on_policy`` arms' alternatives keep the planner's order (no
+  diversity reordering), so their label is on the grasp the test planner would execute.
+* **Common random numbers.** Each member's bootstrap resample of the heuristic grasps is drawn from
+  a stream of its own, the same with and without queries, so the active run and its no-query control
+  fit the same resamples of the heuristic data.
 """
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 
 from activegrasp.errors import ParameterError
@@ -40,20 +58,55 @@ class ActiveRecipe:
     round_epochs: int | None  # None: the config's epochs (paper)
     round_lr: float | None  # None: the config's lr (paper)
     replay: int  # grasps replayed from earlier data per new label in a round update
-    full_schedule: str  # "constant" (config.epochs at config.lr) or "step" (the passive schedule)
+    full_schedule: str  # "constant" (config.epochs at config.lr), "step" (the passive schedule) or "finetune"
     full_epochs: int | None
     full_lr: float | None
     all_arms: bool  # every registered arm (else the paper's three)
+    patience: int = 0  # finetune: epochs without a better held-out loss before a full update stops
+    query_share: float = 0.0  # full updates: the queries' least share of the grasps (by weight)
+    max_query_weight: int = 1  # ... each query counted at most this many times
+    replans: int = 0  # a query with no free alternative planned again from new starts, at most this often
+    learn_infeasible: bool = False  # a query with no free grasp is learnt as a failure (else not a label)
+    on_policy: tuple[str, ...] = ()  # arms whose alternatives keep the planner's order
+    common_draws: bool = False  # bootstrap resamples of the heuristic grasps independent of the queries
+
+    def __post_init__(self) -> None:
+        if self.full_schedule not in FULL_SCHEDULES:
+            raise ParameterError("full_schedule", f"must be one of {', '.join(FULL_SCHEDULES)}, got {self.full_schedule!r}")
+        if self.full_schedule == "finetune" and self.patience < 1:
+            raise ParameterError("patience", f"must be a positive integer with the finetune schedule, got {self.patience!r}")
+        if not 0.0 <= self.query_share < 1.0:
+            raise ParameterError("query_share", f"must be in [0, 1), got {self.query_share}")
+        for k in ("max_query_weight",):
+            if not isinstance(getattr(self, k), int) or getattr(self, k) < 1:
+                raise ParameterError(k, f"must be a positive integer, got {getattr(self, k)!r}")
+        if not isinstance(self.replans, int) or self.replans < 0:
+            raise ParameterError("replans", f"must be a non-negative integer, got {self.replans!r}")
 
 
+FULL_SCHEDULES = ("constant", "step", "finetune")
 RECIPES = {
     "paper": ActiveRecipe("paper", "arm", False, 1, 0.0, None, None, 0, "constant", None, None, False),
     "ensemble": ActiveRecipe("ensemble", "surprise", True, 8, 0.5, 5, 1e-3, 4, "step", 30, 1e-3, True),
+    "teach": ActiveRecipe("teach", "surprise", True, 8, 0.5, 3, 3e-4, 4, "finetune", 10, 1e-4, True, patience=2,
+                          query_share=0.25, max_query_weight=4, replans=2, learn_infeasible=True,
+                          on_policy=("max_success",), common_draws=True),
 }
 DEFAULT = "ensemble"
+CHANGEABLE = ("round_epochs", "round_lr", "replay", "full_schedule", "full_epochs", "full_lr", "patience", "query_share",
+              "max_query_weight", "replans", "learn_infeasible", "on_policy", "common_draws", "min_distance", "n_candidates")
+"""The fields an ablation may change (``ActiveConfig.recipe_changes``): one change of the recipe at a time."""
 
 
-def recipe(name: str) -> ActiveRecipe:
+def recipe(name: str, changes: dict | None = None) -> ActiveRecipe:
+    """The recipe ``name``, with ``changes`` (fields of :data:`CHANGEABLE`) applied."""
     if name not in RECIPES:
         raise ParameterError("recipe", f"must be one of {', '.join(RECIPES)}, got {name!r}")
-    return RECIPES[name]
+    rec = RECIPES[name]
+    if changes:
+        bad = sorted(set(changes) - set(CHANGEABLE))
+        if bad:
+            raise ParameterError("recipe_changes", f"names {', '.join(bad)}; changeable: {', '.join(CHANGEABLE)}")
+        changes = {k: tuple(v) if isinstance(v, list) else v for k, v in changes.items()}
+        rec = dataclasses.replace(rec, **changes)
+    return rec

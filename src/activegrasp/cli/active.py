@@ -24,9 +24,11 @@ def add_arguments(p) -> None:
     p.add_argument("--batch-size", type=pi, default=16, help="batch of the updates (default 16)")
     from activegrasp.active import registry
 
-    p.add_argument("--recipe", default="ensemble", choices=["ensemble", "paper"],
+    p.add_argument("--recipe", default="ensemble", choices=["ensemble", "teach", "paper"],
                    help="ensemble (default: collision-checked diverse queries, rewards from the labels' surprise, "
-                        "updates that learn, every registered arm; needs an ensemble model for bald and thompson) or "
+                        "updates that learn, every registered arm; needs an ensemble model for bald and thompson), "
+                        "teach (ensemble with full updates that fine-tune under early stopping on the initial model's "
+                        "held-out objects, queries that keep their weight, re-planned when none is free) or "
                         "paper (the paper's method exactly; --epochs, --lr and --batch-size are its update's)")
     p.add_argument("--arms", default=None, help="comma-separated arms (default: the recipe's); registered: "
                                                 + ", ".join(registry.names()))

@@ -21,9 +21,11 @@ def add_arguments(p) -> None:
                    help="mesh objects (your own scans) to train on instead of the built-in catalogue of 216")
     p.add_argument("--poses", type=_args.count(1000), default=None,
                    help="poses per object of every test set (default: the scale's; paper 25 for the paper's 8, 5 for the others)")
-    p.add_argument("--recipe", default="ensemble", choices=["ensemble", "paper"],
-                   help="how the models are made and planned with: ensemble (default: 5 bootstrap classifier members, plans "
-                        "on their lower confidence bound) or paper (the paper's method exactly: one network, MAP)")
+    p.add_argument("--recipe", default="ensemble", choices=["ensemble", "teach", "paper"],
+                   help="how the models are made and planned with and how the active learner learns: ensemble (default: 5 "
+                        "bootstrap classifier members, plans on their lower confidence bound), teach (the same models; updates "
+                        "that fine-tune under early stopping on held-out objects, queries that keep their weight) or paper "
+                        "(the paper's method exactly: one network, MAP)")
     p.add_argument("--part", default=None,
                    help="run one part of the experiment into --out: seed-K (the heuristic data and evaluation, seed K's models, "
                         "active run, control, evaluations, label efficiency), ablations or variance; merge the parts with "

@@ -46,6 +46,12 @@ RECIPES = {
                        "active learning with collision-checked, diverse queries, rewards from the labels' surprise, updates "
                        "that learn (1e-3 with replay; full updates on the passive schedule) and every registered arm, BALD "
                        "and Thompson among them"),
+    "teach": Recipe("teach", 5, 1.0, 0, "the ensemble recipe's models and planner; active learning whose full updates "
+                    "fine-tune at 1e-4 with early stopping on the initial model's held-out objects (the weights they start "
+                    "from kept when no epoch is better), queries counted up to 4 times so that they are a quarter of a full "
+                    "update's grasps, queries re-planned twice when no alternative is free and learnt as failures when none "
+                    "is, max-success queries in the planner's order, and the heuristic bootstrap resamples shared with the "
+                    "no-query control"),
 }
 DEFAULT_RECIPE = "ensemble"
 

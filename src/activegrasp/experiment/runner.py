@@ -409,8 +409,8 @@ class _Experiment:
             self.stage(L.ablation_stage(strategy), ablation, kind="ablation", test_set=SECONDARY_SET)
 
     def ablation_strategies(self) -> tuple[str, ...]:
-        """The scale's ablations, and with the ensemble recipe (at the scales that ablate) its new arms alone."""
-        extra = ("bald", "thompson") if self.config.recipe == "ensemble" and len(self.sz.ablations) > 1 else ()
+        """The scale's ablations, and with the ensemble recipes (at the scales that ablate) their new arms alone."""
+        extra = ("bald", "thompson") if self.config.recipe != "paper" and len(self.sz.ablations) > 1 else ()
         return (*self.sz.ablations, *extra)
 
     def runs_with_queries(self, chains) -> dict[str, Path]:

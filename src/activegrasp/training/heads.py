@@ -22,7 +22,7 @@ from activegrasp.models.grasp_model import GraspModel
 from activegrasp.rng import child_seed
 from activegrasp.training.schedule import SCHEDULES, lr_at, run_batches, run_epoch
 
-KEY_MEMBER, KEY_BOOTSTRAP = 0x3E3B, 0xB007
+KEY_MEMBER, KEY_BOOTSTRAP, KEY_BOOTSTRAP_REST = 0x3E3B, 0xB007, 0xB008
 
 
 @dataclass(frozen=True)
@@ -40,6 +40,12 @@ class HeadUpdateConfig:
     bootstrap: bool = False
     """each member of an ensemble fits its own resample (with replacement) of the grasps; else every
     member sees all of them, in its own order. One network always sees all of them."""
+    common: int = 0
+    """with ``bootstrap``: the first ``common`` grasps (the heuristic ones) are resampled from a stream of their
+    own and the rest from another, so a fit with and without the rest sees the same resample of them"""
+    patience: int = 0
+    """> 0: early stopping on the held-out grasps (which must be given): each head stops after ``patience``
+    epochs without a better held-out loss and keeps its best weights, those it started from included"""
 
     def __post_init__(self) -> None:
         for k in ("epochs", "batch_size", "prior_batch_size"):
@@ -49,6 +55,9 @@ class HeadUpdateConfig:
             v = getattr(self, k)
             if not (math.isfinite(v) and v > 0):
                 raise ParameterError(k, f"must be a positive finite number, got {v}")
+        for k in ("common", "patience"):
+            if not isinstance(getattr(self, k), int) or getattr(self, k) < 0:
+                raise ParameterError(k, f"must be a non-negative integer, got {getattr(self, k)!r}")
         if self.schedule not in SCHEDULES:
             raise ParameterError("schedule", f"must be one of {', '.join(SCHEDULES)}, got {self.schedule!r}")
 
@@ -84,12 +93,42 @@ def _clf_eval(model: GraspModel, d: HeadData) -> tuple[float, np.ndarray]:
     return loss, torch.sigmoid(logit).cpu().numpy()
 
 
-def member_draws(n: int, n_members: int, seed: int, bootstrap: bool) -> list[torch.Tensor] | None:
-    """Each member's resample of ``range(n)`` (with replacement, seeded per member), or None: all."""
+def member_draws(n: int, n_members: int, seed: int, bootstrap: bool, common: int = 0) -> list[torch.Tensor] | None:
+    """Each member's resample of ``range(n)`` (with replacement, seeded per member), or None: all.
+    ``common`` > 0: ``range(common)`` and the rest are resampled apart, the first from the stream a fit of
+    ``common`` grasps alone uses (common random numbers for fits that differ in the rest)."""
     if not bootstrap or n_members == 1:
         return None
-    return [torch.randint(n, (n,), generator=torch.Generator().manual_seed(child_seed(seed, KEY_BOOTSTRAP, k) % (2**63)))
+
+    def gen(key: int, k: int) -> torch.Generator:
+        return torch.Generator().manual_seed(child_seed(seed, key, k) % (2**63))
+
+    if not 0 < common < n:
+        return [torch.randint(n, (n,), generator=gen(KEY_BOOTSTRAP, k)) for k in range(n_members)]
+    return [torch.cat([torch.randint(common, (common,), generator=gen(KEY_BOOTSTRAP, k)),
+                       common + torch.randint(n - common, (n - common,), generator=gen(KEY_BOOTSTRAP_REST, k))])
             for k in range(n_members)]
+
+
+class _Best:
+    """Early stopping of one head: its best held-out loss so far and the weights that gave it."""
+
+    def __init__(self, module: nn.Module, loss: float, patience: int) -> None:
+        self.module, self.loss, self.patience = module, loss, patience
+        self.epoch, self.since = -1, 0  # -1: the weights the fit started from
+        self.state = {k: v.detach().clone() for k, v in module.state_dict().items()}
+
+    def step(self, epoch: int, loss: float) -> bool:
+        """Record epoch ``epoch``'s held-out loss; True when the head should stop."""
+        if loss < self.loss:
+            self.loss, self.epoch, self.since = loss, epoch, 0
+            self.state = {k: v.detach().clone() for k, v in self.module.state_dict().items()}
+        else:
+            self.since += 1
+        return self.since >= self.patience
+
+    def restore(self) -> None:
+        self.module.load_state_dict(self.state)
 
 
 def member_batches(n: int, batch: int, gens: list[torch.Generator], draws: list[torch.Tensor] | None) -> list[torch.Tensor]:
@@ -103,15 +142,19 @@ def member_batches(n: int, batch: int, gens: list[torch.Generator], draws: list[
 def update_heads(model: GraspModel, train: HeadData, config: HeadUpdateConfig, heldout: HeadData | None = None,
                  progress: Callable = lambda it, desc: it) -> list[dict]:
     """Fit the classifier (every member at once), then the prior, for ``config.epochs`` each,
-    starting from the model's current weights. Returns one row per epoch (training losses;
-    held-out loss, ROC-AUC and NLL when ``heldout`` has grasps)."""
+    starting from the model's current weights. Returns one row per epoch run (training losses;
+    held-out loss, ROC-AUC and NLL when ``heldout`` has grasps); with early stopping (``config.patience``)
+    the row of each head's kept epoch has ``clf_kept`` / ``prior_kept`` true (none: the start was kept)."""
     if len(train) == 0:
         raise ParameterError("train", "holds no grasp")
+    stopping = config.patience > 0
+    if stopping and (heldout is None or len(heldout) == 0):
+        raise ParameterError("heldout", "holds no grasp; early stopping (patience > 0) needs held-out grasps")
     gen = torch.Generator().manual_seed(config.seed)
     n_members = model.n_members
     # member 0 and the prior draw from the stream a single network always used; the others their own
     gens = [gen] + [torch.Generator().manual_seed(child_seed(config.seed, KEY_MEMBER, k) % (2**63)) for k in range(1, n_members)]
-    draws = member_draws(len(train), n_members, config.seed, config.bootstrap)
+    draws = member_draws(len(train), n_members, config.seed, config.bootstrap, config.common)
     device = train.q.device
     pos_weight = torch.tensor(config.pos_weight, device=device)
     curve = [{"epoch": e} for e in range(config.epochs)]
@@ -123,6 +166,9 @@ def update_heads(model: GraspModel, train: HeadData, config: HeadUpdateConfig, h
         return n_members * nn.functional.binary_cross_entropy_with_logits(logits, y_float[idx], pos_weight=pos_weight)
 
     opt = _adam(model.classifier.parameters(), config.lr)  # Adam is per-weight: the members train independently
+    if stopping:
+        model.eval()
+    best = _Best(model.classifier, _clf_eval(model, heldout)[0], config.patience) if stopping else None
     for epoch in progress(range(config.epochs), "classifier"):
         model.classifier.train()
         curve[epoch]["clf_train_loss"] = run_batches(opt, lr_at(epoch, config.epochs, config.lr, config.schedule),
@@ -132,11 +178,23 @@ def update_heads(model: GraspModel, train: HeadData, config: HeadUpdateConfig, h
         if heldout is not None and len(heldout):
             curve[epoch]["clf_heldout_loss"], p = _clf_eval(model, heldout)
             curve[epoch]["heldout_roc_auc"] = classification_metrics(heldout.y.cpu().numpy(), p)["roc_auc"]
+            if best is not None and best.step(epoch, curve[epoch]["clf_heldout_loss"]):
+                break
+    if best is not None:
+        best.restore()
+        if best.epoch >= 0:
+            curve[best.epoch]["clf_kept"] = True
 
     pq, po = train.q[train.prior], train.obj[train.prior]
     hq = heldout.q[heldout.prior] if heldout is not None else None
     ho = heldout.obj[heldout.prior] if heldout is not None else None
     opt = _adam(model.prior.parameters(), config.prior_lr)
+
+    def prior_heldout() -> float:
+        with torch.no_grad():
+            return float(-model.log_prior(hq, ho).mean())
+
+    best = _Best(model.prior, prior_heldout(), config.patience) if stopping and len(hq) and len(pq) else None
     for epoch in progress(range(config.epochs), "prior"):
         model.prior.train()
         if len(pq):
@@ -145,10 +203,15 @@ def update_heads(model: GraspModel, train: HeadData, config: HeadUpdateConfig, h
                 gen, lambda idx: -model.log_prior(pq[idx], po[idx]).mean())
         model.prior.eval()
         if hq is not None and len(hq):
-            with torch.no_grad():
-                curve[epoch]["prior_heldout_nll"] = float(-model.log_prior(hq, ho).mean())
+            curve[epoch]["prior_heldout_nll"] = prior_heldout()
+            if best is not None and best.step(epoch, curve[epoch]["prior_heldout_nll"]):
+                break
+    if best is not None:
+        best.restore()
+        if best.epoch >= 0:
+            curve[best.epoch]["prior_kept"] = True
     model.eval()
-    return curve
+    return [row for row in curve if len(row) > 1]
 
 
 def head_metrics(model: GraspModel, d: HeadData, prefix: str) -> dict[str, float]:

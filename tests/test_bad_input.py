@@ -321,6 +321,7 @@ def _cases() -> list[tuple[str, str, list[str]]]:
     # experiment
     add("experiment", "--scale", ["huge", ""])
     add("experiment", "--recipe", ["bogus", ""])
+    add("experiment", "--initial-sets", ["0", "x", "101"])
     add("experiment", "--out", _paths(["exp_foreign", "words.txt", "exp_badstages", "exp_badconfig", "exp_badjson",
                                        "exp_stagelist", "exp_myreport", "good.h5"] + OUT_FILES_BAD[1:]))
     add("experiment", "--seeds", COUNT_BAD[:5] + ["1000"])

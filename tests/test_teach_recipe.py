@@ -172,3 +172,13 @@ def test_the_teach_control_keeps_the_start_where_no_update_helps(tiny_model, tin
     full = [u for u in ups if u["update"] == "full"]
     assert full and all(u["heldout_loss_after"] <= u["heldout_loss_before"] + 1e-5 for u in full)
     assert all(u["query_weight"] == 1 for u in full)  # no queries
+
+
+def test_the_low_data_setting_is_an_experiment_option():
+    from activegrasp.experiment.config import ExperimentConfig
+
+    assert ExperimentConfig(scale="paper", initial_sets=1).sizes.initial_sets == 1
+    assert ExperimentConfig(scale="paper").sizes.initial_sets == 5
+    assert ExperimentConfig(scale="paper", initial_sets=1).resolved()["sizes"]["initial_sets"] == 1
+    with pytest.raises(ParameterError, match="initial_sets"):
+        ExperimentConfig(scale="tiny", initial_sets=4)  # tiny has 4 sets: passive would have no more data

@@ -26,6 +26,9 @@ def add_arguments(p) -> None:
                         "bootstrap classifier members, plans on their lower confidence bound), teach (the same models; updates "
                         "that fine-tune under early stopping on held-out objects, queries that keep their weight) or paper "
                         "(the paper's method exactly: one network, MAP)")
+    p.add_argument("--initial-sets", type=_args.count(100), default=None,
+                   help="heuristic sets the initial model (and the shared encoder) trains on (default: the scale's, paper 5 of "
+                        "10; 1 is the low-data setting: 924 grasps at paper scale, where queries have room to show)")
     p.add_argument("--part", default=None,
                    help="run one part of the experiment into --out: seed-K (the heuristic data and evaluation, seed K's models, "
                         "active run, control, evaluations, label efficiency), ablations or variance; merge the parts with "
@@ -48,7 +51,7 @@ def run(args) -> dict:
         test_objects = tuple(names)
     config = ExperimentConfig(scale=args.scale, seed=args.seed, seeds=args.seeds,
                               objects_dir=str(Path(args.objects_dir).resolve()) if args.objects_dir else None,
-                              test_objects=test_objects, poses=args.poses, recipe=args.recipe, part=args.part,
+                              test_objects=test_objects, poses=args.poses, recipe=args.recipe, part=args.part, initial_sets=args.initial_sets,
                               train_objects_dir=str(Path(args.train_objects_dir).resolve()) if args.train_objects_dir else None)
     runtime = Runtime(args.workers, _args.backend(args), args.device, args.cache_dir, args.quiet)
     return run_experiment(config, args.out, runtime=runtime)

@@ -119,6 +119,7 @@ class ExperimentConfig:
     train_objects_dir: str | None = None  # mesh objects: the training set instead of the built-in catalogue
     recipe: str = DEFAULT_RECIPE
     part: str | None = None  # None: the whole experiment; else one part of it (PARTS), merged later by `activegrasp report --merge`
+    initial_sets: int | None = None  # heuristic sets of the initial model (default: the scale's; 1: the low-data setting)
 
     def __post_init__(self) -> None:
         if self.part is not None:
@@ -130,6 +131,10 @@ class ExperimentConfig:
             raise ParameterError("recipe", f"must be one of {', '.join(RECIPES)}, got {self.recipe!r}")
         if self.scale not in SCALES:
             raise ParameterError("scale", f"must be one of {', '.join(SCALES)}, got {self.scale!r}")
+        n_sets = SCALE_PRESETS[self.scale].n_sets
+        if self.initial_sets is not None and (not isinstance(self.initial_sets, int) or not 1 <= self.initial_sets < n_sets):
+            raise ParameterError("initial_sets", f"must be an integer from 1 to {n_sets - 1} (the {self.scale} scale has {n_sets} "
+                                                 f"heuristic sets; passive trains on all), got {self.initial_sets!r}")
         if self.seeds is not None and (not isinstance(self.seeds, int) or not 1 <= self.seeds <= 10):
             raise ParameterError("seeds", f"must be an integer from 1 to 10, got {self.seeds!r}")
         if self.poses is not None and (not isinstance(self.poses, int) or not 1 <= self.poses <= 1000):
@@ -145,7 +150,8 @@ class ExperimentConfig:
 
     @property
     def sizes(self) -> ScaleConfig:
-        return SCALE_PRESETS[self.scale]
+        sz = SCALE_PRESETS[self.scale]
+        return sz if self.initial_sets is None else dataclasses.replace(sz, initial_sets=self.initial_sets)
 
     @property
     def n_seeds(self) -> int:

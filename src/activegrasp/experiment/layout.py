@@ -107,8 +107,10 @@ class Layout:
     def label_dir(self) -> Path:
         return self.root / "label_efficiency"
 
-    def label_file(self, method: str, k: int, n_extra: int) -> Path:
-        return self.label_dir() / f"{method}_s{k}_n{n_extra}.json"
+    def label_file(self, method: str, k: int, n_extra: int, test_set: str = SECONDARY_SET) -> Path:
+        """(The secondary set's files keep the names they had when the curve was on that set alone.)"""
+        prefix = "" if test_set == SECONDARY_SET else f"{test_set}_"
+        return self.label_dir() / f"{prefix}{method}_s{k}_n{n_extra}.json"
 
     def label_extra_data(self, k: int, n_extra: int) -> Path:
         return self.label_dir() / f"extra_s{k}_n{n_extra}.h5"
@@ -117,8 +119,9 @@ class Layout:
         return self.label_dir() / f"passive_s{k}_n{n_extra}.pt"
 
     @staticmethod
-    def label_stage(method: str, k: int, n_extra: int) -> str:
-        return f"label_{method}_s{k}_n{n_extra}"
+    def label_stage(method: str, k: int, n_extra: int, test_set: str = SECONDARY_SET) -> str:
+        prefix = "" if test_set == SECONDARY_SET else f"{test_set}_"
+        return f"label_{prefix}{method}_s{k}_n{n_extra}"
 
     def ablation_file(self, strategy: str) -> Path:
         return self.root / "ablation" / f"{SECONDARY_SET}_{strategy}.json"

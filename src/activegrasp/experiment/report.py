@@ -32,6 +32,9 @@ PAPER = {
     "entropy_heuristic": {"config": -33.6, "palm_pose": -1.5, "joints": -32.1},
     "arms": {"max_success": (0.965, 8.11, 933), "max_uncertainty": (0.922, 4.15, 522), "explore": (0.933, 2.53, 597)},
 }
+METHOD_COLOURS = {"heuristic": "tab:gray", "initial": "tab:blue", "passive": "tab:orange", "active": "tab:red",
+                  "control": "tab:purple"}
+"""One colour per method in every figure of the report."""
 COMPARISONS = (("active", "passive"), ("active", "control"), ("active", "initial"), ("control", "initial"),
                ("passive", "initial"), ("initial", "heuristic"))
 """The paired differences the report judges: active - control is what the queries add; active -
@@ -293,7 +296,7 @@ def _success_section(rep: _Report, set_name: str, by_method: dict[str, list]) ->
         pooled = _pooled(by_method[m])
         vals.append(pooled["success_rate"] or 0.0)
         x = np.arange(len(vals)) + (j - (len(present) - 1) / 2) * w
-        ax.bar(x, vals, w, label=m)
+        ax.bar(x, vals, w, label=m, color=METHOD_COLOURS.get(m))
         lo, hi = pooled["ci95_objects"]
         ax.errorbar(x[-1], vals[-1], yerr=[[max(0, vals[-1] - lo)], [max(0, hi - vals[-1])]], color="k", capsize=3)
     ax.set_xticks(np.arange(len(objects) + 1), [*objects, "ALL"], rotation=60, ha="right", fontsize=7)
@@ -328,7 +331,7 @@ def _success_section(rep: _Report, set_name: str, by_method: dict[str, list]) ->
         bins = np.clip((p * 5).astype(int), 0, 4)
         xs = [p[bins == b].mean() for b in range(5) if (bins == b).any()]
         ys = [y[bins == b].mean() for b in range(5) if (bins == b).any()]
-        ax.plot(xs, ys, "o-", label=f"{m} (mean {p.mean():.2f} vs {y.mean():.2f})")
+        ax.plot(xs, ys, "o-", label=f"{m} (mean {p.mean():.2f} vs {y.mean():.2f})", color=METHOD_COLOURS.get(m))
     ax.set_xlabel("predicted p(success)")
     ax.set_ylabel("observed success")
     if ax.get_legend_handles_labels()[0]:  # no model executed a grasp here: an empty plot, no legend
@@ -370,49 +373,84 @@ def _pooled_section(rep: _Report, evals: dict) -> None:
 
 
 def _label_section(rep: _Report, evals: dict) -> None:
-    """Test success against training grasps, every seed, with the object-level interval."""
+    """Test success against training grasps, every seed, on every test set and pooled over them, with the
+    object-level intervals and the paired active - passive difference at every point."""
     lab = records(rep.stages, "label")
     if not lab:
         return
     exp, L = rep.exp, rep.layout
-    pts: dict[str, dict[int, list]] = {"active": {}, "passive": {}}
+    by_set: dict[str, dict[str, dict[int, list]]] = {}
     for rec in lab:
-        r = rep.result(L.label_file(rec["method"], rec["seed_index"], rec["extra_grasps"]))
-        pts[rec["method"]].setdefault(rec["extra_grasps"], []).append((rec["seed_index"], r))
-    main = evals.get(SECONDARY_SET, {})
-    if main.get("initial"):
-        for m in pts:
-            pts[m][0] = main["initial"]
-    if main.get("active"):
-        pts["active"][exp["sizes"]["rounds"] * exp["sizes"]["queries_per_round"]] = main["active"]
+        set_name = rec.get("test_set", SECONDARY_SET)
+        r = rep.result(L.label_file(rec["method"], rec["seed_index"], rec["extra_grasps"], set_name))
+        by_set.setdefault(set_name, {"active": {}, "passive": {}})[rec["method"]].setdefault(rec["extra_grasps"], []).append(
+            (rec["seed_index"], r))
+    n_full = exp["sizes"]["rounds"] * exp["sizes"]["queries_per_round"]
+    for set_name, pts in by_set.items():
+        main = evals.get(set_name, {})
+        if main.get("initial"):
+            for m in pts:
+                pts[m][0] = main["initial"]
+        if main.get("active"):
+            pts["active"][n_full] = main["active"]
+    sets = [s for s in (SECONDARY_SET, *sorted(by_set)) if s in by_set]
+    sets = list(dict.fromkeys(sets))
+    if len(sets) > 1:  # pooled: the sets' runs of one seed together (object names differ between sets)
+        pooled_pts = {"active": {}, "passive": {}}
+        for m in ("active", "passive"):
+            ns = set.intersection(*(set(by_set[s][m]) for s in sets))
+            for n in ns:
+                seeds = sorted({k for s in sets for k, _ in by_set[s][m][n]}, key=repr)
+                pooled_pts[m][n] = [(k, {"scenes": [sc for s in sets for kk, r in by_set[s][m][n] if kk == k
+                                                    for sc in r.get("scenes", [])]}) for k in seeds]
+        by_set = {"pooled": pooled_pts, **by_set}
+        sets = ["pooled", *sets]
     heur = records(rep.stages, "heuristic")
     n0 = sum(v["n_grasps"] for v in heur) * exp["sizes"]["initial_sets"] // max(1, exp["sizes"]["n_sets"])
-    rep.md += [f"## Label efficiency ({SECONDARY_SET} test set, every seed)", "",
+    rep.md += ["## Label efficiency (every test set, every seed)", "",
                f"Test success against the training grasps beyond the initial model's {n0} heuristic grasps: the active "
                "model's round checkpoints (its queries) against passive models given the same numbers of extra heuristic "
-               "grasps; 95 % intervals over objects x seeds.", "",
-               "| extra grasps | active | passive |", "|---|---|---|"]
-    ns = sorted({n for m in pts for n in pts[m]})
-    pooled = {m: {n: _pooled(runs) for n, runs in pts[m].items()} for m in pts}
-    for n in ns:
-        rep.md.append(f"| {n} | " + " | ".join(
-            f"{_pct(pooled[m][n]['success_rate'])} {_ci(pooled[m][n]['ci95_objects'])} ({len(pts[m][n])} seeds)"
-            if n in pooled[m] else "-" for m in pts) + " |")
-    rep.md.append("")
-    fig, ax = rep.plt.subplots(figsize=(5, 3.4))
-    for m in pts:
-        xs = sorted(pooled[m])
-        if len(xs) < 2:
-            continue
-        v = np.array([pooled[m][n]["success_rate"] for n in xs])
-        lo = np.array([pooled[m][n]["ci95_objects"][0] for n in xs])
-        hi = np.array([pooled[m][n]["ci95_objects"][1] for n in xs])
-        ax.errorbar(n0 + np.array(xs), v, yerr=[np.clip(v - lo, 0, None), np.clip(hi - v, 0, None)], marker="o", capsize=3, label=m)
-    ax.set_xlabel("training grasps (heuristic + extra)")
-    ax.set_ylabel("test success")
-    ax.set_ylim(0, 1)
-    ax.legend(fontsize=8)
-    rep.save(fig, "label_efficiency.png", "Label efficiency: test success against training grasps")
+               "grasps (the same seeds and encoder); 95 % intervals over objects x seeds; active − passive is paired on the "
+               "same scenes.", ""]
+    out = rep.data.setdefault("label_efficiency", {})
+    fig, axes = rep.plt.subplots(1, len(sets), figsize=(4.2 * len(sets), 3.4), squeeze=False)
+    for ax, set_name in zip(axes[0], sets, strict=True):
+        pts = by_set[set_name]
+        rep.md += [f"### {set_name}", "", "| extra grasps | active | passive | active − passive [95 % CI] | p | verdict |",
+                   "|---|---|---|---|---|---|"]
+        ns = sorted({n for m in pts for n in pts[m]})
+        pooled = {m: {n: _pooled(runs) for n, runs in pts[m].items()} for m in pts}
+        for n in ns:
+            cells = [f"{_pct(pooled[m][n]['success_rate'])} {_ci(pooled[m][n]['ci95_objects'])} ({len(pts[m][n])} seeds)"
+                     if n in pooled[m] else "-" for m in pts]
+            row = {m: {"success_rate": pooled[m][n]["success_rate"], "ci95_objects": list(pooled[m][n]["ci95_objects"])}
+                   for m in pts if n in pooled[m]}
+            c = _comparison(pts["active"][n], pts["passive"][n]) if n in pts["active"] and n in pts["passive"] and n > 0 else {}
+            if c:
+                row["active - passive"] = _difference_json(c)
+                ci = "-" if not np.isfinite(c["ci95"][0]) else f"[{100 * c['ci95'][0]:+.1f}, {100 * c['ci95'][1]:+.1f}]"
+                cells += [f"{100 * c['difference']:+.1f} {ci}", f"{c['p_value']:.3g}", c["verdict"]]
+            else:
+                cells += ["-", "-", "-"]
+            out.setdefault(set_name, {})[str(n)] = row
+            rep.md.append(f"| {n} | " + " | ".join(cells) + " |")
+        rep.md.append("")
+        for m in pts:
+            xs = sorted(pooled[m])
+            if len(xs) < 2:
+                continue
+            v = np.array([pooled[m][n]["success_rate"] for n in xs])
+            lo = np.array([pooled[m][n]["ci95_objects"][0] for n in xs])
+            hi = np.array([pooled[m][n]["ci95_objects"][1] for n in xs])
+            ax.errorbar(n0 + np.array(xs), v, yerr=[np.clip(v - lo, 0, None), np.clip(hi - v, 0, None)], marker="o", capsize=3,
+                        label=m, color=METHOD_COLOURS.get(m))
+        ax.set_title(set_name, fontsize=9)
+        ax.set_xlabel("training grasps (heuristic + extra)")
+        ax.set_ylabel("test success")
+        ax.set_ylim(0, 1)
+        if ax.get_legend_handles_labels()[0]:
+            ax.legend(fontsize=8)
+    rep.save(fig, "label_efficiency.png", "Label efficiency: test success against training grasps, per test set and pooled")
 
 
 def _variance_section(rep: _Report, evals: dict) -> None:
@@ -469,7 +507,8 @@ def _sweep_section(rep: _Report, evals: dict) -> None:
         v = np.array([per[w]["success_rate"] for w in ws])
         lo = np.array([per[w]["ci95_objects"][0] for w in ws])
         hi = np.array([per[w]["ci95_objects"][1] for w in ws])
-        ax.errorbar(np.arange(len(ws)), v, yerr=[np.clip(v - lo, 0, None), np.clip(hi - v, 0, None)], marker="o", capsize=3, label=m)
+        ax.errorbar(np.arange(len(ws)), v, yerr=[np.clip(v - lo, 0, None), np.clip(hi - v, 0, None)], marker="o", capsize=3, label=m,
+                    color=METHOD_COLOURS.get(m))
         ax.set_xticks(np.arange(len(ws)), [f"{w:g}" for w in ws])
     ax.set_xlabel("prior weight w")
     ax.set_ylabel("success rate")

@@ -35,6 +35,7 @@ files this command did not write, is refused; the one setting that may grow is `
 from __future__ import annotations
 
 import dataclasses
+import functools
 import json
 import sys
 import time
@@ -309,35 +310,43 @@ class _Experiment:
         return sorted({max(1, (self.sz.rounds * j) // 4) for j in (1, 2, 3)} - {self.sz.rounds})
 
     def label_efficiency(self, k: int) -> None:
-        """Test success against the number of training grasps: seed ``k``'s active round checkpoints, and
-        passive models given the same numbers of extra heuristic grasps (seed ``k``'s encoder and seed)."""
+        """Test success against the number of training grasps, on every test set: seed ``k``'s active round
+        checkpoints, and passive models given the same numbers of extra heuristic grasps (seed ``k``'s encoder
+        and seed), each trained once (in the secondary set's stage) and evaluated on every set."""
         from activegrasp.rng import child_seed
         from activegrasp.training import TrainConfig, train_model
 
         L = self.layout
-        objects, objects_dir = self.test_sets[SECONDARY_SET]
-        poses = self.config.poses_of(SECONDARY_SET)
         L.label_dir().mkdir(exist_ok=True)
         M = self.sz.queries_per_round
+        sets = [SECONDARY_SET, *(s for s in self.test_sets if s != SECONDARY_SET)]
         for r in self.quarters():
             ckpt = str(L.run_dir("active", k) / "checkpoints" / f"round_{r:04d}.pt")
-            self.stage(L.label_stage("active", k, r * M), lambda ckpt=ckpt, r=r: self.evaluate(
-                objects, objects_dir, poses, ckpt, L.label_file("active", k, r * M)),
-                kind="label", method="active", seed_index=k, test_set=SECONDARY_SET, extra_grasps=r * M)
+            for set_name in sets:
+                objects, objects_dir = self.test_sets[set_name]
+                self.stage(L.label_stage("active", k, r * M, set_name), lambda ckpt=ckpt, r=r, set_name=set_name, objects=objects,
+                           objects_dir=objects_dir: self.evaluate(objects, objects_dir, self.config.poses_of(set_name), ckpt,
+                                                                  L.label_file("active", k, r * M, set_name)),
+                           kind="label", method="active", seed_index=k, test_set=set_name, extra_grasps=r * M)
         tc = TrainConfig(epochs=self.sz.epochs, ae_epochs=self.sz.ae_epochs, ensemble=self.recipe.ensemble, seed=self.seed_of(k), device=self.rt.device)
         for r in [*self.quarters(), self.sz.rounds]:
             n_extra = r * M
+            model = L.label_model(k, n_extra)
 
-            def passive_n(n_extra=n_extra) -> dict:
-                extra = L.label_extra_data(k, n_extra)
-                _subset_dataset(self.sets[self.sz.initial_sets:], n_extra, child_seed(self.config.seed, 0x5AB, k, n_extra) % (2**31), extra)
-                model = L.label_model(k, n_extra)
-                train_model([*self.initial_sets, str(extra)], model, tc, encoder=str(L.model("initial", k)), quiet=True,
-                            encoder_store=L.encoders)
-                return self.evaluate(objects, objects_dir, poses, str(model), L.label_file("passive", k, n_extra))
+            def passive_n(n_extra=n_extra, model=model, set_name=SECONDARY_SET) -> dict:
+                if set_name == SECONDARY_SET:  # trained here (again, on a resume: the same bits from the same seed)
+                    extra = L.label_extra_data(k, n_extra)
+                    _subset_dataset(self.sets[self.sz.initial_sets:], n_extra, child_seed(self.config.seed, 0x5AB, k, n_extra) % (2**31),
+                                    extra)
+                    train_model([*self.initial_sets, str(extra)], model, tc, encoder=str(L.model("initial", k)), quiet=True,
+                                encoder_store=L.encoders)
+                objects, objects_dir = self.test_sets[set_name]
+                return self.evaluate(objects, objects_dir, self.config.poses_of(set_name), str(model),
+                                     L.label_file("passive", k, n_extra, set_name))
 
-            self.stage(L.label_stage("passive", k, n_extra), passive_n, kind="label", method="passive", seed_index=k,
-                       test_set=SECONDARY_SET, extra_grasps=n_extra)
+            for set_name in sets:
+                self.stage(L.label_stage("passive", k, n_extra, set_name), functools.partial(passive_n, set_name=set_name),
+                           kind="label", method="passive", seed_index=k, test_set=set_name, extra_grasps=n_extra)
 
     def variance(self) -> None:
         """Where the seed spread comes from: around the seed-0 passive model, each source varied alone over

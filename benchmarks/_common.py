@@ -64,7 +64,7 @@ def bench_model(path: str | None, ensemble: int = 1) -> str:
     CACHE.mkdir(exist_ok=True)
     data, model = CACHE / "bench_data.h5", CACHE / "bench_model.pt"
     if not model.is_file():
-        from activegrasp.sim.objects import ObjectRegistry
+        from activegrasp.sim.catalogue import ObjectRegistry
 
         objects = tuple(ObjectRegistry.default().names("train"))
         if not data.is_file():

@@ -21,7 +21,7 @@ from activegrasp.evaluation.evaluate import EvalConfig, evaluate
 from activegrasp.experiment.config import RECIPES, SCALE_PRESETS
 from activegrasp.planning.config import MapConfig
 from activegrasp.rng import child_seed
-from activegrasp.sim.objects import ObjectRegistry
+from activegrasp.sim.catalogue import ObjectRegistry
 
 MODELS = {"paper": "initial_k1_s0.pt", "ensemble": "initial_k5_s0.pt"}  # the recipes' kinds of model
 ABLATIONS = ("bald", "thompson", "success")

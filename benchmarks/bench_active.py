@@ -20,7 +20,7 @@ from activegrasp.active import ARMS, QueryArms, registry
 from activegrasp.models import load_model
 from activegrasp.pipeline.scene import SceneRunner, SceneSetup, scene_jobs
 from activegrasp.planning.model_planner import ObjectFeatures
-from activegrasp.sim.objects import ObjectRegistry
+from activegrasp.sim.catalogue import ObjectRegistry
 from activegrasp.training.heads import HeadData, HeadUpdateConfig, update_heads
 
 

@@ -15,7 +15,8 @@ from pathlib import Path
 
 from _common import write
 from activegrasp.collect import CollectConfig, collect
-from activegrasp.pipeline.executor import Backend, backend_session, close_pools
+from activegrasp.pipeline.backends import backend_session
+from activegrasp.pipeline.executor import Backend, close_pools
 
 OBJECTS = ("box_01", "can_02", "bottle_03", "jar_01", "sphere_00", "mug_00", "bowl_01", "convex_02", "sugar_box", "mustard_bottle")
 

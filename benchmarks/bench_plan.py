@@ -21,7 +21,7 @@ from activegrasp.models import load_model
 from activegrasp.pipeline.scene import SceneRunner, SceneSetup, scene_jobs
 from activegrasp.planning.map_inference import MapConfig
 from activegrasp.planning.model_planner import ModelPlanner
-from activegrasp.sim.objects import ObjectRegistry
+from activegrasp.sim.catalogue import ObjectRegistry
 
 
 def main() -> None:

@@ -142,7 +142,7 @@ def main() -> None:
     ap.add_argument("--render", default="lego", help="objects whose best grasp is pictured beside the JSON (needs GL; '' for none)")
     ap.add_argument("--out", default="benchmarks/results/graspability.json")
     args = ap.parse_args()
-    from activegrasp.sim.objects import ObjectRegistry
+    from activegrasp.sim.catalogue import ObjectRegistry
 
     reg = ObjectRegistry.default(args.objects_dir, args.cache_dir)
     if args.objects:

@@ -15,7 +15,7 @@ import numpy as np
 from _common import write
 from activegrasp.collect import CollectConfig, CollectWorker
 from activegrasp.pipeline.scene import scene_jobs
-from activegrasp.sim.objects import ObjectRegistry
+from activegrasp.sim.catalogue import ObjectRegistry
 from activegrasp.sim.trial import GraspTrial, TrialConfig
 
 

@@ -20,7 +20,7 @@ from activegrasp.evaluation.evaluate import EvalConfig, evaluate
 from activegrasp.experiment.config import SCALE_PRESETS
 from activegrasp.planning.config import MapConfig
 from activegrasp.rng import child_seed
-from activegrasp.sim.objects import ObjectRegistry
+from activegrasp.sim.catalogue import ObjectRegistry
 from activegrasp.training import TrainConfig, train_model
 
 

@@ -18,7 +18,7 @@ import numpy as np
 from activegrasp.geometry.transforms import invert_transform, transform_points
 from activegrasp.perception import PerceptionConfig, perceive
 from activegrasp.sim.camera import CameraConfig, DepthCamera
-from activegrasp.sim.objects import ObjectRegistry
+from activegrasp.sim.catalogue import ObjectRegistry
 from activegrasp.sim.scene import SimWorld
 
 

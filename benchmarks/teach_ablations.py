@@ -36,7 +36,7 @@ CONTROLS = ("teach", "ensemble")
 def _setup(exp_dir: Path):
     from activegrasp.experiment.config import ExperimentConfig
     from activegrasp.planning.config import MapConfig
-    from activegrasp.sim.objects import ObjectRegistry
+    from activegrasp.sim.catalogue import ObjectRegistry
 
     exp = json.loads((exp_dir / "experiment.json").read_text())
     c = exp["config"]

@@ -28,7 +28,7 @@ def pytest_collection_modifyitems(config, items):
 
 @pytest.fixture(scope="session")
 def registry():
-    from activegrasp.sim.objects import ObjectRegistry
+    from activegrasp.sim.catalogue import ObjectRegistry
 
     return ObjectRegistry.default()
 

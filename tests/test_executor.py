@@ -7,7 +7,8 @@ import numpy as np
 import pytest
 
 from activegrasp.errors import ParameterError
-from activegrasp.pipeline.executor import LocalExecutor, make_executor
+from activegrasp.pipeline.backends import make_executor
+from activegrasp.pipeline.executor import LocalExecutor
 from activegrasp.rng import SceneStreams
 
 

@@ -2,6 +2,7 @@
 (killed and resumed: ``test_crash_safety``)."""
 
 import json
+import re
 import shutil
 
 from conftest import last_json
@@ -39,6 +40,47 @@ def test_the_report_has_every_section_with_numbers(tiny_experiment):
     for name in r["report"]["figures"]:
         assert (out / "figures" / name).stat().st_size > 2000
         assert f'src="figures/{name}"' in html
+    text = re.sub(r"<[^>]+>", "", html)  # what a reader sees: no markdown left unrendered
+    for literal in ("**", "|---", "![", "> **"):
+        assert literal not in text, literal
+    assert "<strong>Statistics.</strong>" in html and "<blockquote>" in html
+    box = md[md.index("> **What this run shows**"):md.index("## Success on the test objects")]
+    assert "survive:" in box and md.index("> **What this run shows**") < md.index("## Success")
+    pooled = json.loads((out / "report.json").read_text())["differences"]["pooled"]
+    for name, c in pooled.items():  # the box says each pooled difference, on the side its verdict puts it
+        side = box.index("Differences that do not survive")
+        where = box.index(f"{name.replace(' - ', ' − ')}: {100 * c['difference']:+.1f} points")
+        assert (where < side) == (c["verdict"] == "survives"), name
+
+
+def test_one_colour_per_method_in_every_figure(tiny_experiment):
+    """The success, calibration and label-efficiency figures draw each method in its colour of METHOD_COLOURS."""
+    from matplotlib.colors import to_hex
+
+    from activegrasp.experiment import report
+
+    seen = {}
+    real_save = report._Report.save
+
+    def save(self, fig, name, caption):
+        for ax in fig.axes:
+            handles, labels = ax.get_legend_handles_labels()
+            for h, label in zip(handles, labels, strict=True):
+                m = label.split(" ")[0]
+                if m in report.METHOD_COLOURS:
+                    colour = h.patches[0].get_facecolor() if hasattr(h, "patches") else (
+                        h.lines[0].get_color() if hasattr(h, "lines") else h.get_color())
+                    seen.setdefault(m, set()).add(to_hex(colour))
+        real_save(self, fig, name, caption)
+
+    import pytest
+
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(report._Report, "save", save)
+        report.write_report(tiny_experiment[0])
+    assert set(seen) >= {"heuristic", "initial", "passive", "active", "control"}
+    for m, colours in seen.items():
+        assert colours == {to_hex(report.METHOD_COLOURS[m])}, m
 
 
 def test_a_finished_experiment_is_not_redone_and_other_settings_are_refused(tiny_experiment, tmp_path):

@@ -13,7 +13,8 @@ import pytest
 
 ray = pytest.importorskip("ray")
 
-from activegrasp.pipeline.executor import Backend, make_executor  # noqa: E402
+from activegrasp.pipeline.backends import make_executor  # noqa: E402
+from activegrasp.pipeline.executor import Backend  # noqa: E402
 from activegrasp.pipeline.ray_executor import RayExecutor, batch_size_for  # noqa: E402
 from conftest import last_json  # noqa: E402
 from conftest import run_cli as run  # noqa: E402

@@ -18,7 +18,8 @@ from pathlib import Path
 from activegrasp.data.store import GraspStore, dataset_info
 from activegrasp.errors import ParameterError
 from activegrasp.perception.observation import PerceptionConfig
-from activegrasp.pipeline.executor import Backend, WorkerDied, make_executor
+from activegrasp.pipeline.backends import make_executor
+from activegrasp.pipeline.executor import Backend, WorkerDied
 from activegrasp.pipeline.rows import grasp_row, lost_scene_row, scene_row
 from activegrasp.pipeline.scene import SceneJob, SceneRunner, SceneSetup, scene_jobs
 from activegrasp.planning.heuristic import HeuristicConfig, HeuristicPlanner

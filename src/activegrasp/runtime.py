@@ -25,7 +25,7 @@ class Runtime:
     @contextlib.contextmanager
     def session(self):
         """Hold the backend's connection (one Ray start) for everything run inside the block."""
-        from activegrasp.pipeline.executor import backend_session
+        from activegrasp.pipeline.backends import backend_session
 
         with backend_session(self.backend, self.workers):
             yield self

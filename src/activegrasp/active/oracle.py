@@ -18,7 +18,8 @@ from typing import Any, Protocol
 import numpy as np
 
 from activegrasp.perception.observation import ObjectObservation
-from activegrasp.pipeline.executor import Backend, make_executor
+from activegrasp.pipeline.backends import make_executor
+from activegrasp.pipeline.executor import Backend
 from activegrasp.pipeline.jobs import SceneJob
 
 

@@ -109,7 +109,7 @@ def map_config(args):
 
 def selected_objects(args) -> tuple[str, ...]:
     """The names that ``--objects`` selects (with ``--objects-dir``)."""
-    from activegrasp.sim.objects import ObjectRegistry
+    from activegrasp.sim.catalogue import ObjectRegistry
 
     reg = ObjectRegistry.default(args.objects_dir, cache_dir=args.cache_dir)
     return tuple(o.name for o in reg.select(args.objects))

@@ -14,7 +14,7 @@ def add_arguments(p) -> None:
 
 
 def run(args) -> dict:
-    from activegrasp.sim.objects import ObjectRegistry
+    from activegrasp.sim.catalogue import ObjectRegistry
 
     reg = ObjectRegistry.default(args.objects_dir, cache_dir=args.cache_dir)
     objs = [o for o in reg if args.set == "all" or o.set == args.set]

@@ -22,7 +22,8 @@ import numpy as np
 from activegrasp.errors import ParameterError
 from activegrasp.metrics import cluster_rate, wilson_interval
 from activegrasp.outputs import check_output, write_text_atomic
-from activegrasp.pipeline.executor import Backend, WorkerDied, make_executor
+from activegrasp.pipeline.backends import make_executor
+from activegrasp.pipeline.executor import Backend, WorkerDied
 from activegrasp.pipeline.rows import grasp_row, jsonable_row
 from activegrasp.pipeline.scene import SceneJob, SceneRunner, SceneSetup, scene_jobs
 from activegrasp.planning.config import MapConfig

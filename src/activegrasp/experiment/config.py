@@ -64,7 +64,7 @@ sources around the seed-0 passive model). A part rebuilds what it needs of anoth
 seed-0 models, the seeds' encoders) from the same seeds; the merge checks that they came out the same."""
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class ScaleConfig:
     """Sizes of every stage."""
 
@@ -93,18 +93,22 @@ class ScaleConfig:
 
 SCALE_PRESETS = {
     # the test suite's: under 2 minutes on 2 cores
-    "tiny": ScaleConfig(("can_01", "bottle_02", "box_02", "jar_00"), ("pringles_can", "sugar_box"), 1, 3, 4, 2,
-                        4, 1, 3, 6, 2, 1, map_starts=4, map_iter=10, ablations=("round-robin",),
-                        novel_objects=("novel_can_00", "novel_plate_01"), poses_large=1, prior_weights=(0.0, 0.5)),
+    "tiny": ScaleConfig(train_objects=("can_01", "bottle_02", "box_02", "jar_00"), test_objects=("pringles_can", "sugar_box"),
+                        scenes_per_object=1, grasps_per_scene=3, n_sets=4, initial_sets=2, epochs=4, ae_epochs=1, rounds=3,
+                        queries_per_round=6, full_update_every=2, poses_per_object=1, map_starts=4, map_iter=10,
+                        ablations=("round-robin",), novel_objects=("novel_can_00", "novel_plate_01"), poses_large=1,
+                        prior_weights=(0.0, 0.5)),
     # make demo's: a few minutes on 2 cores
-    "small": ScaleConfig(None, None, 1, 12, 10, 5, 50, 8, 6, 8, 3, 3,
-                         novel_objects=("novel_box_00", "novel_can_01", "novel_bar_00", "novel_plate_01"), poses_large=2,
-                         objects_per_set=44, prior_weights=(0.5,)),
+    "small": ScaleConfig(train_objects=None, test_objects=None, scenes_per_object=1, grasps_per_scene=12, n_sets=10,
+                         initial_sets=5, epochs=50, ae_epochs=8, rounds=6, queries_per_round=8, full_update_every=3,
+                         poses_per_object=3, novel_objects=("novel_box_00", "novel_can_01", "novel_bar_00", "novel_plate_01"),
+                         poses_large=2, objects_per_set=44, prior_weights=(0.5,)),
     # the paper's sizes: 10 sets of 924 grasps (9,240; the paper 8,988: 132 objects x 1 scene x 7 grasps,
     # each object of the 216 in about 6 sets), 128 x 16 queries, 25 poses per paper test object and
     # method (200 attempts per method, the paper 40), 5 poses of every novel and mesh object, 5 seeds
-    "paper": ScaleConfig(None, None, 1, 7, 10, 5, 90, 30, 128, 16, 4, 25, ablations=ABLATIONS, poses_large=5, seeds=5,
-                         objects_per_set=132),
+    "paper": ScaleConfig(train_objects=None, test_objects=None, scenes_per_object=1, grasps_per_scene=7, n_sets=10,
+                         initial_sets=5, epochs=90, ae_epochs=30, rounds=128, queries_per_round=16, full_update_every=4,
+                         poses_per_object=25, ablations=ABLATIONS, poses_large=5, seeds=5, objects_per_set=132),
 }
 
 

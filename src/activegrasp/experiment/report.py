@@ -3,7 +3,6 @@ figures beside them (``figures/``), offline (nothing is fetched), the paper's nu
 
 from __future__ import annotations
 
-import html
 import json
 import math
 from pathlib import Path
@@ -221,7 +220,7 @@ def _comparison(runs_a: list[tuple[int | None, dict]], runs_b: list[tuple[int | 
 def _other_recipe(name: str) -> str:
     from activegrasp.experiment.config import RECIPES
 
-    return " ".join(f"(The other recipe, `{k}`: {r.description}; `--recipe {k}`.)" for k, r in RECIPES.items() if k != name)
+    return "(Other recipes: " + "; ".join(f"`--recipe {k}`: {r.description}" for k, r in RECIPES.items() if k != name) + ".)"
 
 
 def _statistics_intro(rep: _Report) -> None:
@@ -704,6 +703,7 @@ def _write_report(out: Path) -> dict:
         raise InputError(f"{figs} is a file; the report writes its figures in that folder")
     evals = rep.evals()
     _statistics_intro(rep)
+    head = len(rep.md)
     for set_name, by_method in evals.items():
         _success_section(rep, set_name, by_method)
     _pooled_section(rep, evals)
@@ -716,6 +716,7 @@ def _write_report(out: Path) -> dict:
     _pictures_section(rep)
     _training_section(rep)
     _stages_section(rep)
+    rep.md[head:head] = _summary_box(rep)
     figs.mkdir(exist_ok=True)
     for name, data in rep.pngs.items():
         with atomic_path(figs / name) as tmp:
@@ -740,37 +741,36 @@ def _finite(x):
     return x
 
 
+def _summary_box(rep: _Report) -> list[str]:
+    """What this run shows, first: the headline paired differences (pooled over every test set when there
+    are several, else the one set) that survive, and those that do not."""
+    diffs = rep.data["differences"]
+    where = "pooled" if "pooled" in diffs else next(iter(diffs), None)
+    if where is None:
+        return []
+    shown = {"survives": [], "not": []}
+    for name, c in diffs[where].items():
+        ci = c.get("ci95") or [float("nan")] * 2
+        interval = f" [{100 * ci[0]:+.1f}, {100 * ci[1]:+.1f}]" if np.isfinite(ci[0]) else ""
+        line = f"{name.replace(' - ', ' − ')}: {100 * c['difference']:+.1f} points{interval}, p = {c['p_value']:.2g}"
+        shown["survives" if c.get("verdict") == "survives" else "not"].append(line)
+    scope = "pooled over every test set" if where == "pooled" else f"the {where} test set"
+    out = ["> **What this run shows** (" + scope + f", {rep.exp.get('seeds', 1)} learning seed(s); paired per object, "
+           "95 % intervals over objects x seeds)", ">"]
+    out += ["> Differences that survive: " + ("; ".join(shown["survives"]) if shown["survives"] else "none") + ".", ">",
+            "> Differences that do not survive: " + ("; ".join(shown["not"]) if shown["not"] else "none") + ".", ""]
+    return out
+
+
 def _html(md: str) -> str:
-    """The report's markdown as a plain offline HTML page (tables, headings, images, paragraphs)."""
-    body, table = [], []
+    """The report's markdown as an offline HTML page, rendered by markdown-it-py (CommonMark with tables; raw
+    HTML in the text is escaped, not passed through)."""
+    from markdown_it import MarkdownIt
 
-    def flush_table():
-        if table:
-            rows = [r for r in table if not set(r.replace("|", "").strip()) <= {"-"}]
-            cells = [[html.escape(c.strip()) for c in r.strip().strip("|").split("|")] for r in rows]
-            body.append("<table><thead><tr>" + "".join(f"<th>{c}</th>" for c in cells[0]) + "</tr></thead><tbody>"
-                        + "".join("<tr>" + "".join(f"<td>{c}</td>" for c in r) + "</tr>" for r in cells[1:]) + "</tbody></table>")
-            table.clear()
-
-    for line in md.splitlines():
-        if line.startswith("|"):
-            table.append(line)
-            continue
-        flush_table()
-        if line.startswith("# "):
-            body.append(f"<h1>{html.escape(line[2:])}</h1>")
-        elif line.startswith("## "):
-            body.append(f"<h2>{html.escape(line[3:])}</h2>")
-        elif line.startswith("### "):
-            body.append(f"<h3>{html.escape(line[4:])}</h3>")
-        elif line.startswith("!["):
-            alt, src = line[2:].split("](", 1)
-            body.append(f'<figure><img src="{html.escape(src.rstrip(")"))}" alt="{html.escape(alt)}"><figcaption>{html.escape(alt)}</figcaption></figure>')
-        elif line.strip():
-            body.append(f"<p>{html.escape(line)}</p>")
-    flush_table()
+    body = MarkdownIt("commonmark", {"html": False}).enable("table").render(md)
     style = ("body{font-family:sans-serif;max-width:1100px;margin:2em auto;padding:0 1em;color:#222}"
              "table{border-collapse:collapse;margin:1em 0;font-size:14px}td,th{border:1px solid #bbb;padding:4px 8px}"
-             "th{background:#eee}img{max-width:100%}figcaption{font-size:12px;color:#555}")
-    return f"<!DOCTYPE html><html><head><meta charset='utf-8'><title>activegrasp report</title><style>{style}</style></head><body>{''.join(body)}</body></html>"
-
+             "th{background:#eee}img{max-width:100%}blockquote{border:2px solid #4a7;background:#f3faf5;margin:1em 0;"
+             "padding:.2em 1em;border-radius:6px}")
+    return (f"<!DOCTYPE html><html><head><meta charset='utf-8'><title>activegrasp report</title><style>{style}</style></head>"
+            f"<body>{body}</body></html>")

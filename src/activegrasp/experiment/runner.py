@@ -118,7 +118,7 @@ class _Experiment:
     def __init__(self, config: ExperimentConfig, out: Path, rt: Runtime) -> None:
         from activegrasp.experiment.report import check_report_outputs
         from activegrasp.planning.config import MapConfig
-        from activegrasp.sim.objects import ObjectRegistry
+        from activegrasp.sim.catalogue import ObjectRegistry
 
         self.config, self.rt, self.sz = config, rt, config.sizes
         self.layout = Layout(out)

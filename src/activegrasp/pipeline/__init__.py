@@ -5,7 +5,7 @@ MuJoCo (a cluster driver can import it without the simulator)."""
 import importlib
 
 _EXPORTS = {
-    "Executor": "executor", "LocalExecutor": "executor", "make_executor": "executor", "Backend": "executor",
+    "Executor": "executor", "LocalExecutor": "executor", "make_executor": "backends", "Backend": "executor",
     "RayExecutor": "ray_executor",
     "grasp_row": "rows", "jsonable_row": "rows", "scene_row": "rows",
     "ObservedScene": "scene", "SceneRunner": "scene", "SceneSetup": "scene", "SceneJob": "jobs", "scene_jobs": "jobs",

@@ -25,7 +25,7 @@ from activegrasp.perception.observation import (
 from activegrasp.pipeline.jobs import SceneJob, scene_jobs
 from activegrasp.rng import SceneStreams
 from activegrasp.sim.camera import CameraConfig, DepthCamera, DepthImage
-from activegrasp.sim.objects import ObjectRegistry
+from activegrasp.sim.catalogue import ObjectRegistry
 from activegrasp.sim.scene import SceneConfig, SettledScene, SimWorld
 from activegrasp.sim.trial import GraspTrial, TrialConfig, TrialOutcome
 from activegrasp.types import Preshape

@@ -29,6 +29,7 @@ VARIANTS = {  # name: (recipe, recipe changes, strategy)
     "uncertainty-alone": ("teach", {}, "uncertainty"),
     "success-alone": ("teach", {}, "success"),
     "ensemble": ("ensemble", {}, "ucb"),
+    "with-fallback": ("teach", {"fallback_samples": 32}, "ucb"),
 }
 CONTROLS = ("teach", "ensemble")
 

@@ -127,3 +127,33 @@ def test_gaussian_entropy_against_the_closed_form():
     y[:, 3] *= 0.1
     assert gaussian_entropy(y) - gaussian_entropy(x) == pytest.approx(math.log(0.1), abs=1e-9)
     assert gaussian_entropy(x[:, :6]) + gaussian_entropy(x[:, 6:]) == pytest.approx(gaussian_entropy(x), abs=0.02)
+
+
+def test_a_model_is_planned_with_the_settings_its_recipe_recorded(finished_tiny_experiment):
+    """The experiment's checkpoints record its planner (tiny scale: 4 starts, 10 iterations, kappa 1); plan and
+    evaluate default to them, an option given wins, and the output says where each setting came from."""
+    import json
+
+    from activegrasp.models.grasp_model import read_checkpoint
+
+    model = finished_tiny_experiment / "models" / "initial_s0.pt"
+    active = finished_tiny_experiment / "active_s0" / "final.pt"
+    for m in (model, active):  # the active run's checkpoints inherit the initial model's
+        planner = json.loads(read_checkpoint(m, need_encoder=False)["config"])["planner"]
+        assert planner["pessimism"] == 1.0 and planner["n_starts"] == 4 and planner["max_iter"] == 10
+    r = last_json(run("plan", "--model", str(model), "--object", "pringles_can", "--json"))
+    assert r["planner_from"]["pessimism"] == {"value": 1.0, "from": "checkpoint"}
+    assert r["planner_from"]["n_starts"] == {"value": 4, "from": "checkpoint"}
+    p = run("plan", "--model", str(model), "--object", "pringles_can", "--pessimism", "0")
+    assert "pessimism 0 (option)" in p.stdout and "n_starts 4 (checkpoint)" in p.stdout
+    e = last_json(run("evaluate", "--model", str(model), "--objects", "pringles_can", "--poses-per-object", "1", "--json"))
+    assert e["config"]["map"]["pessimism"] == 1.0 and e["planner_from"]["pessimism"]["from"] == "checkpoint"
+
+
+def test_a_trained_ensemble_records_the_default_recipes_planner(tiny_model):
+    import json
+
+    from activegrasp.models.grasp_model import read_checkpoint
+
+    cfg = json.loads(read_checkpoint(tiny_model[0], need_encoder=False)["config"])
+    assert cfg["ensemble"] > 1 and cfg["planner"] == {"pessimism": 1.0}

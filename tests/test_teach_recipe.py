@@ -17,7 +17,7 @@ from activegrasp.errors import ParameterError
 from activegrasp.models import load_model
 from activegrasp.training.data import load_grasp_data
 from activegrasp.training.heads import HeadData, HeadUpdateConfig, member_draws, update_heads
-from test_active import FakeOracle, _same_run
+from test_active import FakeOracle, FakeOutcome, _same_run
 from test_active_recipes import _cfg, _rows, _updates
 
 
@@ -115,7 +115,7 @@ class CollidesFirst(FakeOracle):
         for k, job in enumerate(jobs):
             if job.index not in self.seen:
                 self.seen.add(job.index)
-                out[k] = (-1, type(out[k][1])(label=False, feasible=False, infeasible_reason="first plan"))
+                out[k] = (-1, FakeOutcome(label=False, feasible=False, infeasible_reason="first plan"))
         return out
 
 
@@ -182,3 +182,24 @@ def test_the_low_data_setting_is_an_experiment_option():
     assert ExperimentConfig(scale="paper", initial_sets=1).resolved()["sizes"]["initial_sets"] == 1
     with pytest.raises(ParameterError, match="initial_sets"):
         ExperimentConfig(scale="tiny", initial_sets=4)  # tiny has 4 sets: passive would have no more data
+
+
+class OnlyPriorSamplesAreFree(FakeOracle):
+    """Every optimised alternative collides; of a fallback's 12 prior samples the third is free."""
+
+    def label_first_free(self, jobs, candidates):
+        self.labelled += len(jobs)
+        return [(2, FakeOutcome(label=True)) if len(c) == 12 else
+                (-1, FakeOutcome(label=False, feasible=False, infeasible_reason="in the object")) for c in candidates]
+
+
+def test_the_fallback_labels_a_free_prior_sample_when_every_plan_collides(tiny_model, tiny_dataset, tmp_path):
+    out = tmp_path / "fb"
+    cfg = _cfg(recipe="teach", recipe_changes={"fallback_samples": 12})
+    run_active(cfg, tiny_model[0], [str(tiny_dataset)], out, OnlyPriorSamplesAreFree(), quiet=True)
+    rows, ups = _rows(out), _updates(out)
+    assert [u["replanned"] for u in ups] == [4] * 4 and [u["fallback"] for u in ups] == [4] * 4
+    assert (rows["feasible"] == 1).all() and (rows["label"] == 1).all() and [u["no_free_grasp"] for u in ups] == [0] * 4
+    off = tmp_path / "off"  # without the fallback every query is a colliding failure
+    run_active(_cfg(recipe="teach"), tiny_model[0], [str(tiny_dataset)], off, OnlyPriorSamplesAreFree(), quiet=True)
+    assert (_rows(off)["feasible"] == 0).all() and [u["fallback"] for u in _updates(off)] == [0] * 4

@@ -212,3 +212,19 @@ class QueryArms:
     def query(self, arm: str, obj: torch.Tensor, size: np.ndarray, seed: int) -> Query:
         """Plan the query of ``arm`` for the object input ``obj`` (1, F) of size ``size`` (3,) [m]."""
         return self.arm(arm).query(obj, size, seed)
+
+    def fallback(self, query: Query, obj: torch.Tensor, size: np.ndarray, seed: int, n: int) -> Query:
+        """The query of an arm whose plans all collide, from ``n`` prior samples (clipped into the bounds)
+        ranked by the planner's own objective: grasps like those the prior has seen, which rarely enter the
+        object, best first. Keeps the arm's name and reward; its planning time adds to the query's."""
+        t0 = time.perf_counter()
+        lo, hi = self.map.bounds(size)
+        samples = np.clip(self.map.prior_starts(obj, n, seed), lo, hi)
+        with torch.no_grad(), one_thread():
+            v = self.success_objective(torch.from_numpy(samples), obj.detach().to(torch.float64))
+        value = v.value.numpy()
+        order = np.argsort(-value, kind="stable")
+        lps, lpr = v.terms["log_p_success"].numpy()[order], v.terms["log_prior"].numpy()[order]
+        return Query(query.arm, samples[order[0]].copy(), query.reward, float(value[order[0]]), float(lps[0]), float(lpr[0]),
+                     query.time_s + time.perf_counter() - t0, samples[order].copy(), value[order].copy(), lps.copy(), lpr.copy(),
+                     extra={"fallback": True})

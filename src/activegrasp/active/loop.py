@@ -69,6 +69,7 @@ from activegrasp.types import Preshape
 KEY_OBJECT, KEY_SCENE, KEY_UPDATE, KEY_REPLAY, KEY_PROBE = 0xB10C, 0x5CE7E, 0x0DA7E, 0x4E91A, 0x940BE
 N_PROBE = 256
 REPLAN_STRIDE = 7919  # a re-plan's planner seed: the query's + attempt x this (the test planner's re-plans step by 1)
+FALLBACK_STREAM = 104729  # the fallback's prior samples: the query's planner seed + this
 
 
 @dataclass(frozen=True)
@@ -269,6 +270,19 @@ def run_active(config: ActiveConfig, model_path: str | Path, data_paths: list[st
                 with times("simulation"):
                     for i, o in zip(redo, _label(oracle, [planned[i] for i in redo], rec), strict=True):
                         outcomes[i] = o
+            n_fallback = 0
+            redo = [i for i, (index, o) in enumerate(outcomes) if index < 0 and not isinstance(o, WorkerDied)]
+            if rec.fallback_samples and redo:  # still none free: the first free of the prior's samples
+                n_fallback = len(redo)
+                for i in redo:
+                    t, job, srow, obs, query, order, scores, counts = planned[i]
+                    with times("planning"):
+                        fb = arms.fallback(query, features(obs), obs.size, (job.streams.planner + FALLBACK_STREAM) % (2**31),
+                                           rec.fallback_samples)
+                    planned[i] = (t, job, srow, obs, fb, list(range(len(fb.candidates))), scores, counts)
+                with times("simulation"):
+                    for i, o in zip(redo, _label(oracle, [planned[i] for i in redo], rec), strict=True):
+                        outcomes[i] = o
             by_query = {item[0]: (item, out_) for item, out_ in zip(planned, outcomes, strict=True)}
             with open(run.file("bandit.jsonl"), "a") as log:
                 for t in todo:  # in query order, so the store and the log are the same for any worker count
@@ -317,6 +331,7 @@ def run_active(config: ActiveConfig, model_path: str | Path, data_paths: list[st
                 log_entry = _update_round(model, r, full, config, prior_data, device, probe, _grasps(rows, scene_obj, new, heur_obj),
                                           _grasps(rows, scene_obj, old, heur_obj), (heur_q, heur_y, heur_obj), heldout)
             log_entry["replanned"] = n_replanned
+            log_entry["fallback"] = n_fallback
             log_entry["no_free_grasp"] = int((rows["feasible"][r * M : n_done] == 0).sum())
             _append_jsonl(run.file("updates.jsonl"), log_entry)
             with times("saving"):

@@ -33,7 +33,8 @@ the same on the heuristic training split plus all queries; the paper's three arm
   final update is such a fine-tune, not a re-fit that forgets them.
 * **Every query a label.** A query whose alternatives all collide is planned again from new starts
   (``replans`` times); one that still finds no free grasp is learnt as a failure, as the heuristic
-  data's colliding grasps are. The ``on_policy`` arms' alternatives keep the planner's order (no
+  data's colliding grasps are (``fallback_samples`` > 0: before that, the first free one of that many prior
+  samples ranked by the planner's objective is labelled instead). The ``on_policy`` arms' alternatives keep the planner's order (no
   diversity reordering), so their label is on the grasp the test planner would execute.
 * **Common random numbers.** Each member's bootstrap resample of the heuristic grasps is drawn from
   a stream of its own, the same with and without queries, so the active run and its no-query control
@@ -69,6 +70,7 @@ class ActiveRecipe:
     learn_infeasible: bool = False  # a query with no free grasp is learnt as a failure (else not a label)
     on_policy: tuple[str, ...] = ()  # arms whose alternatives keep the planner's order
     common_draws: bool = False  # bootstrap resamples of the heuristic grasps independent of the queries
+    fallback_samples: int = 0  # after the re-plans: this many prior samples, the first free one labelled (0: off)
 
     def __post_init__(self) -> None:
         if self.full_schedule not in FULL_SCHEDULES:
@@ -80,8 +82,9 @@ class ActiveRecipe:
         for k in ("max_query_weight",):
             if not isinstance(getattr(self, k), int) or getattr(self, k) < 1:
                 raise ParameterError(k, f"must be a positive integer, got {getattr(self, k)!r}")
-        if not isinstance(self.replans, int) or self.replans < 0:
-            raise ParameterError("replans", f"must be a non-negative integer, got {self.replans!r}")
+        for k in ("replans", "fallback_samples"):
+            if not isinstance(getattr(self, k), int) or getattr(self, k) < 0:
+                raise ParameterError(k, f"must be a non-negative integer, got {getattr(self, k)!r}")
 
 
 FULL_SCHEDULES = ("constant", "step", "finetune")
@@ -94,7 +97,8 @@ RECIPES = {
 }
 DEFAULT = "ensemble"
 CHANGEABLE = ("round_epochs", "round_lr", "replay", "full_schedule", "full_epochs", "full_lr", "patience", "query_share",
-              "max_query_weight", "replans", "learn_infeasible", "on_policy", "common_draws", "min_distance", "n_candidates")
+              "max_query_weight", "replans", "learn_infeasible", "on_policy", "common_draws", "min_distance", "n_candidates",
+              "fallback_samples")
 """The fields an ablation may change (``ActiveConfig.recipe_changes``): one change of the recipe at a time."""
 
 

@@ -85,26 +85,56 @@ def objects_dir(p: argparse.ArgumentParser) -> None:
 
 
 def map_options(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--prior-weight", type=nonneg_float, default=0.5, help="weight of log p(q | z) in the objective (default 0.5)")
+    """The planner's options; one not given takes the model checkpoint's recorded setting (the recipe it was
+    made with), else the default shown."""
+    p.add_argument("--prior-weight", type=nonneg_float, default=None, help="weight of log p(q | z) in the objective (default 0.5)")
     p.add_argument("--starts", type=_checked(integer, lambda v: 0 <= v <= 4096, "is out of range", "an integer from 0 to 4,096"),
-                   default=16, help="prior samples optimised together (default 16; 0 with --candidates: sample and rank only)")
+                   default=None, help="prior samples optimised together (default 16; 0 with --candidates: sample and rank only)")
     p.add_argument("--candidates", type=_checked(integer, lambda v: 0 <= v <= 65536, "is out of range", "an integer from 0 to 65,536"),
-                   default=0, help="further prior samples scored by the same objective, unoptimised, and ranked with the "
-                                   "optimised ones (best-of-N; default 0)")
-    p.add_argument("--pessimism", type=nonneg_float, default=0.0, metavar="KAPPA",
+                   default=None, help="further prior samples scored by the same objective, unoptimised, and ranked with the "
+                                      "optimised ones (best-of-N; default 0)")
+    p.add_argument("--pessimism", type=nonneg_float, default=None, metavar="KAPPA",
                    help="plan on an ensemble's lower confidence bound sigmoid(mean - KAPPA std) of the members' logits "
-                        "(default 0: the predictive mean; no effect on one network)")
-    p.add_argument("--max-iter", type=positive_int, default=40, help="L-BFGS-B iterations (default 40)")
-    p.add_argument("--position-margin", type=positive_float, default=0.15, help="palm box: object extents / 2 + this [m]")
-    p.add_argument("--max-replans", type=count(1000), default=5, help="plans tried when the preshape collides (default 5)")
+                        "(default: the model's recorded recipe, kappa 1 for an ensemble; 0: the predictive mean; no effect "
+                        "on one network)")
+    p.add_argument("--max-iter", type=positive_int, default=None, help="L-BFGS-B iterations (default 40)")
+    p.add_argument("--position-margin", type=positive_float, default=None, help="palm box: object extents / 2 + this [m] (default 0.15)")
+    p.add_argument("--max-replans", type=count(1000), default=None, help="plans tried when the preshape collides (default 5)")
 
 
-def map_config(args):
+MAP_OPTIONS = {"prior_weight": "prior_weight", "starts": "n_starts", "candidates": "n_candidates", "pessimism": "pessimism",
+               "max_iter": "max_iter", "position_margin": "position_margin", "max_replans": "max_replans"}
+"""option (argparse name) -> MapConfig field"""
+
+
+def map_config(args, model: str | None = None):
+    """The planner's settings: each option given, else the checkpoint ``model``'s recorded one, else the
+    default; ``args.planner_from`` says which for each setting (option, checkpoint or default)."""
     from activegrasp.planning.config import MapConfig
 
-    return MapConfig(prior_weight=args.prior_weight, n_starts=args.starts, max_iter=args.max_iter,
-                     position_margin=args.position_margin, max_replans=args.max_replans, pessimism=args.pessimism,
-                     n_candidates=args.candidates)
+    recorded = {}
+    if model is not None:
+        from activegrasp.models.grasp_model import read_checkpoint
+
+        cfg = read_checkpoint(model, need_encoder=False)["config"]
+        recorded = (json.loads(cfg) if isinstance(cfg, str) else cfg).get("planner") or {}
+    values, source = {}, {}
+    for opt, fld in MAP_OPTIONS.items():
+        v = getattr(args, opt, None)
+        if v is not None:
+            values[fld], source[fld] = v, "option"
+        elif fld in recorded:
+            values[fld], source[fld] = recorded[fld], "checkpoint"
+        else:
+            source[fld] = "default"
+    config = MapConfig(**values)
+    args.planner_from = {f: {"value": getattr(config, f), "from": s} for f, s in source.items()}
+    return config
+
+
+def planner_line(planner_from: dict) -> str:
+    """One line of the planner settings used and where each came from."""
+    return "planner: " + ", ".join(f"{f} {v['value']:g} ({v['from']})" for f, v in planner_from.items())
 
 
 def selected_objects(args) -> tuple[str, ...]:

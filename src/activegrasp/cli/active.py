@@ -62,7 +62,7 @@ def run(args) -> dict:
     config = ActiveConfig(objects=_args.selected_objects(args), rounds=args.rounds, queries_per_round=args.queries_per_round,
                           full_update_every=args.full_update_every, epochs=args.epochs, lr=args.lr, batch_size=args.batch_size,
                           strategy=args.strategy, ucb_c=args.ucb_c, object_every=args.object_every, seed=args.seed,
-                          objects_dir=objects_dir, arms=arms, map=_args.map_config(args), recipe=args.recipe, arm_names=arm_names)
+                          objects_dir=objects_dir, arms=arms, map=_args.map_config(args, args.model), recipe=args.recipe, arm_names=arm_names)
     with SimOracle(config.setup, workers=args.workers, cache_dir=args.cache_dir, backend=_args.backend(args)) as oracle:
         return run_active(config, args.model, args.data, args.out, oracle, quiet=args.quiet, device=args.device)
 

@@ -29,9 +29,10 @@ def run(args) -> dict:
                         planner="model" if args.model else "heuristic",
                         model_path=str(Path(args.model).resolve()) if args.model else None, seed=args.seed,
                         objects_dir=str(Path(args.objects_dir).resolve()) if args.objects_dir else None,
-                        map=_args.map_config(args))
-    return evaluate(config, args.out, workers=args.workers, quiet=args.quiet, cache_dir=args.cache_dir,
-                    backend=_args.backend(args), device=args.device)
+                        map=_args.map_config(args, args.model))
+    r = evaluate(config, args.out, workers=args.workers, quiet=args.quiet, cache_dir=args.cache_dir,
+                 backend=_args.backend(args), device=args.device)
+    return {**r, "planner_from": args.planner_from}
 
 
 def human(r: dict) -> str:
@@ -49,6 +50,8 @@ def human(r: dict) -> str:
         lines.append(f"over objects: {o['success_rate']:.1%} [{o['ci95_objects'][0]:.0%}, {o['ci95_objects'][1]:.0%}] "
                      f"(resampling {o['n_objects']} objects); design effect {deff}, "
                      f"{o['effective_n']:.0f} effective of {o['n']} attempts")
+    if r["config"].get("planner") == "model":
+        lines.append(_args.planner_line(r["planner_from"]))
     t = r["plan_time_s"]
     lines.append(f"planning time per grasp: median {t['p50']:.3f} s, 90th percentile {t['p90']:.3f} s")
     if r["overall"]["mean_predicted_success"] is not None:

@@ -25,15 +25,17 @@ def add_arguments(p) -> None:
 def run(args) -> dict:
     from activegrasp.plan import plan_grasp
 
-    return plan_grasp(args.model, object_name=args.object, scene_seed=args.scene_seed, cloud=args.cloud,
-                      camera_pose=args.camera_pose, objects_dir=args.objects_dir, execute=args.execute,
-                      render=args.render, seed=args.seed, map_config=_args.map_config(args), cache_dir=args.cache_dir,
-                      device=args.device)
+    r = plan_grasp(args.model, object_name=args.object, scene_seed=args.scene_seed, cloud=args.cloud,
+                   camera_pose=args.camera_pose, objects_dir=args.objects_dir, execute=args.execute,
+                   render=args.render, seed=args.seed, map_config=_args.map_config(args, args.model), cache_dir=args.cache_dir,
+                   device=args.device)
+    return {**r, "planner_from": args.planner_from}
 
 
 def human(r: dict) -> str:
     if r["planning_failure"]:
-        return f"planning failure after {r['n_attempts']} attempts: {', '.join(r['rejected'])}"
+        return (f"planning failure after {r['n_attempts']} attempts: {', '.join(r['rejected'])}\n"
+                + _args.planner_line(r["planner_from"]))
     pos = ", ".join(f"{v:.3f}" for v in r["palm_position_world"])
     quat = ", ".join(f"{v:.3f}" for v in r["palm_quaternion_world_wxyz"])
     lines = [f"{r['grasp_type']} grasp, p(success) {r['p_success']:.3f}, log prior {r['log_prior']:.2f}, "
@@ -47,4 +49,5 @@ def human(r: dict) -> str:
         lines.append(f"  executed: {'SUCCESS' if o['label'] else 'failure'}, lift {o['lift_height']:.3f} m")
     if "picture" in r:
         lines.append(f"  picture: {r['picture']}")
+    lines.append("  " + _args.planner_line(r["planner_from"]))
     return "\n".join(lines)

@@ -156,6 +156,7 @@ class _Experiment:
         # one planner for every model and evaluation of the experiment
         self.map_config = MapConfig(n_starts=self.sz.map_starts, max_iter=self.sz.map_iter, pessimism=self.recipe.pessimism,
                                     n_candidates=self.recipe.n_candidates)
+        self.planner = dataclasses.asdict(self.map_config)  # recorded in every checkpoint: how its models are planned with
         check_report_outputs(out)  # the report written at the end would be refused: say so before the work
 
     # ---- bookkeeping
@@ -267,7 +268,7 @@ class _Experiment:
         L = self.layout
         L.models_dir.mkdir(exist_ok=True)
         initial, passive = L.model("initial", k), L.model("passive", k)
-        tc = TrainConfig(epochs=self.sz.epochs, ae_epochs=self.sz.ae_epochs, ensemble=self.recipe.ensemble, seed=self.seed_of(k), heldout_fraction=0.2,
+        tc = TrainConfig(epochs=self.sz.epochs, ae_epochs=self.sz.ae_epochs, ensemble=self.recipe.ensemble, planner=self.planner, seed=self.seed_of(k), heldout_fraction=0.2,
                          device=self.rt.device)
         if k > 0:  # one encoder per experiment (seed 0's): the seeds differ in their heads, and a part rebuilds it
             self.learning(0, methods=("initial",))
@@ -328,7 +329,7 @@ class _Experiment:
                            objects_dir=objects_dir: self.evaluate(objects, objects_dir, self.config.poses_of(set_name), ckpt,
                                                                   L.label_file("active", k, r * M, set_name)),
                            kind="label", method="active", seed_index=k, test_set=set_name, extra_grasps=r * M)
-        tc = TrainConfig(epochs=self.sz.epochs, ae_epochs=self.sz.ae_epochs, ensemble=self.recipe.ensemble, seed=self.seed_of(k), device=self.rt.device)
+        tc = TrainConfig(epochs=self.sz.epochs, ae_epochs=self.sz.ae_epochs, ensemble=self.recipe.ensemble, planner=self.planner, seed=self.seed_of(k), device=self.rt.device)
         for r in [*self.quarters(), self.sz.rounds]:
             n_extra = r * M
             model = L.label_model(k, n_extra)
@@ -366,7 +367,7 @@ class _Experiment:
                     out = L.variance_file(source, k)
                     if source in ("encoder", "heads"):
                         model = L.variance_model(source, k)
-                        tc = TrainConfig(epochs=self.sz.epochs, ae_epochs=self.sz.ae_epochs, ensemble=self.recipe.ensemble, heldout_fraction=0.2, device=self.rt.device,
+                        tc = TrainConfig(epochs=self.sz.epochs, ae_epochs=self.sz.ae_epochs, ensemble=self.recipe.ensemble, planner=self.planner, heldout_fraction=0.2, device=self.rt.device,
                                          seed=self.seed_of(0 if source == "encoder" else k))
                         encoder = L.model("initial", 0)
                         model.parent.mkdir(exist_ok=True)

@@ -8,7 +8,7 @@ from dataclasses import dataclass
 
 from activegrasp.errors import ParameterError
 
-__all__ = ["MapConfig"]
+__all__ = ["MapConfig", "default_planner", "PLANNER_FIELDS"]
 
 
 @dataclass(frozen=True)
@@ -39,3 +39,13 @@ class MapConfig:
             raise ParameterError("n_starts", "and n_candidates are both 0: nothing to plan from")
         if not (math.isfinite(self.position_margin) and self.position_margin > 0):
             raise ParameterError("position_margin", f"must be a positive number, got {self.position_margin}")
+
+
+PLANNER_FIELDS = ("prior_weight", "n_starts", "max_iter", "position_margin", "max_replans", "pessimism", "n_candidates")
+
+
+def default_planner(n_members: int) -> dict:
+    """The planner settings a checkpoint records when its maker names none: the default recipe's for an
+    ensemble (its members' lower confidence bound, kappa 1), the paper's for one network (the mean)."""
+    return {"pessimism": 1.0 if n_members > 1 else 0.0}
+

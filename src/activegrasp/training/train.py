@@ -71,8 +71,18 @@ class TrainConfig:
     them, members differing by their initialisation and batch order; measured against each other in the README)."""
     seed: int = 0
     device: str = "cpu"
+    planner: dict | None = None
+    """the MapConfig settings the model is meant to be planned with (recorded in the checkpoint; ``activegrasp
+    plan`` and ``evaluate`` default to them); None: :func:`activegrasp.planning.config.default_planner`."""
 
     def __post_init__(self) -> None:
+        if self.planner is not None:
+            from activegrasp.planning.config import PLANNER_FIELDS, MapConfig
+
+            bad = sorted(set(self.planner) - set(PLANNER_FIELDS))
+            if bad:
+                raise ParameterError("planner", f"names {', '.join(bad)}; known: {', '.join(PLANNER_FIELDS)}")
+            MapConfig(**self.planner)  # a setting out of range is refused here
         for k in ("epochs", "batch_size", "prior_batch_size", "ae_batch_size"):
             if getattr(self, k) < 1:
                 raise ParameterError(k, f"must be a positive integer, got {getattr(self, k)}")
@@ -206,6 +216,10 @@ def train_model(data_paths: list[str], out: str | Path, config: TrainConfig, enc
     # ---- metrics, checkpoint, curves
     metrics = {**head_metrics(model, train_set, "train"), **head_metrics(model, heldout_set, "heldout")}
     cfg = dataclasses.asdict(config)
+    if config.planner is None:
+        from activegrasp.planning.config import default_planner
+
+        cfg["planner"] = default_planner(config.ensemble)
     cfg["heldout_objects_resolved"] = held_objs
     cfg["train_objects"] = train_objs
     cfg["encoder_from"] = str(Path(encoder).resolve()) if encoder else None

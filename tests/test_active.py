@@ -173,12 +173,17 @@ class FakeOutcome:
     wall_time: float = 0.0
 
 
+COLLIDE_X = 0.0
+"""The fake oracle's collision rule: a palm past this x [m] is in the object (about half the tiny model's plans)."""
+
+
 class FakeOracle:
     """Observations of a box whose size depends on the scene seed; labels by a fixed rule."""
 
     def __init__(self):
         self.observed = 0
         self.labelled = 0
+        self.skipped = 0
 
     def observe(self, jobs):
         out = []
@@ -203,11 +208,12 @@ class FakeOracle:
         return [FakeOutcome(label=bool(joints[12] > 1.0)) for _, joints in preshapes]
 
     def label_first_free(self, jobs, candidates):
-        """Candidates with the palm's first coordinate above 0.05 m collide (a fixed rule); the first free one runs."""
+        """Candidates with the palm's first coordinate above COLLIDE_X collide (a fixed rule); the first free one runs."""
         self.labelled += len(jobs)
         out = []
         for cands in candidates:
-            free = [i for i, (T, _) in enumerate(cands) if T[0, 3] <= 0.05]
+            free = [i for i, (T, _) in enumerate(cands) if T[0, 3] <= COLLIDE_X]
+            self.skipped += free[0] if free else len(cands)  # alternatives that collided before the one run
             out.append((free[0], FakeOutcome(label=bool(cands[free[0]][1][12] > 1.0))) if free else
                        (-1, FakeOutcome(label=False, feasible=False, infeasible_reason="fake collision")))
         return out

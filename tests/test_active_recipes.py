@@ -16,7 +16,7 @@ from activegrasp.active.loop import _candidate_order
 from activegrasp.active.recipes import recipe
 from activegrasp.models import load_model
 from activegrasp.planning.map_inference import MapConfig
-from test_active import FakeOracle, _same_run
+from test_active import COLLIDE_X, FakeOracle, _same_run
 
 
 def _cfg(**kw):
@@ -46,8 +46,9 @@ def _n_split(tiny_model, tiny_dataset):
 @pytest.fixture(scope="module")
 def ensemble_run(tiny_model, tiny_dataset, tmp_path_factory):
     out = tmp_path_factory.mktemp("recipes") / "ens"
-    r = run_active(_cfg(), tiny_model[0], [str(tiny_dataset)], out, FakeOracle(), quiet=True)
-    return out, r
+    oracle = FakeOracle()
+    r = run_active(_cfg(), tiny_model[0], [str(tiny_dataset)], out, oracle, quiet=True)
+    return out, {**r, "alternatives_that_collided": oracle.skipped}
 
 
 @pytest.mark.parametrize("name", ["paper", "ensemble"])
@@ -80,9 +81,9 @@ def test_algorithm_1_update_rule(name, tiny_model, tiny_dataset, tmp_path):
 def test_updates_move_the_model_where_the_new_labels_are(ensemble_run):
     out, r = ensemble_run
     ups = _updates(out)
-    assert all(u["probe_abs_dp_mean"] > 1e-3 for u in ups)
+    assert all(u["probe_abs_dp_mean"] > 0.02 for u in ups)  # the paper's updates: below 0.002 (the next test)
     rounds = [u for u in ups if u["update"] == "round" and u["n_new"]]
-    assert rounds and all(u["new_abs_dp_mean"] > 1e-3 for u in rounds)
+    assert rounds and all(u["new_abs_dp_mean"] > 0.005 for u in rounds)
     assert np.mean([u["new_abs_error_after"] for u in rounds]) < np.mean([u["new_abs_error_before"] for u in rounds])
     assert r["updates"]["round"]["n"] == 2 and r["updates"]["full"]["n"] == 2
 
@@ -92,7 +93,7 @@ def test_the_paper_updates_barely_move_the_model(tiny_model, tiny_dataset, tmp_p
     out = tmp_path / "paper"
     run_active(_cfg(recipe="paper"), tiny_model[0], [str(tiny_dataset)], out, FakeOracle(), quiet=True)
     paper = np.mean([u["probe_abs_dp_mean"] for u in _updates(out)])
-    assert paper < 0.01
+    assert paper < 0.002  # the ensemble's: above 0.02 (the test before): the bounds do not meet
 
 
 def test_the_prior_update_changes_the_prior(ensemble_run, tiny_model):
@@ -111,7 +112,8 @@ def test_queries_are_collision_checked_and_labels_match_arms_json(ensemble_run):
     out, r = ensemble_run
     rows = _rows(out)
     free = rows["feasible"] == 1
-    assert np.all(rows["world_T_palm"][free][:, 0, 3] <= 0.05)  # the fake oracle's collision rule
+    assert r["alternatives_that_collided"] > 0  # collisions happened: the check had something to skip
+    assert np.all(rows["world_T_palm"][free][:, 0, 3] <= COLLIDE_X)  # the fake oracle's collision rule
     assert np.all(rows["reward"][~free] == 0)  # no free grasp: no label, no reward
     arms = json.loads((out / "arms.json").read_text())
     arm = rows["arm"].astype(str)

@@ -157,3 +157,19 @@ def test_a_trained_ensemble_records_the_default_recipes_planner(tiny_model):
 
     cfg = json.loads(read_checkpoint(tiny_model[0], need_encoder=False)["config"])
     assert cfg["ensemble"] > 1 and cfg["planner"] == {"pessimism": 1.0}
+
+
+def test_entropy_against_a_wider_reference_measures_the_difference():
+    """Reference subsets of the data's size drawn from a set twice as wide in every dimension: their entropy is the
+    data's + 14 log 2 (a Gaussian's entropy grows by log of the scale per dimension), each subset as drawn."""
+    import math
+
+    from activegrasp.evaluation.entropy import BLOCKS, entropy_table, gaussian_entropy
+
+    rng = np.random.default_rng(3)
+    data, reference = rng.normal(size=(400, 14)), 2.0 * rng.normal(size=(4000, 14))
+    t = entropy_table(data, reference, subsets=3, seed=5)
+    assert t["reference"]["config"]["mean"] - t["data"]["config"] == pytest.approx(14 * math.log(2), abs=0.6)
+    draw = np.random.default_rng(5)
+    subs = [reference[draw.choice(len(reference), len(data), replace=False)] for _ in range(3)]
+    assert t["reference"]["config"]["subsets"] == [gaussian_entropy(x[:, BLOCKS["config"]]) for x in subs]

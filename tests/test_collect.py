@@ -3,6 +3,7 @@
 import hashlib
 import json
 import os
+import shutil
 import signal
 import subprocess
 import sys
@@ -214,8 +215,44 @@ def test_rows_past_the_commit_are_truncated_on_resume(one_worker, tmp_path):
         dst.create_dataset("commit", data=np.array([2, 4], dtype="i8"))
     with h5py.File(out, "r") as f:
         assert f["scenes"]["size"].shape[0] == 3 and int(f["commit"][0]) == 2
+        stored = json.loads(f.attrs["config"])
+    from activegrasp.data.store import GraspStore
+
+    with GraspStore.open(out, stored):  # right after the open, before any append could resize: cut to the commit
+        pass
+    with h5py.File(out, "r") as f:
+        assert {ds.shape[0] for ds in f["scenes"].values()} == {2} and {ds.shape[0] for ds in f["grasps"].values()} == {4}
     collect(CollectConfig(**SMALL), out, workers=1, quiet=True)
     _same_data(ref, out)
+
+
+def test_recover_copies_the_committed_rows_of_a_file_whose_writer_died(one_worker, tmp_path):
+    """A writer killed while the file was open in SWMR write mode leaves its consistency flags set: h5py refuses
+    to open it for writing; GraspStore.open recovers it (the committed rows, nothing past them) and appends on."""
+    ref, _ = one_worker
+    out = tmp_path / "died.h5"
+    shutil.copy(ref, out)
+    with h5py.File(out, "a") as f:  # one scene past the commit, as a writer killed before its commit leaves it
+        n_s, n_g = (int(x) for x in f["commit"][:])
+        commit = (n_s - 1, n_g - int(f["scenes"]["grasp_count"][n_s - 1]))
+        f["commit"][:] = commit
+        stored = json.loads(f.attrs["config"])
+    code = ("import h5py, os, sys; f = h5py.File(sys.argv[1], 'a', libver='latest'); f.swmr_mode = True; f.flush(); "
+            "os._exit(0)")  # dies holding the file open for writing
+    subprocess.run([sys.executable, "-c", code, str(out)], check=True)
+    with pytest.raises(OSError):
+        h5py.File(out, "a", libver="latest")
+    from activegrasp.data.store import GraspStore
+
+    with GraspStore.open(out, stored) as store:
+        assert (store.n_scenes, store.n_grasps) == commit
+    with h5py.File(ref, "r") as a, h5py.File(out, "r") as b:
+        k_s, k_g = commit
+        assert {ds.shape[0] for ds in b["scenes"].values()} == {k_s}
+        assert {ds.shape[0] for ds in b["grasps"].values()} == {k_g}
+        for group, n in (("scenes", k_s), ("grasps", k_g)):
+            for name in a[group]:
+                assert np.array_equal(a[group][name][:n], b[group][name][:], equal_nan=a[group][name].dtype.kind == "f"), name
 
 
 PINNED = {"objects": ("can_01", "box_02", "pringles_can"), "scenes_per_object": 1, "grasps_per_scene": 3, "seed": 11}

@@ -190,6 +190,8 @@ def test_report_json_holds_the_numbers_the_markdown_shows(tiny_experiment):
             d = rep["differences"][set_name][comp]
             mean = cells[1] if set_name == "pooled" else cells[2]
             assert mean.startswith(f"{100 * d['difference']:+.1f}"), (set_name, comp, cells)
+            if d["ci95"][0] is not None:  # the interval of the table is the JSON's
+                assert mean.endswith(f"[{100 * d['ci95'][0]:+.1f}, {100 * d['ci95'][1]:+.1f}]"), (set_name, comp, cells)
             assert cells[-1] == d["verdict"] and cells[-2] == f"{d['p_value']:.3g}"
             assert f"{d['wins']} / {d['losses']}" in cells
     st = rep["stage_times"]

@@ -160,3 +160,16 @@ def test_sign_flip_test_false_positive_rate_is_its_level():
         ps.append(paired_difference(a, b, n_boot=200, seed=rep)["p_value"])
     fpr = np.mean(np.array(ps) < 0.05)
     assert 0.02 <= fpr <= 0.09
+
+
+def test_a_difference_survives_only_when_the_interval_and_the_test_agree():
+    """Three objects, each won outright: every bootstrap resample is +1 (the interval excludes 0), but a sign
+    flip over 3 objects cannot go below p = 2/8 = 0.25, so the difference does not survive (an AND of the two,
+    not an OR)."""
+    from activegrasp.metrics import paired_difference
+
+    a = {(0, o, k): True for o in "xyz" for k in range(4)}
+    b = {(0, o, k): False for o in "xyz" for k in range(4)}
+    d = paired_difference(a, b)
+    assert d["ci95"][0] > 0 and d["p_value"] >= 0.25 and not d["survives"]
+    assert d["verdict"] == "does not survive (not separated from 0)"

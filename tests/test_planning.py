@@ -350,3 +350,33 @@ def test_prior_starts_are_drawn_on_the_cpu_for_every_device(random_model):
 
         mc = copy.deepcopy(m).to("cuda")
         np.testing.assert_allclose(MapPlanner(mc, MapConfig(n_starts=8)).prior_starts(obj.cuda(), 8, 3), a, atol=1e-5)
+
+
+def test_the_evaluation_summary_counts_planning_failures():
+    """A scene whose plan failed (every attempt collided) is a failure, counted per object and overall, and left
+    out of the executed grasps' observed success and calibration."""
+    from activegrasp.evaluation.evaluate import summarise
+
+    def rec(obj, success, failed, p):
+        return {"object": obj, "success": success, "planning_failure": failed, "grasp_type": "" if failed else "side",
+                "fault": "", "p_success": p, "plan_time_s": 0.1, "config": None if failed else [0.0] * 14, "bald": None}
+
+    records = [rec("a", True, False, 0.9), rec("a", False, True, None), rec("b", False, False, 0.4), rec("b", False, True, None),
+               rec("b", True, False, 0.8)]
+    s = summarise(records)
+    o = s["overall"]
+    assert o["planning_failures"] == 2 and o["n"] == 5 and o["successes"] == 2
+    assert s["objects"]["a"]["planning_failures"] == 1 and s["objects"]["b"]["planning_failures"] == 1
+    assert o["observed_success_executed"] == pytest.approx(2 / 3)  # the 3 executed grasps
+    assert o["planned_calibration"]["n"] == 3 and o["side"]["n"] == 3
+
+
+def test_an_evaluation_whose_plans_all_collide_reports_planning_failures(tiny_model, tmp_path):
+    """A palm box 1 mm past the object's half extents puts every candidate into the object: every plan fails."""
+    r = last_json(run("evaluate", "--model", str(tiny_model[0]), "--objects", "can_01", "--poses-per-object", "2",
+                      "--starts", "2", "--max-iter", "5", "--max-replans", "2", "--position-margin", "0.001",
+                      "--out", str(tmp_path / "f.json"), "--json"))
+    scenes = json.loads((tmp_path / "f.json").read_text())["scenes"]
+    assert sum(s["planning_failure"] for s in scenes) >= 1
+    assert r["overall"]["planning_failures"] == sum(s["planning_failure"] for s in scenes)
+    assert all(not s["success"] and s["n_attempts"] == 2 for s in scenes if s["planning_failure"])

@@ -19,7 +19,7 @@ from activegrasp.pipeline.ray_executor import RayExecutor, batch_size_for  # noq
 from conftest import last_json  # noqa: E402
 from conftest import run_cli as run  # noqa: E402
 from test_collect import _same_data  # noqa: E402
-from test_executor import SlowRunner, _make_dying_runner, _make_runner, _make_slow_runner  # noqa: E402
+from test_executor import _make_dying_runner, _make_runner, _make_slow_runner  # noqa: E402
 
 TESTS = str(Path(__file__).parent)
 
@@ -84,7 +84,6 @@ def test_batches_and_backend_arguments():
         Backend("slurm")
     with pytest.raises(ParameterError, match="ray_address"):
         Backend("local", "auto")
-    assert SlowRunner  # the fake the kill test uses
 
 
 COLLECT = ["collect", "--objects", "can_01,box_02,bottle_02,jar_00", "--scenes-per-object", "3", "--grasps-per-scene", "2",
@@ -105,7 +104,18 @@ def test_ray_collection_equals_the_local_one_record_by_record(local_collection, 
     _same_data(local_collection, out)
 
 
-def _actor_pids() -> list[int]:
+def _parent(pid: int) -> int:
+    try:
+        for line in Path(f"/proc/{pid}/status").read_text().splitlines():
+            if line.startswith("PPid:"):
+                return int(line.split()[1])
+    except OSError:
+        pass
+    return 0
+
+
+def _actor_pids(root: int) -> list[int]:
+    """The Ray runner actors started under process ``root`` (its raylet's workers): never another test's."""
     pids = []
     for d in Path("/proc").iterdir():
         if d.name.isdigit():
@@ -114,7 +124,11 @@ def _actor_pids() -> list[int]:
             except OSError:
                 continue
             if b"ray::_RunnerActor" in cmd:
-                pids.append(int(d.name))
+                pid = int(d.name)
+                while pid > 1 and pid != root:
+                    pid = _parent(pid)
+                if pid == root:
+                    pids.append(int(d.name))
     return pids
 
 
@@ -125,7 +139,7 @@ def test_a_ray_worker_killed_mid_collection_changes_nothing(local_collection, tm
     killed = None
     deadline = time.time() + 240
     while time.time() < deadline and proc.poll() is None and killed is None:
-        pids = _actor_pids()
+        pids = _actor_pids(proc.pid)
         if out.is_file() and pids:
             try:
                 from activegrasp.data.store import dataset_info

@@ -104,18 +104,14 @@ def test_recipe_changes_are_checked():
 
 
 class CollidesFirst(FakeOracle):
-    """Every query's first plan collides (all its alternatives); re-plans follow the fixed rule."""
-
-    def __init__(self):
-        super().__init__()
-        self.seen = set()
+    """Besides the fixed rule, every alternative of a list collides when its first palm position says so (a
+    stateless rule of the candidates, about half of the lists): many plans collide whole, re-plans find others."""
 
     def label_first_free(self, jobs, candidates):
         out = super().label_first_free(jobs, candidates)
-        for k, job in enumerate(jobs):
-            if job.index not in self.seen:
-                self.seen.add(job.index)
-                out[k] = (-1, FakeOutcome(label=False, feasible=False, infeasible_reason="first plan"))
+        for k, cands in enumerate(candidates):
+            if int(abs(cands[0][0][1, 3]) * 1e5) % 2 == 0:
+                out[k] = (-1, FakeOutcome(label=False, feasible=False, infeasible_reason="the whole list"))
         return out
 
 
@@ -130,7 +126,7 @@ def teach_run(tiny_model, tiny_dataset, tmp_path_factory):
 def test_queries_without_a_free_grasp_are_planned_again_and_learnt(teach_run):
     out, _ = teach_run
     rows, ups = _rows(out), _updates(out)
-    assert [u["replanned"] for u in ups] == [4, 4, 4, 4]  # every first plan collided: every query re-planned
+    assert sum(u["replanned"] for u in ups) >= 4  # whole lists collided: those queries were planned again
     feasible = rows["feasible"].reshape(4, 4)
     assert [u["no_free_grasp"] for u in ups] == [int((f == 0).sum()) for f in feasible]
     assert (rows["feasible"] == 1).any()  # re-plans found free grasps
@@ -151,17 +147,15 @@ def test_full_updates_do_no_harm_on_the_held_out_objects(teach_run):
 def test_a_killed_teach_run_resumes_to_the_same_run(tiny_model, tiny_dataset, teach_run, tmp_path):
     class Dies(CollidesFirst):
         def label_first_free(self, jobs, candidates):
-            if self.labelled >= 6:
+            if self.labelled >= 12:
                 raise KeyboardInterrupt
             return super().label_first_free(jobs, candidates)
 
     cut = tmp_path / "cut"
-    dies = Dies()
     with pytest.raises(KeyboardInterrupt):
-        run_active(_cfg(recipe="teach"), tiny_model[0], [str(tiny_dataset)], cut, dies, quiet=True)
-    again = CollidesFirst()
-    again.seen = set(dies.seen)  # the oracle's world: a scene's first plan collided once
-    run_active(_cfg(recipe="teach"), tiny_model[0], [str(tiny_dataset)], cut, again, quiet=True)
+        run_active(_cfg(recipe="teach"), tiny_model[0], [str(tiny_dataset)], cut, Dies(), quiet=True)
+    assert len((cut / "bandit.jsonl").read_text().splitlines()) < 16  # killed before the end
+    run_active(_cfg(recipe="teach"), tiny_model[0], [str(tiny_dataset)], cut, CollidesFirst(), quiet=True)
     _same_run(teach_run[0], cut)
 
 

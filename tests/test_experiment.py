@@ -44,6 +44,7 @@ def test_the_report_has_every_section_with_numbers(tiny_experiment):
     for literal in ("**", "|---", "![", "> **"):
         assert literal not in text, literal
     assert "<strong>Statistics.</strong>" in html and "<blockquote>" in html
+    assert "This run is at the `tiny` scale" in md  # beside it, the checked-in paper-scale headline
     box = md[md.index("> **What this run shows**"):md.index("## Success on the test objects")]
     assert "survive:" in box and md.index("> **What this run shows**") < md.index("## Success")
     pooled = json.loads((out / "report.json").read_text())["differences"]["pooled"]
@@ -223,3 +224,22 @@ def test_a_stage_renamed_in_the_layout_cannot_break_the_report(tiny_experiment, 
         return md.split("## Stages")[0]
 
     assert body((out / "report.md").read_text()) == body((src / "report.md").read_text())
+
+
+def test_the_packaged_paper_headline_is_the_checked_in_runs():
+    """src/activegrasp/experiment/paper_headline.json (which the small-scale report shows) says what the checked-in
+    paper-scale runs' report.json say, pooled over every test set."""
+    from pathlib import Path
+
+    from activegrasp.experiment.report import PAPER_HEADLINE
+
+    root = Path(__file__).resolve().parents[1]
+    runs = json.loads(PAPER_HEADLINE.read_text())["runs"]
+    assert runs
+    for r in runs:
+        rep = json.loads((root / r["folder"] / "report.json").read_text())
+        assert rep["experiment"]["scale"] == "paper" and rep["experiment"]["recipe"] == r["recipe"]
+        for m, v in r["success"].items():
+            assert v["success_rate"] == rep["success"]["pooled"][m]["success_rate"], (r["folder"], m)
+        for k, v in r["differences"].items():
+            assert v["difference"] == rep["differences"]["pooled"][k]["difference"] and v["verdict"] == rep["differences"]["pooled"][k]["verdict"]

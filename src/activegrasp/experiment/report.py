@@ -716,7 +716,7 @@ def _write_report(out: Path) -> dict:
     _pictures_section(rep)
     _training_section(rep)
     _stages_section(rep)
-    rep.md[head:head] = _summary_box(rep)
+    rep.md[head:head] = _summary_box(rep) + _paper_headline(rep)
     figs.mkdir(exist_ok=True)
     for name, data in rep.pngs.items():
         with atomic_path(figs / name) as tmp:
@@ -739,6 +739,31 @@ def _finite(x):
     if isinstance(x, np.generic):
         return _finite(x.item())
     return x
+
+
+PAPER_HEADLINE = Path(__file__).with_name("paper_headline.json")
+"""The checked-in paper-scale runs' pooled numbers (``benchmarks/paper_headline.py`` writes it from their report.json)."""
+
+
+def _paper_headline(rep: _Report) -> list[str]:
+    """Below a run at a smaller scale: the checked-in paper-scale headline, which that run cannot reproduce."""
+    if rep.exp.get("scale") == "paper" or not PAPER_HEADLINE.is_file():
+        return []
+    runs = json.loads(PAPER_HEADLINE.read_text())["runs"]
+    out = [f"**This run is at the `{rep.exp.get('scale')}` scale**: a few dozen attempts per method, numbers that change with "
+           "the CPU and the BLAS build and rank nothing. The checked-in paper-scale runs (pooled over the 86 test objects; "
+           "intervals over objects x seeds; `benchmarks/results/`):", "",
+           "| run | " + " | ".join(METHODS) + " | active − passive | active − control | control − initial |",
+           "|---|" + "---|" * (len(METHODS) + 3)]
+    for r in runs:
+        cells = [f"{_pct(r['success'][m]['success_rate'])} {_ci(r['success'][m]['ci95_objects'])}" if m in r["success"] else "-"
+                 for m in METHODS]
+        for k in ("active - passive", "active - control", "control - initial"):
+            d = r["differences"].get(k)
+            cells.append("-" if d is None else f"{100 * d['difference']:+.1f} [{100 * d['ci95'][0]:+.1f}, {100 * d['ci95'][1]:+.1f}]"
+                         + (" (survives)" if d.get("verdict") == "survives" else ""))
+        out.append(f"| `{r['recipe']}`, {r['seeds']} seed(s) | " + " | ".join(cells) + " |")
+    return out + [""]
 
 
 def _summary_box(rep: _Report) -> list[str]:

@@ -1,0 +1,74 @@
+"""The README and the pages of docs/ name only commands and flags that exist: every ``activegrasp CMD ...``
+in a code span or block, and the ``--flags`` written after it, are checked against the CLI's parsers."""
+
+import re
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+PAGES = [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md"))]
+
+
+def _code(text: str) -> list[str]:
+    """The code of a markdown page: fenced blocks (a shell line continued with a backslash joined) and inline spans."""
+    blocks = re.findall(r"```[a-z]*\n(.*?)```", text, flags=re.S)
+    rest = re.sub(r"```[a-z]*\n.*?```", "", text, flags=re.S)
+    lines = [ln for b in blocks for ln in b.replace("\\\n", " ").splitlines()]
+    return lines + re.findall(r"`([^`\n]+)`", rest)
+
+
+def _invocations(text: str) -> list[tuple[str, list[str]]]:
+    """(command, flags) of every ``activegrasp CMD`` in the page's code (``|`` in a table cell is an alternative, not
+    a pipe; ``#`` starts a comment)."""
+    out = []
+    for code in _code(text):
+        code = code.split(" #", 1)[0]
+        for m in re.finditer(r"activegrasp\s+([a-z]+)((?:\s+[^;&]*?)?)(?=$|;|&&|\s\|\s(?!-))", code):
+            out.append((m.group(1), re.findall(r"(?<![\w-])(--[a-z][a-z0-9-]*)", m.group(2))))
+    return out
+
+
+def _parsers():
+    from activegrasp.cli.main import build_parser
+
+    top, subs = build_parser()
+    flags = {name: {s for a in p._actions for s in a.option_strings} for name, p in subs.items()}
+    return set(subs), flags
+
+
+def test_the_pages_exist_and_the_readme_is_a_front_page():
+    assert (ROOT / "docs").is_dir() and len(PAGES) >= 10
+    assert len((ROOT / "README.md").read_text().splitlines()) <= 250
+    readme = (ROOT / "README.md").read_text()
+    for page in PAGES[1:]:
+        assert f"docs/{page.name}" in readme, f"the README does not point to {page.name}"
+
+
+@pytest.mark.parametrize("page", PAGES, ids=[p.name for p in PAGES])
+def test_every_command_and_flag_a_page_names_exists(page):
+    commands, flags = _parsers()
+    found = _invocations(page.read_text())
+    for cmd, fl in found:
+        assert cmd in commands, f"{page.name}: `activegrasp {cmd}` is not a command"
+        missing = [f for f in fl if f not in flags[cmd] and f not in ("--help",)]
+        assert not missing, f"{page.name}: activegrasp {cmd} has no {', '.join(missing)}"
+
+
+@pytest.mark.parametrize("page", PAGES, ids=[p.name for p in PAGES])
+def test_every_flag_a_page_names_belongs_to_some_command(page):
+    """Flags named without their command (``evaluate --json`` in prose, ``--recipe teach``) exist somewhere."""
+    _, flags = _parsers()
+    known = set().union(*flags.values()) | {"--help"}
+    named = {f for code in _code(page.read_text()) for f in re.findall(r"(?<![\w-])(--[a-z][a-z0-9-]*)", code)}
+    non_cli = {"--extra-index-url", "--index-url", "--no-sandbox", "--headless", "--screenshot", "--window-size",
+               "--disable-gpu", "--head", "--address", "--port", "--num-cpus", "--durations", "--merge",
+               "--ensemble-model"}  # other programs' (pip, chromium, ray, pytest) and the benchmarks'
+    assert not sorted(named - known - non_cli), f"{page.name}: {sorted(named - known - non_cli)}"
+
+
+def test_the_checker_catches_a_wrong_flag():
+    commands, flags = _parsers()
+    found = _invocations("run `activegrasp train --data a.h5 --epochz 3` or\n```bash\nactivegrasp plann --model m.pt\n```\n")
+    assert ("train", ["--data", "--epochz"]) in found and any(c == "plann" for c, _ in found)
+    assert "--epochz" not in flags["train"] and "plann" not in commands

@@ -127,3 +127,17 @@ def test_the_circle_finder_finds_a_circle(tmp_path):
     (pkg / "b.py").write_text("from activegrasp.a import f\n")
     (pkg / "c.py").write_text("from activegrasp import a\n")
     assert _circles(_import_graph(tmp_path)) == [["activegrasp.a", "activegrasp.b"]]
+
+
+def test_algorithm_1_is_a_short_top_loop():
+    """run_active reads like the paper's Algorithm 1 (resume, replay and logs live in its journal); run_control is
+    the same loop without the queries."""
+    import inspect
+
+    from activegrasp.active.loop import run_active, run_control
+
+    for fn, most in ((run_active, 40), (run_control, 25)):
+        src = inspect.getsource(fn)
+        body = src[src.index('"""', src.index('"""') + 3) + 3:]  # after the docstring
+        lines = [ln for ln in body.splitlines() if ln.strip() and not ln.strip().startswith("#")]
+        assert len(lines) <= most, f"{fn.__name__}: {len(lines)} lines"

@@ -14,7 +14,9 @@ paper's recipe or the ensemble recipe (:mod:`activegrasp.active.recipes`).
 Paper recipe: colliding queries are stored and count as failures (no re-planning), as in the
 authors' pipeline. Ensemble recipe: the oracle runs the first collision-free alternative of each
 query; a query with none is stored but is not a label; rewards come with the labels.
-The driver plans; labels come back in job order; everything random comes from the run's seed, so
+``run_active`` is that loop and nothing else; what a run folder remembers is :class:`ActiveJournal`'s
+(and :class:`ControlJournal`'s for ``run_control``, the same loop without the queries). The driver
+plans; labels come back in job order; everything random comes from the run's seed, so
 the data and the model do not depend on the number of workers. Killed at any moment and run again,
 the run continues from the last committed query: the bandit is rebuilt by replaying the stored
 (arm, reward) history and the model is the last round's checkpoint, so it ends with the same data
@@ -182,176 +184,242 @@ def _log_line(t: int, row: dict, scores: dict, counts: dict, strategy: str, labe
 def run_active(config: ActiveConfig, model_path: str | Path, data_paths: list[str], out: str | Path, oracle: Oracle,
                quiet: bool = False, device: str | torch.device = "cpu") -> dict:
     """Run (or resume) Algorithm 1 into the run folder ``out``; returns the run's summary. ``device``
-    runs the encoder and the head updates (cpu or cuda); the queries are planned on the CPU in float64."""
+    runs the encoder and the head updates (cpu or cuda); the queries are planned on the CPU in float64.
+    The loop is the paper's; what a run folder remembers (resume, the bandit's replay, the logs, the
+    checkpoints) is :class:`ActiveJournal`'s."""
     t_start = time.perf_counter()
-    device = resolve_device(device)
-    rec = config.recipe_settings
-    delayed = rec.reward == "surprise"
-    N, M, K = config.rounds, config.queries_per_round, config.full_update_every
-    init_model, info, identity, run, feats, (heur_q, heur_y, heur_obj), heldout = _start_run(config, model_path, data_paths, out,
-                                                                                              device)
-    prior_data = info["config"].get("prior_data", "success")
-    probe = _probe(config, heur_q, heur_obj)
-    times, store_dir = PartTimes(), encoder_store(run, init_model)
+    with ActiveJournal(config, model_path, data_paths, out, resolve_device(device)) as run:
+        for r in run.rounds_left():
+            arms, features = QueryArms(run.model, config.map, config.arms), ObjectFeatures(run.model)
+            todo = run.queries_left(r)
+            jobs = [config.job(t) for t in todo]
+            with run.times("perception"):  # the scenes settle in simulation, then the camera sees them
+                seen = oracle.observe(jobs) if jobs else []
+            planned, lost, earlier = [], {}, run.earlier_queries(r)
+            for t, job, seen_t in zip(todo, jobs, seen, strict=True):
+                if isinstance(seen_t, WorkerDied):  # its scene killed the worker twice: recorded, no arm pulled
+                    lost[t] = job
+                    continue
+                srow, obs = seen_t
+                arm = run.bandit.select()  # the bandit picks the arm, which plans the query
+                scores, counts = run.bandit.scores(), dict(run.bandit.counts)
+                with run.times("planning"):
+                    query = arms.query(arm, features(obs), obs.size, job.streams.planner % (2**31))
+                run.pulled(arm, query)
+                order = _candidate_order(query, earlier.setdefault(t // config.object_every, []), run.model, run.rec)
+                planned.append((t, job, srow, obs, query, order, scores, counts))
+            outcomes, tries = _label_round(oracle, planned, arms, features, earlier, run)  # the simulated robot labels
+            run.record_round(r, todo, lost, planned, outcomes, features)
+            run.update(r, full=(r + 1) % config.full_update_every == 0, **tries)  # the heads; every K-th on all data
+            if not quiet:
+                print(f"round {r + 1}/{config.rounds}: {run.bandit.summary()}", file=sys.stderr, flush=True)
+    return run.finish(t_start)
 
-    with GraspStore.open(run.file("active.h5"), identity) as store:
-        n_done = store.n_grasps
-        # ---- resume: the model of the last completed round, the bandit replayed from the stored rows
-        k = run.completed_checkpoints()
-        if not (k * M <= n_done <= min(N, k + 1) * M):
+
+def _label_round(oracle: Oracle, planned: list, arms: QueryArms, features, earlier: dict, run: ActiveJournal) -> tuple[list, dict]:
+    """The round's labels: each query's first collision-free alternative (or, by the recipe, the query as
+    planned); queries with none free planned again from new starts (``replans``), then, with
+    ``fallback_samples``, labelled on the first free prior sample. Returns (index into each query's candidate
+    order, or -1, and the outcome) per planned query, and how many were re-planned and fell back."""
+    rec, config = run.rec, run.config
+    with run.times("simulation"):
+        outcomes = _label(oracle, planned, rec) if planned else []
+
+    def none_free() -> list[int]:
+        return [i for i, (index, o) in enumerate(outcomes) if index < 0 and not isinstance(o, WorkerDied)]
+
+    def relabel(redo: list[int]) -> None:
+        with run.times("simulation"):
+            for i, o in zip(redo, _label(oracle, [planned[i] for i in redo], rec), strict=True):
+                outcomes[i] = o
+
+    n_replanned = n_fallback = 0
+    for attempt in range(1, rec.replans + 1):  # no free alternative: planned again from new starts
+        redo = none_free()
+        if not redo:
+            break
+        n_replanned += len(redo) if attempt == 1 else 0
+        for i in redo:
+            t, job, srow, obs, query, order, scores, counts = planned[i]
+            with run.times("planning"):
+                again = arms.query(query.arm, features(obs), obs.size, (job.streams.planner + attempt * REPLAN_STRIDE) % (2**31))
+            again.time_s += query.time_s
+            order = _candidate_order(again, earlier.setdefault(t // config.object_every, []), run.model, rec)
+            planned[i] = (t, job, srow, obs, again, order, scores, counts)
+        relabel(redo)
+    redo = none_free()
+    if rec.fallback_samples and redo:  # still none free: the first free of the prior's samples
+        n_fallback = len(redo)
+        for i in redo:
+            t, job, srow, obs, query, order, scores, counts = planned[i]
+            with run.times("planning"):
+                fb = arms.fallback(query, features(obs), obs.size, (job.streams.planner + FALLBACK_STREAM) % (2**31),
+                                   rec.fallback_samples)
+            planned[i] = (t, job, srow, obs, fb, list(range(len(fb.candidates))), scores, counts)
+        relabel(redo)
+    return outcomes, {"replanned": n_replanned, "fallback": n_fallback}
+
+
+class ActiveJournal:
+    """An active run's folder as the loop sees it: the identity that opens (or resumes) it, the store of
+    the queries, the model (the last round's checkpoint on a resume), the bandit (replayed from the stored
+    (arm, reward) history), the logs (``bandit.jsonl``, ``updates.jsonl``), the round updates and the
+    checkpoints, and the summary at the end. Killed at any moment and opened again, it continues from the
+    last committed query, so the run ends with the same data and model as one never stopped."""
+
+    def __init__(self, config: ActiveConfig, model_path, data_paths: list[str], out, device: torch.device) -> None:
+        self.config, self.device = config, device
+        self.rec = config.recipe_settings
+        self.delayed = self.rec.reward == "surprise"
+        (self.init_model, self.info, self.identity, self.run, self.feats, self.heur,
+         self.heldout) = _start_run(config, model_path, data_paths, out, device)
+        self.prior_data = self.info["config"].get("prior_data", "success")
+        self.probe = _probe(config, self.heur[0], self.heur[2])
+        self.times, self.store_dir = PartTimes(), encoder_store(self.run, self.init_model)
+
+    def __enter__(self) -> ActiveJournal:
+        self.store = GraspStore.open(self.run.file("active.h5"), self.identity)
+        try:
+            self._resume()
+        except BaseException:
+            self.store.close()
+            raise
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.store.close()
+
+    def _resume(self) -> None:
+        """The model of the last completed round, the bandit replayed from the stored rows, the logs cut to them."""
+        config, run, M = self.config, self.run, self.config.queries_per_round
+        self.n_done = n_done = self.store.n_grasps
+        self.k = k = run.completed_checkpoints()
+        if not (k * M <= n_done <= min(config.rounds, k + 1) * M):
             raise RunFolderError(f"{run.path}: {n_done} queries stored but {k} round checkpoints; the folder was damaged")
-        model = load_model(run.checkpoint(k), device)[0] if k else init_model
-        rows = _stored_rows(run.file("active.h5"), with_voxels=True) if n_done else {}
-        bandit = Bandit(config.strategy, config.ucb_c, config.seed, arms=config.arm_names)
+        self.model = load_model(run.checkpoint(k), self.device)[0] if k else self.init_model
+        rows = self.rows = _stored_rows(run.file("active.h5"), with_voxels=True) if n_done else {}
+        bandit = self.bandit = Bandit(config.strategy, config.ucb_c, config.seed, arms=config.arm_names)
         log_lines = []
-        paid = 0  # delayed rewards: queries [0, paid) have been paid
+        self.paid = 0  # delayed rewards: queries [0, paid) have been paid
         for t in range(n_done):
             row = {c: rows[c][t] for c in ("round", "object", "arm", "reward", "objective", "p_success", "log_prior")}
             if row["arm"] != "":  # "": a query whose scene was lost with its worker: no arm was pulled
                 if bandit.select() != row["arm"]:
                     raise RunFolderError(f"{run.path}: stored query {t} does not replay (arm {row['arm']}); the folder was damaged")
                 log_lines.append(_log_line(t, row, bandit.scores(), bandit.counts, config.strategy, rows["label"][t], rows["feasible"][t]))
-                if delayed:
+                if self.delayed:
                     bandit.pend(row["arm"])
                 else:
                     bandit.update(row["arm"], float(row["reward"]))
-            if delayed and (t + 1) % M == 0:  # a finished round: its rewards were paid at its end
+            if self.delayed and (t + 1) % M == 0:  # a finished round: its rewards were paid at its end
                 _pay(bandit, rows["arm"][t + 1 - M : t + 1], rows["reward"][t + 1 - M : t + 1])
-                paid = t + 1
+                self.paid = t + 1
         _rewrite_jsonl(run.file("bandit.jsonl"), log_lines)
         _rewrite_jsonl(run.file("updates.jsonl"), [x for x in _read_jsonl(run.file("updates.jsonl")) if x["round"] < k])
-        scene_obj = {}  # active scene row -> object input, for the updates
+        self.scene_obj = {}  # active scene row -> object input, for the updates
         if n_done:
             kept = np.flatnonzero(rows["fault"] != "worker_died")
-            scene_obj_all = feats.of(rows["scene_voxel"][kept], rows["scene_size"][kept])
-            scene_obj = {int(i): scene_obj_all[j : j + 1] for j, i in enumerate(kept)}
+            scene_obj_all = self.feats.of(rows["scene_voxel"][kept], rows["scene_size"][kept])
+            self.scene_obj = {int(i): scene_obj_all[j : j + 1] for j, i in enumerate(kept)}
 
-        for r in range(k, N):
-            # ---- the round's queries: observe, choose an arm, plan (driver), label (workers)
-            arms = QueryArms(model, config.map, config.arms)
-            features = ObjectFeatures(model)
-            mhash = model_hash(model)
-            todo = list(range(max(n_done, r * M), (r + 1) * M))
-            jobs = [config.job(t) for t in todo]
-            with times("perception"):  # the scenes settle in simulation, then the camera sees them
-                seen = oracle.observe(jobs) if jobs else []
-            planned, lost = [], {}
-            earlier = _round_queries(rows, r * M, max(n_done, r * M), config, model) if n_done > r * M else {}
-            for t, job, seen_t in zip(todo, jobs, seen, strict=True):
-                if isinstance(seen_t, WorkerDied):  # its scene killed the worker twice: recorded, no arm pulled
-                    lost[t] = job
-                    continue
-                srow, obs = seen_t
-                arm = bandit.select()
-                scores, counts = bandit.scores(), dict(bandit.counts)
-                with times("planning"):
-                    query = arms.query(arm, features(obs), obs.size, job.streams.planner % (2**31))
-                if delayed:
-                    bandit.pend(arm)
-                else:
-                    bandit.update(arm, query.reward)
-                order = _candidate_order(query, earlier.setdefault(t // config.object_every, []), model, rec)
-                planned.append((t, job, srow, obs, query, order, scores, counts))
-            with times("simulation"):
-                outcomes = _label(oracle, planned, rec) if planned else []
-            n_replanned = 0
-            for attempt in range(1, rec.replans + 1):  # no free alternative: planned again from new starts
-                redo = [i for i, (index, o) in enumerate(outcomes) if index < 0 and not isinstance(o, WorkerDied)]
-                if not redo:
-                    break
-                n_replanned += len(redo) if attempt == 1 else 0
-                for i in redo:
-                    t, job, srow, obs, query, order, scores, counts = planned[i]
-                    with times("planning"):
-                        again = arms.query(query.arm, features(obs), obs.size, (job.streams.planner + attempt * REPLAN_STRIDE) % (2**31))
-                    again.time_s += query.time_s
-                    order = _candidate_order(again, earlier.setdefault(t // config.object_every, []), model, rec)
-                    planned[i] = (t, job, srow, obs, again, order, scores, counts)
-                with times("simulation"):
-                    for i, o in zip(redo, _label(oracle, [planned[i] for i in redo], rec), strict=True):
-                        outcomes[i] = o
-            n_fallback = 0
-            redo = [i for i, (index, o) in enumerate(outcomes) if index < 0 and not isinstance(o, WorkerDied)]
-            if rec.fallback_samples and redo:  # still none free: the first free of the prior's samples
-                n_fallback = len(redo)
-                for i in redo:
-                    t, job, srow, obs, query, order, scores, counts = planned[i]
-                    with times("planning"):
-                        fb = arms.fallback(query, features(obs), obs.size, (job.streams.planner + FALLBACK_STREAM) % (2**31),
-                                           rec.fallback_samples)
-                    planned[i] = (t, job, srow, obs, fb, list(range(len(fb.candidates))), scores, counts)
-                with times("simulation"):
-                    for i, o in zip(redo, _label(oracle, [planned[i] for i in redo], rec), strict=True):
-                        outcomes[i] = o
-            by_query = {item[0]: (item, out_) for item, out_ in zip(planned, outcomes, strict=True)}
-            with open(run.file("bandit.jsonl"), "a") as log:
-                for t in todo:  # in query order, so the store and the log are the same for any worker count
-                    if t in lost:
-                        active = {"round": r, "query": t, "model_hash": mhash}
-                        row = lost_grasp_row(t, 0, active=active)
-                        row["scene_row"] = store.n_scenes
-                        store.append_scene(lost_scene_row(lost[t], object_set=""), [row])
-                        continue
-                    (t, job, srow, obs, query, order, scores, counts), (index, out_) = by_query[t]
-                    if isinstance(out_, WorkerDied):  # the trial killed its worker twice: a recorded loss
-                        out_ = TrialOutcome(label=False, feasible=False, fault="worker_died", grasp_type="")
-                    chosen = query.choose(order[index] if index >= 0 else order[0])
-                    reward = query.reward
-                    if delayed:  # the label's surprise under the model that planned it; no label, no reward
-                        reward = abs(float(out_.label) - chosen.p_success) if out_.feasible and index >= 0 else 0.0
-                    p = _preshape(obs, chosen)
-                    if not out_.grasp_type:
-                        out_.grasp_type = p.grasp_type
-                    active = {"arm": query.arm, "round": r, "query": t, "reward": reward, "objective": chosen.objective,
-                              "log_p_success": chosen.log_p_success, "log_prior": chosen.log_prior,
-                              "p_success": chosen.p_success, "model_hash": mhash}
-                    row = grasp_row(t, 0, p, out_, query.time_s, active)
+    def rounds_left(self) -> range:
+        return range(self.k, self.config.rounds)
+
+    def queries_left(self, r: int) -> list[int]:
+        """Round ``r``'s queries not stored yet."""
+        M = self.config.queries_per_round
+        return list(range(max(self.n_done, r * M), (r + 1) * M))
+
+    def earlier_queries(self, r: int) -> dict[int, list]:
+        """The standardised configurations of round ``r``'s stored queries by object block (a resumed round's)."""
+        M = self.config.queries_per_round
+        return _round_queries(self.rows, r * M, max(self.n_done, r * M), self.config, self.model) if self.n_done > r * M else {}
+
+    def pulled(self, arm: str, query) -> None:
+        """The bandit's pull of ``arm``: its reward now (each arm's own) or when the round's labels are in."""
+        if self.delayed:
+            self.bandit.pend(arm)
+        else:
+            self.bandit.update(arm, query.reward)
+
+    def record_round(self, r: int, todo: list[int], lost: dict, planned: list, outcomes: list, features) -> None:
+        """Store round ``r``'s queries and their labels in query order (so the store and the log are the same for
+        any worker count), log each decision, and pay the round's delayed rewards."""
+        config, store, M = self.config, self.store, self.config.queries_per_round
+        mhash = model_hash(self.model)
+        by_query = {item[0]: (item, out_) for item, out_ in zip(planned, outcomes, strict=True)}
+        with open(self.run.file("bandit.jsonl"), "a") as log:
+            for t in todo:
+                if t in lost:
+                    active = {"round": r, "query": t, "model_hash": mhash}
+                    row = lost_grasp_row(t, 0, active=active)
                     row["scene_row"] = store.n_scenes
-                    store.append_scene(srow, [row])
-                    if out_.fault != "worker_died":
-                        scene_obj[t] = features(obs)
-                    log.write(json.dumps(_log_line(t, {**active, "object": job.object_name}, scores, counts, config.strategy,
-                                                   row["label"], row["feasible"])) + "\n")
-                    log.flush()
-            n_done = (r + 1) * M
-            rows = _stored_rows(run.file("active.h5"))
-            if delayed and paid < n_done:  # (a round stored in full before a kill was paid in the replay)
-                _pay(bandit, rows["arm"][max(paid, r * M) : n_done], rows["reward"][max(paid, r * M) : n_done])
-                paid = n_done
+                    store.append_scene(lost_scene_row(lost[t], object_set=""), [row])
+                    continue
+                (t, job, srow, obs, query, order, scores, counts), (index, out_) = by_query[t]
+                if isinstance(out_, WorkerDied):  # the trial killed its worker twice: a recorded loss
+                    out_ = TrialOutcome(label=False, feasible=False, fault="worker_died", grasp_type="")
+                chosen = query.choose(order[index] if index >= 0 else order[0])
+                reward = query.reward
+                if self.delayed:  # the label's surprise under the model that planned it; no label, no reward
+                    reward = abs(float(out_.label) - chosen.p_success) if out_.feasible and index >= 0 else 0.0
+                p = _preshape(obs, chosen)
+                if not out_.grasp_type:
+                    out_.grasp_type = p.grasp_type
+                active = {"arm": query.arm, "round": r, "query": t, "reward": reward, "objective": chosen.objective,
+                          "log_p_success": chosen.log_p_success, "log_prior": chosen.log_prior,
+                          "p_success": chosen.p_success, "model_hash": mhash}
+                row = grasp_row(t, 0, p, out_, query.time_s, active)
+                row["scene_row"] = store.n_scenes
+                store.append_scene(srow, [row])
+                if out_.fault != "worker_died":
+                    self.scene_obj[t] = features(obs)
+                log.write(json.dumps(_log_line(t, {**active, "object": job.object_name}, scores, counts, config.strategy,
+                                               row["label"], row["feasible"])) + "\n")
+                log.flush()
+        self.n_done = n_done = (r + 1) * M
+        self.rows = _stored_rows(self.run.file("active.h5"))
+        if self.delayed and self.paid < n_done:  # (a round stored in full before a kill was paid in the replay)
+            _pay(self.bandit, self.rows["arm"][max(self.paid, r * M) : n_done], self.rows["reward"][max(self.paid, r * M) : n_done])
+            self.paid = n_done
 
-            # ---- update the heads: this round's queries, or every K-th round all heuristic + active data
-            full = (r + 1) % K == 0
-            usable = rows["fault"] != "worker_died"  # a lost trial has no label to learn from
-            if rec.collision_check and not rec.learn_infeasible:
-                usable &= rows["feasible"] == 1  # a query with no free grasp is not a label (teach: a failure)
-            new = np.arange(r * M, n_done)[usable[r * M : n_done]]
-            old = np.arange(r * M)[usable[: r * M]]
+    def update(self, r: int, full: bool, replanned: int = 0, fallback: int = 0) -> None:
+        """Round ``r``'s update of the heads (this round's labels; ``full``: the heuristic training split and every
+        label so far), its line in ``updates.jsonl`` and the round's checkpoint."""
+        rows, rec, M, n_done = self.rows, self.rec, self.config.queries_per_round, self.n_done
+        usable = rows["fault"] != "worker_died"  # a lost trial has no label to learn from
+        if rec.collision_check and not rec.learn_infeasible:
+            usable &= rows["feasible"] == 1  # a query with no free grasp is not a label (teach: a failure)
+        new = np.arange(r * M, n_done)[usable[r * M : n_done]]
+        old = np.arange(r * M)[usable[: r * M]]
+        heur_obj = self.heur[2]
+        with self.times("training"):
+            entry = _update_round(self.model, r, full, self.config, self.prior_data, self.device, self.probe,
+                                  _grasps(rows, self.scene_obj, new, heur_obj), _grasps(rows, self.scene_obj, old, heur_obj),
+                                  self.heur, self.heldout)
+        entry.update({"replanned": replanned, "fallback": fallback,
+                      "no_free_grasp": int((rows["feasible"][r * M : n_done] == 0).sum())})
+        _append_jsonl(self.run.file("updates.jsonl"), entry)
+        with self.times("saving"):
+            save_model(self.run.checkpoint(r + 1), self.model, {**self.info["config"], "active": self.identity["config"]},
+                       self.info["datasets"], {"round": r + 1, "n_active": n_done, "update": "full" if full else "round",
+                                               "n_update_grasps": int(entry["n_grasps"])}, encoder_store=self.store_dir)
 
-            with times("training"):
-                log_entry = _update_round(model, r, full, config, prior_data, device, probe, _grasps(rows, scene_obj, new, heur_obj),
-                                          _grasps(rows, scene_obj, old, heur_obj), (heur_q, heur_y, heur_obj), heldout)
-            log_entry["replanned"] = n_replanned
-            log_entry["fallback"] = n_fallback
-            log_entry["no_free_grasp"] = int((rows["feasible"][r * M : n_done] == 0).sum())
-            _append_jsonl(run.file("updates.jsonl"), log_entry)
-            with times("saving"):
-                save_model(run.checkpoint(r + 1), model, {**info["config"], "active": identity["config"]},
-                           info["datasets"], {"round": r + 1, "n_active": n_done, "update": "full" if full else "round",
-                                              "n_update_grasps": int(log_entry["n_grasps"])}, encoder_store=store_dir)
-            if not quiet:
-                print(f"round {r + 1}/{N}: {bandit.summary()}", file=sys.stderr, flush=True)
-
-    rows = _stored_rows(run.file("active.h5"))
-    if k < N or not run.file("final.pt").is_file():
-        save_model(run.file("final.pt"), model, {**info["config"], "active": identity["config"]}, info["datasets"],
-                   {"rounds": N, "n_active": N * M}, encoder_store=store_dir)
-    summary = summarise_run(rows, config, model=init_model)
-    run.write_json("arms.json", summary["arms"])
-    run.write_json("rounds.json", summary["per_round"])
-    summary["updates"] = summarise_updates(_read_jsonl(run.file("updates.jsonl")))
-    summary.update({"out": str(run.path), "final_model": str(run.file("final.pt")), "wall_time_s": time.perf_counter() - t_start,
-                    "time_parts_s": times.as_dict()})
-    return summary
+    def finish(self, t_start: float) -> dict:
+        """The final model (unless a finished run was opened again), ``arms.json``, ``rounds.json`` and the summary."""
+        config, run = self.config, self.run
+        rows = _stored_rows(run.file("active.h5"))
+        if self.k < config.rounds or not run.file("final.pt").is_file():
+            save_model(run.file("final.pt"), self.model, {**self.info["config"], "active": self.identity["config"]},
+                       self.info["datasets"], {"rounds": config.rounds, "n_active": config.rounds * config.queries_per_round},
+                       encoder_store=self.store_dir)
+        summary = summarise_run(rows, config, model=self.init_model)
+        run.write_json("arms.json", summary["arms"])
+        run.write_json("rounds.json", summary["per_round"])
+        summary["updates"] = summarise_updates(_read_jsonl(run.file("updates.jsonl")))
+        summary.update({"out": str(run.path), "final_model": str(run.file("final.pt")), "wall_time_s": time.perf_counter() - t_start,
+                        "time_parts_s": self.times.as_dict()})
+        return summary
 
 
 def encoder_store(run: RunFolder, model: GraspModel) -> Path:
@@ -593,42 +661,61 @@ def run_control(config: ActiveConfig, model_path: str | Path, data_paths: list[s
     update seeds as ``run_active``, so active - control is what the queries add. Resumes at the last
     round checkpoint; no simulation."""
     t_start = time.perf_counter()
-    device = resolve_device(device)
-    N, M, K = config.rounds, config.queries_per_round, config.full_update_every
-    init_model, info, identity, run, _, (heur_q, heur_y, heur_obj), heldout = _start_run(config, model_path, data_paths, out,
-                                                                                        device, control=True)
-    prior_data = info["config"].get("prior_data", "success")
-    k = run.completed_checkpoints()
-    model = load_model(run.checkpoint(k), device)[0] if k else init_model
-    heur = (heur_q, heur_y, heur_obj)
-    empty = (heur_q[:0], heur_y[:0], heur_obj[:0])
-    probe = _probe(config, heur_q, heur_obj)
-    times, store_dir = PartTimes(), encoder_store(run, init_model)
-    _rewrite_jsonl(run.file("updates.jsonl"), [x for x in _read_jsonl(run.file("updates.jsonl")) if x["round"] < k])
-    for r in range(k, N):
-        full = (r + 1) % K == 0
-        if full:  # the training split alone
-            new = empty
-        else:
-            rng = np.random.default_rng(child_seed(config.seed, KEY_CONTROL, r))
-            sel = np.sort(rng.choice(len(heur_y), size=min(M, len(heur_y)), replace=False))
-            new = (heur_q[sel], heur_y[sel], heur_obj[torch.from_numpy(sel)])
-        with times("training"):
-            entry = _update_round(model, r, full, config, prior_data, device, probe, new, empty, heur, heldout)
-        _append_jsonl(run.file("updates.jsonl"), entry)
-        with times("saving"):
-            save_model(run.checkpoint(r + 1), model, {**info["config"], "control": identity["config"]}, info["datasets"],
-                       {"round": r + 1, "n_active": 0, "update": "full" if full else "round", "n_update_grasps": entry["n_grasps"]},
-                       encoder_store=store_dir)
+    run = ControlJournal(config, model_path, data_paths, out, resolve_device(device))
+    for r in run.rounds_left():
+        full = (r + 1) % config.full_update_every == 0
+        entry = run.update(r, full, run.empty if full else run.heuristic_in_place_of_queries(r))
         if not quiet:
-            print(f"control round {r + 1}/{N}: {'full' if full else 'round'} update on {entry['n_grasps']} grasps", file=sys.stderr,
+            print(f"control round {r + 1}/{config.rounds}: {entry['update']} update on {entry['n_grasps']} grasps", file=sys.stderr,
                   flush=True)
-    if k < N or not run.file("final.pt").is_file():
-        save_model(run.file("final.pt"), model, {**info["config"], "control": identity["config"]}, info["datasets"],
-                   {"rounds": N, "n_active": 0}, encoder_store=store_dir)
-    return {"out": str(run.path), "final_model": str(run.file("final.pt")), "rounds": N,
-            "n_training_split_grasps": int(len(heur_y)), "wall_time_s": time.perf_counter() - t_start,
-            "time_parts_s": times.as_dict()}
+    return run.finish(t_start)
+
+
+class ControlJournal:
+    """The no-query control's run folder: its identity, the model (the last checkpoint on a resume), the
+    updates' log and the checkpoints."""
+
+    def __init__(self, config: ActiveConfig, model_path, data_paths: list[str], out, device: torch.device) -> None:
+        self.config, self.device = config, device
+        (self.init_model, self.info, self.identity, self.run, _, self.heur,
+         self.heldout) = _start_run(config, model_path, data_paths, out, device, control=True)
+        self.prior_data = self.info["config"].get("prior_data", "success")
+        self.k = self.run.completed_checkpoints()
+        self.model = load_model(self.run.checkpoint(self.k), device)[0] if self.k else self.init_model
+        self.empty = tuple(x[:0] for x in self.heur)
+        self.probe = _probe(config, self.heur[0], self.heur[2])
+        self.times, self.store_dir = PartTimes(), encoder_store(self.run, self.init_model)
+        _rewrite_jsonl(self.run.file("updates.jsonl"), [x for x in _read_jsonl(self.run.file("updates.jsonl")) if x["round"] < self.k])
+
+    def rounds_left(self) -> range:
+        return range(self.k, self.config.rounds)
+
+    def heuristic_in_place_of_queries(self, r: int) -> tuple:
+        """``queries_per_round`` grasps of the training split, drawn without replacement (seeded by the round)."""
+        q, y, obj = self.heur
+        rng = np.random.default_rng(child_seed(self.config.seed, KEY_CONTROL, r))
+        sel = np.sort(rng.choice(len(y), size=min(self.config.queries_per_round, len(y)), replace=False))
+        return q[sel], y[sel], obj[torch.from_numpy(sel)]
+
+    def update(self, r: int, full: bool, new: tuple) -> dict:
+        with self.times("training"):
+            entry = _update_round(self.model, r, full, self.config, self.prior_data, self.device, self.probe, new, self.empty,
+                                  self.heur, self.heldout)
+        _append_jsonl(self.run.file("updates.jsonl"), entry)
+        with self.times("saving"):
+            save_model(self.run.checkpoint(r + 1), self.model, {**self.info["config"], "control": self.identity["config"]},
+                       self.info["datasets"], {"round": r + 1, "n_active": 0, "update": entry["update"],
+                                               "n_update_grasps": entry["n_grasps"]}, encoder_store=self.store_dir)
+        return entry
+
+    def finish(self, t_start: float) -> dict:
+        config, run = self.config, self.run
+        if self.k < config.rounds or not run.file("final.pt").is_file():
+            save_model(run.file("final.pt"), self.model, {**self.info["config"], "control": self.identity["config"]},
+                       self.info["datasets"], {"rounds": config.rounds, "n_active": 0}, encoder_store=self.store_dir)
+        return {"out": str(run.path), "final_model": str(run.file("final.pt")), "rounds": config.rounds,
+                "n_training_split_grasps": int(len(self.heur[1])), "wall_time_s": time.perf_counter() - t_start,
+                "time_parts_s": self.times.as_dict()}
 
 
 def _stored_rows(path: Path, with_voxels: bool = False) -> dict[str, np.ndarray]:

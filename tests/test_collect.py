@@ -279,6 +279,34 @@ def test_pinned_heuristic_outcomes_do_not_drift(tmp_path):
     assert np.allclose(got["lift_height"], pinned["lift_height"], atol=2e-3), "the trial's lift heights drifted"
 
 
+PINNED_LOW = {"objects": ("plate_00", "box_10", "convex_03"), "scenes_per_object": 1, "grasps_per_scene": 4, "seed": 11}
+"""Low objects (under 4 cm): the heuristic's fingertip pinch, whose fingertips come down to the table and slide
+along it; their outcomes and contacts pinned the same way."""
+
+
+def test_pinned_low_object_pinch_outcomes_do_not_drift(tmp_path):
+    from pathlib import Path
+
+    out = tmp_path / "pinned_low.h5"
+    collect(CollectConfig(**PINNED_LOW), out, workers=1, quiet=True)
+    with h5py.File(out, "r") as f:
+        g = f["grasps"]
+        got = {"label": g["label"][:].astype(int).tolist(), "feasible": g["feasible"][:].astype(int).tolist(),
+               "grasp_type": [x.decode() for x in g["grasp_type"][:]], "config": np.round(g["config"][:].astype(float), 4).tolist(),
+               "lift_height": np.round(g["lift_height"][:].astype(float), 3).tolist(),
+               "n_contacts": g["n_contacts"][:].astype(int).tolist(), "contact_links": g["contact_links"][:].astype(int).tolist()}
+    pinned_file = Path(__file__).parent / "data" / "pinned_low_pinch.json"
+    if os.environ.get("ACTIVEGRASP_REPIN"):
+        pinned_file.write_text(json.dumps(got, indent=1))
+    pinned = json.loads(pinned_file.read_text())
+    assert "overhead" in pinned["grasp_type"] and any(pinned["label"])  # pinches, and some lift the low object
+    for k in ("label", "feasible", "grasp_type"):
+        assert got[k] == pinned[k], k
+    assert np.allclose(got["config"], pinned["config"], atol=2e-4), "the pinch grasps drifted"
+    assert np.allclose(got["lift_height"], pinned["lift_height"], atol=2e-3), "the pinch trials' lift heights drifted"
+    assert np.allclose(got["n_contacts"], pinned["n_contacts"], atol=2), "the pinch trials' contacts drifted"
+
+
 def test_a_subset_holds_whole_scenes_and_their_rows(one_worker, tmp_path):
     """The label-efficiency curve's passive data: whole scenes drawn from the sources, written in one
     commit, rows as in the source; again with the same request it adds nothing."""

@@ -780,7 +780,9 @@ def _summary_box(rep: _Report) -> list[str]:
         line = f"{name.replace(' - ', ' − ')}: {100 * c['difference']:+.1f} points{interval}, p = {c['p_value']:.2g}"
         shown["survives" if c.get("verdict") == "survives" else "not"].append(line)
     scope = "pooled over every test set" if where == "pooled" else f"the {where} test set"
-    out = ["> **What this run shows** (" + scope + f", {rep.exp.get('seeds', 1)} learning seed(s); paired per object, "
+    seeds = len({r["seed_index"] for r in records(rep.stages, "eval") if r.get("seed_index") is not None}) or 1
+    out = ["> **What this run shows** (" + scope + f", {seeds} learning seed(s) of the experiment's {rep.exp.get('seeds', 1)}; "
+           "paired per object, "
            "95 % intervals over objects x seeds)", ">"]
     out += ["> Differences that survive: " + ("; ".join(shown["survives"]) if shown["survives"] else "none") + ".", ">",
             "> Differences that do not survive: " + ("; ".join(shown["not"]) if shown["not"] else "none") + ".", ""]

@@ -76,3 +76,15 @@ def bench_model(path: str | None, ensemble: int = 1) -> str:
     if not members.is_file():
         train_model([str(data)], members, TrainConfig(epochs=20, ae_epochs=0, seed=0, ensemble=ensemble), encoder=str(model), quiet=True)
     return str(members)
+
+
+def run_or_summarise(argv: list[str], run, summarise, usage: str) -> None:
+    """The two-step benchmarks' command line: ``run DIR OUT [ROUNDS]`` or ``summarise OUT --out FILE``."""
+    import sys
+
+    if len(argv) in (4, 5) and argv[1] == "run":
+        run(*argv[2:])
+    elif len(argv) == 5 and argv[1] == "summarise" and argv[3] == "--out":
+        summarise(argv[2], argv[4])
+    else:
+        sys.exit(usage)

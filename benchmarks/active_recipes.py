@@ -133,9 +133,6 @@ def summarise(out_dir, out):
 
 
 if __name__ == "__main__":
-    if len(sys.argv) in (4, 5) and sys.argv[1] == "run":
-        run(*sys.argv[2:])
-    elif len(sys.argv) == 5 and sys.argv[1] == "summarise" and sys.argv[3] == "--out":
-        summarise(sys.argv[2], sys.argv[4])
-    else:
-        sys.exit("usage: active_recipes.py run RUN_DIR OUT [ROUNDS] | summarise OUT --out FILE")
+    from _common import run_or_summarise
+
+    run_or_summarise(sys.argv, run, summarise, "usage: active_recipes.py run RUN_DIR OUT [ROUNDS] | summarise OUT --out FILE")

@@ -127,8 +127,11 @@ class _Best:
             self.since += 1
         return self.since >= self.patience
 
-    def restore(self) -> None:
+    def restore(self, curve: list[dict], key: str) -> None:
+        """Load the best weights back; mark their epoch's row of ``curve`` with ``key`` (none: the start was kept)."""
         self.module.load_state_dict(self.state)
+        if self.epoch >= 0:
+            curve[self.epoch][key] = True
 
 
 def member_batches(n: int, batch: int, gens: list[torch.Generator], draws: list[torch.Tensor] | None) -> list[torch.Tensor]:
@@ -181,9 +184,7 @@ def update_heads(model: GraspModel, train: HeadData, config: HeadUpdateConfig, h
             if best is not None and best.step(epoch, curve[epoch]["clf_heldout_loss"]):
                 break
     if best is not None:
-        best.restore()
-        if best.epoch >= 0:
-            curve[best.epoch]["clf_kept"] = True
+        best.restore(curve, "clf_kept")
 
     pq, po = train.q[train.prior], train.obj[train.prior]
     hq = heldout.q[heldout.prior] if heldout is not None else None
@@ -207,9 +208,7 @@ def update_heads(model: GraspModel, train: HeadData, config: HeadUpdateConfig, h
             if best is not None and best.step(epoch, curve[epoch]["prior_heldout_nll"]):
                 break
     if best is not None:
-        best.restore()
-        if best.epoch >= 0:
-            curve[best.epoch]["prior_kept"] = True
+        best.restore(curve, "prior_kept")
     model.eval()
     return [row for row in curve if len(row) > 1]
 

@@ -86,3 +86,32 @@ def test_the_paper_recipe_gives_the_records_it_gave_before(tmp_path):
     np.testing.assert_allclose(got["p_success"], want["p_success"], atol=1e-4)
     np.testing.assert_allclose(got["configs"], want["configs"], atol=1e-4)
     np.testing.assert_allclose(got["final_probe_p_success"], want["final_probe_p_success"], atol=1e-4)
+
+
+def test_the_paper_recipe_learns_colliding_queries_as_failures(tmp_path):
+    """The paper's pipeline labels a colliding query a failure without re-planning, and learns from it: the
+    golden run above never collides, this one does (a fake oracle whose palms past x = 0 are in the object)."""
+    import h5py
+
+    from test_active import COLLIDE_X
+
+    class Colliding(FakeOracle):
+        def label(self, jobs, preshapes):
+            self.labelled += len(jobs)
+            return [FakeOutcome(label=False, feasible=False, infeasible_reason="in the object") if T[0, 3] > COLLIDE_X
+                    else FakeOutcome(label=bool(joints[12] > 1.0)) for T, joints in preshapes]
+
+        def label_first_free(self, jobs, candidates):
+            raise AssertionError("the paper recipe does not look for a free alternative")
+
+    data, model = tmp_path / "heur.h5", tmp_path / "init.pt"
+    _synthetic_data(data)
+    _model(model, data)
+    cfg = ActiveConfig(objects=OBJECTS, rounds=4, queries_per_round=4, full_update_every=2, epochs=2, seed=3,
+                       map=MapConfig(n_starts=3, max_iter=8))
+    run_active(cfg, model, [str(data)], tmp_path / "run", Colliding(), quiet=True)
+    with h5py.File(tmp_path / "run" / "active.h5", "r") as f:
+        feasible, label = f["grasps"]["feasible"][:], f["grasps"]["label"][:]
+    ups = [json.loads(x) for x in (tmp_path / "run" / "updates.jsonl").read_text().splitlines()]
+    assert (feasible == 0).any() and (feasible == 1).any() and not label[feasible == 0].any()
+    assert all(u["n_new"] == 4 for u in ups)  # every query a label, the colliding ones as failures

@@ -5,8 +5,8 @@ import pytest
 
 from activegrasp.perception.observation import full_object_grid, perceive
 from activegrasp.sim.camera import CameraConfig, DepthCamera
+from activegrasp.sim.catalogue import ObjectRegistry
 from activegrasp.sim.objects import (
-    ObjectRegistry,
     builtin_novel_objects,
     builtin_test_objects,
     builtin_train_objects,

@@ -68,7 +68,9 @@ def run(exp_dir, out, rounds="32"):
     init = layout.model("initial", 0)
     log_path = out / "log.json"
     log = json.loads(log_path.read_text()) if log_path.exists() else {"times": {}, "summaries": {}}
-    log.update({"experiment": str(exp_dir), "rounds": int(rounds), "variants": VARIANTS})
+    from activegrasp.provenance import provenance
+
+    log.update({"experiment": str(exp_dir), "rounds": int(rounds), "variants": VARIANTS, "run_provenance": provenance()})
     base = ActiveConfig(objects=train, rounds=int(rounds), queries_per_round=sz.queries_per_round,
                         full_update_every=sz.full_update_every, seed=child_seed(cfg.seed, 0x1EA2, 0) % (2**31), map=mc)
     observations = str(layout.observations)
@@ -144,7 +146,7 @@ def summarise(out_dir, out):
         p = paired_difference(a, b)
         return {k: p[k] for k in ("difference", "ci95", "p_value", "survives", "wins", "losses", "n_objects")} if p else None
 
-    res = {"experiment": log["experiment"], "rounds": log["rounds"], "queries": log["rounds"] * 16, "variants": log["variants"],
+    res = {"run_provenance": log.get("run_provenance"), "experiment": log["experiment"], "rounds": log["rounds"], "queries": log["rounds"] * 16, "variants": log["variants"],
            "wall_time_s": log["times"], "success": {}, "differences": {}, "calibration": {}, "runs": {}}
     for k, sc in scenes.items():
         res["success"][k] = {"pooled": rate(sc), **{s: rate({x: v for x, v in sc.items() if x[1].startswith(s + "/")}) for s in sets}}

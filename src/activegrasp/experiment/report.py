@@ -226,8 +226,10 @@ def _other_recipe(name: str) -> str:
 def _statistics_intro(rep: _Report) -> None:
     exp = rep.exp
     recipe = exp.get("recipe_settings") or {}
+    present = len({r["seed_index"] for r in records(rep.stages, "eval") if r.get("seed_index") is not None})
+    seeds = f"{exp['seeds']} learning seed(s)" if present in (0, exp["seeds"]) else f"{present} of {exp['seeds']} learning seeds"
     rep.md += [f"# activegrasp experiment: scale `{exp['scale']}`, recipe `{exp.get('recipe', 'paper')}`, seed {exp['seed']}, "
-               f"{exp['seeds']} learning seed(s)", "",
+               f"{seeds}", "",
                f"**Recipe `{exp.get('recipe', 'paper')}`:** {recipe.get('description', '')}. Every model of this experiment "
                "is trained and planned with these settings. " + _other_recipe(exp.get("recipe", "paper")), "",
                "Simulated reproduction of Lu, Van der Merwe and Hermans (IROS 2020). The paper's numbers are from a real "

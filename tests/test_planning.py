@@ -380,3 +380,44 @@ def test_an_evaluation_whose_plans_all_collide_reports_planning_failures(tiny_mo
     assert sum(s["planning_failure"] for s in scenes) >= 1
     assert r["overall"]["planning_failures"] == sum(s["planning_failure"] for s in scenes)
     assert all(not s["success"] and s["n_attempts"] == 2 for s in scenes if s["planning_failure"])
+
+
+def test_pinned_model_outcome_does_not_drift(tmp_path):
+    """A model-planned grasp executed in the simulator, pinned like the heuristic's outcomes: a seeded untrained
+    network (no training, so no BLAS-dependent fit) with a fixed standardisation plans on three scenes; the
+    planned configurations, labels and lift heights are pinned (tests/data/pinned_model_outcome.json). Its prior is
+    centred on the pinned heuristic grasps, so its plans are grasps of the object, not of the air."""
+    import os
+    from pathlib import Path
+
+    import numpy as np
+    import torch
+
+    from activegrasp.models import GraspModel, save_model
+    from activegrasp.plan import plan_grasp
+    from activegrasp.planning.config import MapConfig
+
+    torch.manual_seed(5)
+    m = GraspModel(1).eval()
+    rng = np.random.default_rng(0)
+    heuristic = json.loads((Path(__file__).parent / "data" / "pinned_heuristic.json").read_text())["config"]  # real grasps
+    q = np.asarray(heuristic, dtype=np.float32)
+    m.set_normalisation(torch.from_numpy(q), torch.from_numpy(rng.uniform(0.05, 0.2, (20, 3))).float())
+    path = tmp_path / "seeded.pt"
+    save_model(path, m, {"prior_data": "success"}, [], {})
+    got = {"config": [], "label": [], "lift_height": [], "feasible": []}
+    for name, s in (("pringles_can", 0), ("sugar_box", 1), ("mug", 2)):
+        r = plan_grasp(str(path), object_name=name, scene_seed=s, execute=True, map_config=MapConfig(n_starts=4, max_iter=10))
+        got["config"].append(np.round(np.asarray(r["config"], dtype=float), 4).tolist() if r.get("config") is not None else None)
+        o = r.get("outcome", {})
+        got["label"].append(int(bool(o.get("label", False))))
+        got["feasible"].append(int(not r["planning_failure"]))
+        got["lift_height"].append(round(float(o.get("lift_height", 0.0)), 3))
+    pinned_file = Path(__file__).parent / "data" / "pinned_model_outcome.json"
+    if os.environ.get("ACTIVEGRASP_REPIN"):
+        pinned_file.write_text(json.dumps(got, indent=1))
+    pinned = json.loads(pinned_file.read_text())
+    assert got["label"] == pinned["label"] and got["feasible"] == pinned["feasible"]
+    for a, b in zip(got["config"], pinned["config"], strict=True):
+        assert (a is None) == (b is None) and (a is None or np.allclose(a, b, atol=2e-4)), "the model's plans drifted"
+    assert np.allclose(got["lift_height"], pinned["lift_height"], atol=2e-3), "the model's trials drifted"

@@ -223,10 +223,15 @@ def _other_recipe(name: str) -> str:
     return "(Other recipes: " + "; ".join(f"`--recipe {k}`: {r.description}" for k, r in RECIPES.items() if k != name) + ".)"
 
 
+def _seeds_present(rep: _Report) -> int:
+    """The learning seeds the folder's evaluations hold (a part or a merge of some of the experiment's)."""
+    return len({r["seed_index"] for r in records(rep.stages, "eval") if r.get("seed_index") is not None})
+
+
 def _statistics_intro(rep: _Report) -> None:
     exp = rep.exp
     recipe = exp.get("recipe_settings") or {}
-    present = len({r["seed_index"] for r in records(rep.stages, "eval") if r.get("seed_index") is not None})
+    present = _seeds_present(rep)
     seeds = f"{exp['seeds']} learning seed(s)" if present in (0, exp["seeds"]) else f"{present} of {exp['seeds']} learning seeds"
     rep.md += [f"# activegrasp experiment: scale `{exp['scale']}`, recipe `{exp.get('recipe', 'paper')}`, seed {exp['seed']}, "
                f"{seeds}", "",
@@ -782,7 +787,7 @@ def _summary_box(rep: _Report) -> list[str]:
         line = f"{name.replace(' - ', ' − ')}: {100 * c['difference']:+.1f} points{interval}, p = {c['p_value']:.2g}"
         shown["survives" if c.get("verdict") == "survives" else "not"].append(line)
     scope = "pooled over every test set" if where == "pooled" else f"the {where} test set"
-    seeds = len({r["seed_index"] for r in records(rep.stages, "eval") if r.get("seed_index") is not None}) or 1
+    seeds = _seeds_present(rep) or 1
     out = ["> **What this run shows** (" + scope + f", {seeds} learning seed(s) of the experiment's {rep.exp.get('seeds', 1)}; "
            "paired per object, "
            "95 % intervals over objects x seeds)", ">"]

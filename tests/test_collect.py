@@ -255,6 +255,8 @@ def test_recover_copies_the_committed_rows_of_a_file_whose_writer_died(one_worke
                 assert np.array_equal(a[group][name][:n], b[group][name][:], equal_nan=a[group][name].dtype.kind == "f"), name
 
 
+LIFT_ATOL = 5e-3
+"""Pinned lift heights [m] agree to this across CPUs and kernels (measured: at most 1e-3 apart, 3-digit rounding)."""
 PINNED = {"objects": ("can_01", "box_02", "pringles_can"), "scenes_per_object": 1, "grasps_per_scene": 3, "seed": 11}
 """A small fixed collection whose outcomes are pinned: a change of the world, the heuristic or the trial that
 alters data fails here, and the pinned values are updated in the same commit that says so."""
@@ -276,7 +278,10 @@ def test_pinned_heuristic_outcomes_do_not_drift(tmp_path):
     pinned = json.loads(pinned_file.read_text())
     assert got["label"] == pinned["label"] and got["feasible"] == pinned["feasible"] and got["grasp_type"] == pinned["grasp_type"]
     assert np.allclose(got["config"], pinned["config"], atol=2e-4), "the heuristic's grasps drifted"
-    assert np.allclose(got["lift_height"], pinned["lift_height"], atol=2e-3), "the trial's lift heights drifted"
+    # lift heights come out of contact simulation, whose last bits differ by CPU: 1e-3 apart between the Intel machine
+    # that pinned them and an AMD EPYC (the same under ATEN_CPU_CAPABILITY=default|avx2, OPENBLAS_CORETYPE=
+    # Sandybridge|Prescott); a change of the trial moves them by centimetres (a dropped object: 0.15 m)
+    assert np.allclose(got["lift_height"], pinned["lift_height"], atol=LIFT_ATOL), "the trial's lift heights drifted"
 
 
 PINNED_LOW = {"objects": ("plate_00", "box_10", "convex_03"), "scenes_per_object": 1, "grasps_per_scene": 4, "seed": 11}
@@ -303,7 +308,7 @@ def test_pinned_low_object_pinch_outcomes_do_not_drift(tmp_path):
     for k in ("label", "feasible", "grasp_type"):
         assert got[k] == pinned[k], k
     assert np.allclose(got["config"], pinned["config"], atol=2e-4), "the pinch grasps drifted"
-    assert np.allclose(got["lift_height"], pinned["lift_height"], atol=2e-3), "the pinch trials' lift heights drifted"
+    assert np.allclose(got["lift_height"], pinned["lift_height"], atol=LIFT_ATOL), "the pinch trials' lift heights drifted"
     assert np.allclose(got["n_contacts"], pinned["n_contacts"], atol=2), "the pinch trials' contacts drifted"
 
 

@@ -69,7 +69,13 @@ def _records(tmp_path: Path) -> dict:
 
     with h5py.File(tmp_path / "run" / "active.h5", "r") as f:
         q = f["grasps"]["config"][:].tolist()
-    return {"arms": [x["arm"] for x in log], "objects": [x["object"] for x in log], "labels": [x["label"] for x in log],
+    from activegrasp.geometry.grasp import pose_from_config as _pose
+
+    scores = [sorted(v for v in x["ucb_scores_before"].values() if v is not None) for x in log]
+    margins = {"label": float(min(abs(_pose(np.asarray(c))[1][12] - 1.0) for c in q)),  # the fake oracle's threshold
+               "arm": min((s[-1] - s[-2] for s, x in zip(scores, log, strict=True)
+                           if len(s) == len(x["ucb_scores_before"]) > 1), default=float("inf"))}  # UCB's best - second
+    return {"margins": margins, "arms": [x["arm"] for x in log], "objects": [x["object"] for x in log], "labels": [x["label"] for x in log],
             "rewards": [x["reward"] for x in log], "p_success": [x["p_success"] for x in log], "configs": q,
             "final_probe_p_success": probe}
 
@@ -80,6 +86,12 @@ def test_the_paper_recipe_gives_the_records_it_gave_before(tmp_path):
         GOLDEN.write_text(json.dumps(got, indent=1))
         pytest.skip("golden records regenerated")
     want = json.loads(GOLDEN.read_text())
+    # the exact lists are exact only where no decision is near a tie: every label's joint is at least 1e-3 from
+    # the oracle's threshold and every arm's UCB score 1e-3 above the next (measured: 0.096 and 0.017; another
+    # CPU's or kernel's arithmetic moves these records by ~2e-6, ATEN_CPU_CAPABILITY=default)
+    margins = got.pop("margins")
+    want.pop("margins", None)
+    assert margins["label"] > 1e-3 and margins["arm"] > 1e-3, f"a decision of the golden run is near a tie: {margins}"
     assert got["arms"] == want["arms"] and got["objects"] == want["objects"] and got["labels"] == want["labels"]
     # float tolerances: other CPUs may sum in another order (last bits), nothing more
     np.testing.assert_allclose(got["rewards"], want["rewards"], atol=1e-4)

@@ -184,19 +184,55 @@ def test_plan_from_a_cloud_in_world_and_camera_frames(tiny_model, sim_cloud):
     np.testing.assert_allclose(a["object_size_m"], b["object_size_m"], atol=2e-3)
 
 
+def test_perception_of_a_cloud_far_from_the_origin(sim_cloud):
+    """Perception on its own: the same cloud 1.6 m away gives the same object, its frame moved by the shift.
+    (The footprint's 4 mm cells are counted in the cloud's own coordinates, so the principal axis may turn by
+    a few milliradians; the grid and the size are what the model sees.)"""
+    from activegrasp.perception.observation import perceive
+
+    pts = np.load(sim_cloud / "world.npy")
+    shift = np.array([1.5, -0.7, -0.9])
+    a, b = perceive(pts), perceive(pts + shift)
+    np.testing.assert_allclose(b.world_T_object[:3, 3] - a.world_T_object[:3, 3], shift, atol=2e-3)
+    np.testing.assert_allclose(b.world_T_object[:3, :3], a.world_T_object[:3, :3], atol=1e-2)
+    np.testing.assert_allclose(b.size, a.size, atol=2e-3)
+    assert np.mean(a.voxel != b.voxel) < 0.01 and b.voxel.sum() > 0
+    np.testing.assert_allclose(b.table_offset - a.table_offset, b.table_normal @ shift, atol=1e-6)
+
+
+def test_the_plan_of_a_translated_observation_is_translated_exactly(tiny_model, sim_cloud):
+    """Planning is equivariant: the same observation with its frame moved 1.6 m plans the same configuration
+    in the object frame, bit for bit, and a palm moved by exactly the shift, for every optimised start."""
+    import dataclasses
+
+    from activegrasp.perception.observation import perceive
+
+    model, _ = load_model(tiny_model[0])
+    a = perceive(np.load(sim_cloud / "world.npy"))
+    shift = np.array([1.5, -0.7, -0.9])
+    T = a.world_T_object.copy()
+    T[:3, 3] += shift
+    b = dataclasses.replace(a, world_T_object=T, table_offset=a.table_offset + float(a.table_normal @ shift))
+    planner = ModelPlanner(model, MapConfig(n_starts=4, max_iter=10))
+    pa, pb = planner.plan_one(a, 3), planner.plan_one(b, 3)
+    for x, y in zip((pa, *pa.alternatives), (pb, *pb.alternatives), strict=True):
+        np.testing.assert_array_equal(x.config, y.config)
+        np.testing.assert_allclose(y.world_T_palm[:3, 3] - x.world_T_palm[:3, 3], shift, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(y.world_T_palm[:3, :3], x.world_T_palm[:3, :3], rtol=0, atol=1e-12)
+        assert x.meta["objective"] == y.meta["objective"]
+
+
 def test_plan_from_a_cloud_far_from_the_origin(tiny_model, sim_cloud, tmp_path):
+    """End to end from a cloud file: a cloud 1.6 m from the origin plans a collision-free grasp near its object.
+    (Where the plan lands is checked above on one observation; from two perceptions the optimiser, stopped at 10
+    iterations, amplifies the frame's milliradians, so the two plans are not compared here.)"""
     path, _ = tiny_model
-    pts = np.load(sim_cloud / "world.npy") + np.array([1.5, -0.7, -0.9])  # table at z = -0.3, object 1.6 m away
-    np.save(tmp_path / "far.npy", pts)
-    a = last_json(run("plan", "--model", str(path), "--cloud", str(sim_cloud / "world.npy"), "--starts", "4", "--max-iter", "10", "--json"))
+    shift = np.array([1.5, -0.7, -0.9])
+    np.save(tmp_path / "far.npy", np.load(sim_cloud / "world.npy") + shift)  # table at z = -0.3
     b = last_json(run("plan", "--model", str(path), "--cloud", str(tmp_path / "far.npy"), "--starts", "4", "--max-iter", "10", "--json"))
-    assert not a["planning_failure"] and not b["planning_failure"], (a, b)
-    shift = [1.5, -0.7, -0.9]
-    frame_a, frame_b = np.array(a["object_frame_world"]), np.array(b["object_frame_world"])
-    np.testing.assert_allclose(frame_b[:3, 3] - frame_a[:3, 3], shift, atol=2e-3)
-    np.testing.assert_allclose(frame_b[:3, :3], frame_a[:3, :3], atol=1e-2)
-    # the plan moves with the object, up to the effect of perception's grid quantisation on the plan
-    np.testing.assert_allclose(np.subtract(b["palm_position_world"], a["palm_position_world"]), shift, atol=1e-2)
+    assert not b["planning_failure"], b
+    centre = np.array(b["object_frame_world"])[:3, 3]
+    assert np.linalg.norm(np.subtract(b["palm_position_world"], centre)) < 0.4  # a hand's reach of the object, not the origin
 
 
 def test_cloud_file_formats_read_the_same_points(sim_cloud, tmp_path):
@@ -420,4 +456,8 @@ def test_pinned_model_outcome_does_not_drift(tmp_path):
     assert got["label"] == pinned["label"] and got["feasible"] == pinned["feasible"]
     for a, b in zip(got["config"], pinned["config"], strict=True):
         assert (a is None) == (b is None) and (a is None or np.allclose(a, b, atol=2e-4)), "the model's plans drifted"
-    assert np.allclose(got["lift_height"], pinned["lift_height"], atol=2e-3), "the model's trials drifted"
+    # configurations: the same to 4 digits here (AMD EPYC) as pinned (Intel) and under ATEN_CPU_CAPABILITY=default|avx2,
+    # OPENBLAS_CORETYPE=Sandybridge|Prescott; lift heights 1e-3 apart with Sandybridge's kernels (contact simulation)
+    from test_collect import LIFT_ATOL
+
+    assert np.allclose(got["lift_height"], pinned["lift_height"], atol=LIFT_ATOL), "the model's trials drifted"

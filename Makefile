@@ -7,12 +7,13 @@ TORCH_VERSION ?= 2.13.0
 
 .PHONY: demo test test-all lint bench clean
 
-$(STAMP): pyproject.toml
+$(STAMP): pyproject.toml constraints.txt
 	$(PY) -m venv $(VENV)
 	$(BIN)/pip install -q --upgrade pip
 	# pin torch first: an open-ended requirement would pull a multi-GB CUDA build on CPU machines
-	$(BIN)/pip install -q "torch==$(TORCH_VERSION)"
-	$(BIN)/pip install -q -e '.[dev]'
+	$(BIN)/pip install -q -c constraints.txt "torch==$(TORCH_VERSION)"
+	# every other package at the version the checked-in results were made with (constraints.txt)
+	$(BIN)/pip install -q -c constraints.txt -e '.[dev]'
 	touch $(STAMP)
 
 demo: $(STAMP)

@@ -108,8 +108,9 @@ def test_more_seeds_add_their_stages_to_a_finished_experiment(tiny_experiment, t
     again = last_json(run("experiment", "--scale", "tiny", "--seeds", "2", "--out", str(out), "--quiet", "--json"))
     stages = again["stages"]
     for name, rec in r["stages"].items():
-        if name != "entropy":  # the entropy table is redone to cover the new seed's queries
+        if name not in ("entropy", "finished"):  # the entropy table is redone to cover the new seed's queries
             assert stages[name] == rec, name
+    assert set(stages["finished"]["stages"]) == set(stages) - {"finished", "machines"}
     for name in ("initial_s1", "passive_s1", "active_s1", "control_s1", "eval_builtin_initial_s1", "eval_builtin_active_s1",
                  "eval_novel_control_s1", "label_active_s1_n6", "label_passive_s1_n18", "variance_encoder_v1",
                  "variance_heads_v1", "variance_planner_v1", "variance_scenes_v1"):
@@ -196,7 +197,7 @@ def test_report_json_holds_the_numbers_the_markdown_shows(tiny_experiment):
             assert cells[-1] == d["verdict"] and cells[-2] == f"{d['p_value']:.3g}"
             assert f"{d['wins']} / {d['losses']}" in cells
     st = rep["stage_times"]
-    assert st["total_s"] >= st["core_s"] > 0 and set(st["stages"]) == set(json.loads((out / "stages.json").read_text()))
+    assert st["total_s"] >= st["core_s"] > 0 and set(st["stages"]) == set(json.loads((out / "stages.json").read_text())) - {"finished", "machines"}
 
 
 def test_a_stage_renamed_in_the_layout_cannot_break_the_report(tiny_experiment, tmp_path, monkeypatch):

@@ -1,29 +1,47 @@
 """An experiment in parts (``experiment --part``), merged by ``report --merge``: the parts' shared stages
-reproduce each other, the merge refuses parts of other settings or code (naming them), and the merged
-records folder holds records only, with a report and report.json that show the same numbers. Also the
-checkpoints that name their encoder instead of holding it."""
+reproduce each other, the merge refuses parts of other settings or code, unfinished or dirty parts, overlapping
+inputs and a target holding what it did not write (naming them), accepts parts from machines of other arithmetic,
+and the merged records folder holds records only, with a report and report.json that show the same numbers. A
+part run after another on one machine reuses its shared stages (``--reuse``). Also the checkpoints that name their
+encoder instead of holding it."""
 
 from __future__ import annotations
 
 import json
+import os
 import re
 import shutil
+import subprocess
+import sys
 
 import pytest
 
 from conftest import last_json, run_cli
 
 pytestmark = pytest.mark.xdist_group("parts")  # one worker builds the parts once
+TINY = ("experiment", "--scale", "tiny", "--seeds", "2", "--quiet", "--json")
 
 
 @pytest.fixture(scope="module")
 def parts(tmp_path_factory):
+    """seed-0 and seed-1, one after the other; seed-1 again reusing seed-0's shared stages (``reused``) and again in
+    a fresh interpreter whose torch runs its portable kernels (``other``: another machine's arithmetic)."""
     root = tmp_path_factory.mktemp("parts")
     out = {}
     for p in ("seed-0", "seed-1"):
-        out[p] = last_json(run_cli("experiment", "--scale", "tiny", "--seeds", "2", "--part", p, "--out", str(root / p),
-                                   "--quiet", "--json"))
+        out[p] = last_json(run_cli(*TINY, "--part", p, "--out", str(root / p)))
+    out["reused"] = last_json(run_cli(*TINY, "--part", "seed-1", "--reuse", str(root / "seed-0"), "--out", str(root / "reused")))
+    env = {**os.environ, "ATEN_CPU_CAPABILITY": "default", "OMP_NUM_THREADS": "1"}
+    p = subprocess.run([sys.executable, "-m", "activegrasp", *TINY, "--part", "seed-1", "--out", str(root / "other")], env=env,
+                       capture_output=True, text=True)
+    assert p.returncode == 0, p.stderr
+    out["other"] = last_json(p)
     return root, out
+
+
+def merge(*folders, out, check=True):
+    """``report --merge`` of test parts (made from this checkout, which may hold uncommitted changes)."""
+    return run_cli("report", "--merge", *map(str, folders), "--out", str(out), "--allow-dirty", "--json", check=check)
 
 
 def test_a_seed_part_runs_its_own_chain_and_nothing_of_the_others(parts):
@@ -73,8 +91,8 @@ def test_the_checkpoints_name_their_encoder_stored_once(parts, tmp_path):
 def test_merged_parts_give_one_report_with_both_seeds(parts, tmp_path):
     root, _ = parts
     out = tmp_path / "merged"
-    r = last_json(run_cli("report", "--merge", str(root / "seed-0"), str(root / "seed-1"), "--out", str(out), "--json"))
-    assert [p["part"] for p in r["merged"]["parts"]] == ["seed-0", "seed-1"]
+    r = last_json(merge(root / "seed-0", root / "seed-1", out=out))
+    assert [p["part"] for p in r["merged"]["parts"]] == ["seed-0", "seed-1"] and not r["merged"]["differ_by_machine"]
     assert not list(out.rglob("*.pt")) and not list(out.rglob("*.h5")) and not (out / "observations").exists()
     stages = json.loads((out / "stages.json").read_text())
     assert {"initial_s0", "initial_s1", "eval_builtin_active_s0", "eval_builtin_active_s1"} <= set(stages)
@@ -93,8 +111,14 @@ def test_merged_parts_give_one_report_with_both_seeds(parts, tmp_path):
     pooled = rep["success"]["pooled"]["active"]
     assert any(f"{100 * pooled['success_rate']:.1f} %" in x for x in rows)
     assert rep["stage_times"]["parts"][1]["part"] == "seed-1" and rep["stage_times"]["total_s"] > 0
-    again = last_json(run_cli("report", "--merge", str(root / "seed-0"), str(root / "seed-1"), "--out", str(out), "--json"))
+    again = last_json(merge(root / "seed-0", root / "seed-1", out=out))
     assert again["merged"]["stages"] == r["merged"]["stages"]  # merging again into the same folder is allowed
+    merge(root / "seed-0", out=out)  # and leaves nothing of the earlier merge
+    assert not [f for f in out.rglob("*") if "_s1" in f.name] and "initial_s1" not in json.loads((out / "stages.json").read_text())
+    (out / "eval" / "notes.txt").write_text("mine")
+    p = merge(root / "seed-0", root / "seed-1", out=out, check=False)
+    assert p.returncode == 2 and "holds eval/notes.txt, which no merge wrote" in p.stderr
+    assert (out / "eval" / "notes.txt").read_text() == "mine" and (out / "report.md").is_file()
 
 
 def test_a_merged_records_folder_merges_again_with_parts_run_later(parts, tmp_path):
@@ -102,18 +126,18 @@ def test_a_merged_records_folder_merges_again_with_parts_run_later(parts, tmp_pa
     part run later, gives what merging all the parts at once gives."""
     root, _ = parts
     first = tmp_path / "first"
-    run_cli("report", "--merge", str(root / "seed-0"), "--out", str(first))
+    merge(root / "seed-0", out=first)
     both = tmp_path / "both"
-    r = last_json(run_cli("report", "--merge", str(first), str(root / "seed-1"), "--out", str(both), "--json"))
+    r = last_json(merge(first, root / "seed-1", out=both))
     direct = tmp_path / "direct"
-    run_cli("report", "--merge", str(root / "seed-0"), str(root / "seed-1"), "--out", str(direct))
+    merge(root / "seed-0", root / "seed-1", out=direct)
     assert [p["part"] for p in r["merged"]["parts"]] == ["seed-0", "seed-1"]
     sa, sb = json.loads((both / "stages.json").read_text()), json.loads((direct / "stages.json").read_text())
     assert sa == sb
     ja, jb = json.loads((both / "report.json").read_text()), json.loads((direct / "report.json").read_text())
     assert ja["success"] == jb["success"] and ja["differences"] == jb["differences"]
-    p = run_cli("report", "--merge", str(first), str(root / "seed-0"), "--out", str(tmp_path / "again"), check=False)
-    assert p.returncode == 2 and "two inputs hold the same part (seed-0)" in p.stderr
+    p = merge(first, root / "seed-0", out=tmp_path / "again", check=False)
+    assert p.returncode == 2 and "both hold seed-0" in p.stderr
 
 
 def _copy(src, dst, edit):
@@ -141,19 +165,119 @@ def test_parts_of_other_settings_or_code_or_disagreeing_stages_are_refused(parts
         st["heuristic_set_01"]["n_success"] += 1
         (d / "stages.json").write_text(json.dumps(st))
 
+    def unfinish(d):  # a part stopped before its label-efficiency stages
+        st = json.loads((d / "stages.json").read_text())
+        st = {k: v for k, v in st.items() if k != "finished" and not k.startswith("label_")}
+        (d / "stages.json").write_text(json.dumps(st))
+
+    def whole(d):  # the whole experiment in one folder: it holds seed 0 too
+        meta_edit(lambda m: m["config"].update(part=None))(d)
+
     disagreeing = _copy(root / "seed-1", tmp_path / "disagree", damage)
+    unfinished = _copy(root / "seed-1", tmp_path / "unfinished", unfinish)
+    overlapping = _copy(root / "seed-1", tmp_path / "whole", whole)
     cases = [((other_poses,), "run with other settings .* poses"), ((other_code,), "came from other code"),
-             ((disagreeing,), "heuristic_set_01 came out differently"), ((s0,), "names a part folder twice")]
+             ((disagreeing,), "heuristic_set_01 came out differently .* on machines of the same arithmetic"),
+             ((s0,), "names a part folder twice"), ((unfinished,), "unfinished .* run its activegrasp experiment command again"),
+             ((overlapping,), "both hold seed-0")]
     for extra, msg in cases:
-        p = run_cli("report", "--merge", str(s0), *map(str, extra), "--out", str(tmp_path / "m"), check=False)
+        p = merge(s0, *extra, out=tmp_path / "m", check=False)
         assert p.returncode == 2 and re.search(msg, p.stderr) and "Traceback" not in p.stderr, (msg, p.stderr)
         assert str(extra[0].name) in p.stderr or msg.startswith("names")
     assert not (tmp_path / "m").exists()  # nothing written on a refusal
     mine = tmp_path / "mine"
     mine.mkdir()
     (mine / "notes.txt").write_text("mine")
-    p = run_cli("report", "--merge", str(s0), "--out", str(mine), check=False)
+    p = merge(s0, out=mine, check=False)
     assert p.returncode == 2 and "did not write" in p.stderr and (mine / "notes.txt").read_text() == "mine"
+
+
+def test_a_part_from_a_dirty_tree_is_refused(parts, tmp_path):
+    """A part whose stages ran from uncommitted changes is refused (a merge of work in progress needs --allow-dirty,
+    and the report then marks the part dirty), and so is a merge that holds one."""
+    root, _ = parts
+
+    def dirty(d):
+        meta = json.loads((d / "experiment.json").read_text())
+        meta["provenance"]["git_dirty"] = True
+        (d / "experiment.json").write_text(json.dumps(meta))
+        st = json.loads((d / "stages.json").read_text())
+        for rec in st.values():
+            if "code" in rec:
+                rec["code"]["dirty"] = True
+        (d / "stages.json").write_text(json.dumps(st))
+
+    clean0, clean1 = (_copy(root / p, tmp_path / f"clean{p}", lambda d: None) for p in ("seed-0", "seed-1"))
+    for d in (clean0, clean1):  # this checkout may be dirty itself: the copies say clean
+        meta = json.loads((d / "experiment.json").read_text())
+        meta["provenance"]["git_dirty"] = False
+        (d / "experiment.json").write_text(json.dumps(meta))
+        st = json.loads((d / "stages.json").read_text())
+        for rec in st.values():
+            if "code" in rec:
+                rec["code"]["dirty"] = False
+        (d / "stages.json").write_text(json.dumps(st))
+    d1 = _copy(clean1, tmp_path / "dirty1", dirty)
+    p = run_cli("report", "--merge", str(clean0), str(d1), "--out", str(tmp_path / "m"), check=False)
+    assert p.returncode == 2 and "uncommitted changes" in p.stderr and "dirty1" in p.stderr
+    run_cli("report", "--merge", str(clean0), str(clean1), "--out", str(tmp_path / "ok"))  # clean parts merge without the flag
+    wip = tmp_path / "wip"
+    merge(clean0, d1, out=wip)
+    assert "(dirty)" in (wip / "report.md").read_text()
+    p = run_cli("report", "--merge", str(wip), "--out", str(tmp_path / "m2"), check=False)
+    assert p.returncode == 2 and "uncommitted changes" in p.stderr
+
+
+def test_a_part_reuses_the_shared_stages_of_an_earlier_part(parts):
+    """A second part on the same machine copies the heuristic data, the heuristic evaluations and the seed-0 initial
+    model of the first instead of rebuilding them, and gives what the part that rebuilt them gave."""
+    root, out = parts
+    reused, own = out["reused"]["stages"], out["seed-1"]["stages"]
+    shared = [k for k in reused if k.startswith("heuristic_set_") or k.startswith("eval_") and k.endswith("_heuristic")] + ["initial_s0"]
+    assert len(shared) > 5 and all(reused[k]["reused_from"] == str((root / "seed-0").resolve()) for k in shared)
+    assert all("reused_from" not in v for k, v in reused.items() if k not in shared)
+    assert reused["heuristic_set_00"]["path"].startswith(str((root / "reused").resolve()))
+    for k, v in own.items():
+        if v.get("kind") == "eval":
+            assert (reused[k]["successes"], reused[k]["n"]) == (v["successes"], v["n"]), k
+    assert reused["initial_s1"]["encoder"] == own["initial_s1"]["encoder"]
+    p = run_cli(*TINY, "--part", "seed-1", "--reuse", str(root / "seed-0"), "--poses", "2", "--out", str(root / "x"), check=False)
+    assert p.returncode == 2 and "--reuse" in p.stderr and "poses" in p.stderr and not (root / "x").exists()
+
+
+def test_parts_from_machines_of_other_arithmetic_merge(parts, tmp_path):
+    """seed-1 run with torch's portable kernels rebuilds seed 0's encoder with other last bits: the merge takes it
+    (seed 0's own model stands, the difference is named); where the heuristic evaluations differ too, each part's
+    is paired with its own seed and the report says so."""
+    root, out = parts
+    assert out["other"]["stages"]["initial_s0"]["machine"] != out["seed-0"]["stages"]["initial_s0"]["machine"]
+    m = last_json(merge(root / "seed-0", root / "other", out=tmp_path / "m"))["merged"]
+    if out["other"]["stages"]["initial_s0"]["encoder"] != out["seed-0"]["stages"]["initial_s0"]["encoder"]:
+        assert "initial_s0" in m["differ_by_machine"]
+    st = json.loads((tmp_path / "m" / "stages.json").read_text())
+    assert st["initial_s0"]["encoder"] == out["seed-0"]["stages"]["initial_s0"]["encoder"]
+
+    def other_heuristic(d):  # another machine whose simulation gave one more heuristic success on the novel set
+        st = json.loads((d / "stages.json").read_text())
+        st["eval_novel_heuristic"]["successes"] += 1
+        (d / "stages.json").write_text(json.dumps(st))
+        f = d / "eval" / "novel" / "heuristic.json"
+        r = json.loads(f.read_text())
+        r["scenes"][0]["success"] = not r["scenes"][0]["success"]
+        f.write_text(json.dumps(r))
+
+    moved = _copy(root / "other", tmp_path / "moved", other_heuristic)
+    m = last_json(merge(root / "seed-0", moved, out=tmp_path / "m2"))["merged"]
+    assert m["heuristic_per_seed"] and "eval_novel_heuristic" in m["differ_by_machine"]
+    st = json.loads((tmp_path / "m2" / "stages.json").read_text())
+    assert {"eval_novel_heuristic_s0", "eval_novel_heuristic_s1", "eval_builtin_heuristic_s1"} <= set(st)
+    assert "eval_novel_heuristic" not in st
+    h1 = json.loads((tmp_path / "m2" / "eval" / "novel" / "heuristic_s1.json").read_text())
+    assert h1["scenes"][0]["success"] != json.loads((root / "seed-0" / "eval" / "novel" / "heuristic.json").read_text())["scenes"][0]["success"]
+    md = (tmp_path / "m2" / "report.md").read_text()
+    assert "The heuristic has one run per part" in md and "came out differently on the parts' machines" in md
+    rep = json.loads((tmp_path / "m2" / "report.json").read_text())
+    assert len(rep["success"]["novel"]["heuristic"]["per_seed"]) == 2
 
 
 @pytest.mark.parametrize(("args", "msg"), [

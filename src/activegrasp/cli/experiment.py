@@ -33,6 +33,12 @@ def add_arguments(p) -> None:
                    help="run one part of the experiment into --out: seed-K (the heuristic data and evaluation, seed K's models, "
                         "active run, control, evaluations, label efficiency), ablations or variance; merge the parts with "
                         "activegrasp report --merge (default: every part, in one folder)")
+    p.add_argument("--encoders", default="shared", choices=["shared", "per-seed"],
+                   help="shared (default): every learning seed's heads on seed 0's frozen encoder; per-seed: each seed's "
+                        "initial model pre-trains an encoder of its own (the seed spread then holds the encoder's)")
+    p.add_argument("--reuse", default=None, metavar="DIR",
+                   help="an earlier part's folder of the same experiment and code: its heuristic data, heuristic evaluations "
+                        "and (encoders shared) seed-0 initial model are copied from there instead of rebuilt")
     p.add_argument("--cache-dir", default=None, help="where convex decompositions are cached")
     _args.device(p)
     _args.common(p, workers=True)
@@ -52,9 +58,9 @@ def run(args) -> dict:
     config = ExperimentConfig(scale=args.scale, seed=args.seed, seeds=args.seeds,
                               objects_dir=str(Path(args.objects_dir).resolve()) if args.objects_dir else None,
                               test_objects=test_objects, poses=args.poses, recipe=args.recipe, part=args.part, initial_sets=args.initial_sets,
-                              train_objects_dir=str(Path(args.train_objects_dir).resolve()) if args.train_objects_dir else None)
+                              encoders=args.encoders, train_objects_dir=str(Path(args.train_objects_dir).resolve()) if args.train_objects_dir else None)
     runtime = Runtime(args.workers, _args.backend(args), args.device, args.cache_dir, args.quiet)
-    return run_experiment(config, args.out, runtime=runtime)
+    return run_experiment(config, args.out, runtime=runtime, reuse=args.reuse)
 
 
 def human(r: dict) -> str:

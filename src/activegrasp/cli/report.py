@@ -13,6 +13,8 @@ def add_arguments(p) -> None:
     p.add_argument("--merge", nargs="+", default=None, metavar="PART",
                    help="experiment part folders (activegrasp experiment --part) to merge into --out: their records, not their models")
     p.add_argument("--out", default=None, help="with --merge: the merged records folder (new, or an earlier merge of these parts)")
+    p.add_argument("--allow-dirty", action="store_true",
+                   help="with --merge: take parts run from uncommitted changes too (work in progress; the report marks them)")
     _args.common(p, with_seed=False)
 
 
@@ -21,6 +23,8 @@ def run(args) -> dict:
     from activegrasp.experiment.report import write_report
 
     if args.merge is None:
+        if args.allow_dirty:
+            raise InputError("--allow-dirty is for --merge")
         if args.folder is None or args.out is not None:
             raise InputError("give an experiment folder, or --merge PART ... --out DIR")
         return write_report(args.folder)
@@ -30,7 +34,7 @@ def run(args) -> dict:
     from activegrasp.experiment.report import check_report_outputs
 
     check_report_outputs(__import__("pathlib").Path(args.out))
-    merged = merge_parts(args.merge, args.out)
+    merged = merge_parts(args.merge, args.out, allow_dirty=args.allow_dirty)
     return {**write_report(args.out), "merged": merged}
 
 

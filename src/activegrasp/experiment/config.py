@@ -56,6 +56,11 @@ RECIPES = {
 DEFAULT_RECIPE = "ensemble"
 
 
+ENCODERS = ("shared", "per-seed")
+"""How the learning seeds get their frozen encoder: ``shared`` (seed 0's: the seeds differ in their heads only,
+so their spread leaves out the encoder's, and a part of seed K > 0 rebuilds seed 0's initial model first) or
+``per-seed`` (each seed's initial model pre-trains an autoencoder of its own: the seed spread holds the encoder's,
+and a part needs nothing of another; one autoencoder more per seed, about 5 minutes at the paper's scale)."""
 STUDY_PARTS = ("ablations", "variance")
 """The parts of an experiment besides its seed chains (``seed-K``: the heuristic data and evaluation, seed K's
 models, active run, control, their evaluations, label efficiency, and for seed 0 the prior sweep and the
@@ -124,8 +129,11 @@ class ExperimentConfig:
     recipe: str = DEFAULT_RECIPE
     part: str | None = None  # None: the whole experiment; else one part of it (PARTS), merged later by `activegrasp report --merge`
     initial_sets: int | None = None  # heuristic sets of the initial model (default: the scale's; 1: the low-data setting)
+    encoders: str = "shared"  # ENCODERS: seed 0's frozen encoder for every learning seed, or one of its own per seed
 
     def __post_init__(self) -> None:
+        if self.encoders not in ENCODERS:
+            raise ParameterError("encoders", f"must be one of {', '.join(ENCODERS)}, got {self.encoders!r}")
         if self.part is not None:
             ok = self.part in STUDY_PARTS or (self.part.startswith("seed-") and self.part[5:].isdigit()
                                               and str(int(self.part[5:])) == self.part[5:])

@@ -27,6 +27,15 @@ SECONDARY_SET = "novel"
 """The test set of the label-efficiency curve and the seed-0 studies (prior-weight sweep, bandit ablations): the
 novel set, whose 44 objects resolve differences that the paper's 8 cannot."""
 
+FINISHED = "finished"
+"""The stage record a part writes when every stage of its kind has run (what the merge requires): the stages'
+names and the code that ran them."""
+MACHINES = "machines"
+"""The stage record of the machines that ran the folder's stages (key -> :func:`activegrasp.provenance.machine`),
+kept up to date by every run; each stage record names its machine by key."""
+META_KINDS = (FINISHED, MACHINES)
+"""Record kinds of ``stages.json`` that are not stages."""
+
 
 @dataclass(frozen=True)
 class Layout:

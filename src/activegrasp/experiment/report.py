@@ -13,12 +13,14 @@ from activegrasp.errors import InputError
 from activegrasp.experiment.config import EXPERIMENT_FORMAT_VERSION
 from activegrasp.experiment.layout import (
     LEARNED,
+    META_KINDS,
     METHODS,
     SECONDARY_SET,
     VARIANCE_SOURCES,
     Layout,
     records,
 )
+from activegrasp.experiment.reading import read_json
 from activegrasp.geometry.grasp import CONFIG_NAMES
 from activegrasp.metrics import cluster_rate, paired_difference
 from activegrasp.outputs import atomic_path, check_output, is_png, write_text_atomic
@@ -54,13 +56,7 @@ _LOADED: list[Path] = []  # the files this report read, the last one named when 
 def _load(path: Path, kind: type = dict):
     """A JSON file of the experiment, of top-level type ``kind``; a damaged one is a one-line error."""
     _LOADED.append(path)
-    try:
-        value = json.loads(path.read_text())
-    except (OSError, ValueError, UnicodeDecodeError):
-        raise InputError(f"{path} is damaged (not JSON); rerun activegrasp experiment on the folder to redo it") from None
-    if not isinstance(value, kind):
-        raise InputError(f"{path} is damaged (a JSON {type(value).__name__}, expected a {kind.__name__})")
-    return value
+    return read_json(path, kind)
 
 
 def _load_lines(path: Path) -> list[dict]:
@@ -274,7 +270,9 @@ def _success_section(rep: _Report, set_name: str, by_method: dict[str, list]) ->
         n_seeds = max(len(by_method.get(m, [])) for m in LEARNED if m in by_method) if any(m in by_method for m in LEARNED) else 1
         md += [f"### Which differences survive ({set_name}, {n_seeds} learning seed(s))", "",
                f"A difference survives when its 95 % interval over objects x seeds excludes 0 and the sign-flip test over "
-               f"objects gives p < {ALPHA}. The heuristic has one run, paired with each seed.", "",
+               f"objects gives p < {ALPHA}. " + ("The heuristic has one run per part (the parts ran on machines whose simulation "
+                                                  "differs in its last bits), paired with that part's seeds." if any(
+                   k is not None for k, _ in by_method.get("heuristic", [])) else "The heuristic has one run, paired with each seed."), "",
                "| comparison | difference per seed [points] | mean [95 % CI over objects x seeds] | wins / losses (scenes) | "
                "p (sign flip) | verdict |", "|---|---|---|---|---|---|"]
         for a, b, c in rows:
@@ -669,7 +667,7 @@ STUDY_KINDS = ("variance", "sweep", "ablation")
 def _stages_section(rep: _Report) -> None:
     from activegrasp.timing import PARTS
 
-    stages = rep.stages
+    stages = {k: v for k, v in rep.stages.items() if v.get("kind") not in META_KINDS}
     total = sum(v.get("wall_time_s", 0) or 0 for v in stages.values())
     core = sum(v.get("wall_time_s", 0) or 0 for v in stages.values() if v.get("kind") not in STUDY_KINDS)
     by_kind: dict[str, float] = {}
@@ -684,13 +682,21 @@ def _stages_section(rep: _Report) -> None:
                f"ablations: {core / 60:.0f} min): " + ", ".join(
                    f"{k} {t / 60:.1f} min" for k, t in sorted(by_kind.items(), key=lambda kv: -kv[1])) + ".", ""]
     if parts:
+        meta = _load(rep.layout.meta)
+        machines = meta.get("machines") or {}
         rep.md += [f"Merged from {len(parts)} parts, each run in its own folder (the stages that two parts both ran, such as "
-                   "the heuristic data, are counted once above; each part's own total is its wall time):", "",
-                   "| part | stages | wall time [min] | commit |", "|---|---|---|---|"]
+                   "the heuristic data, are counted once above; each part's own total is its wall time, without the stages it "
+                   "reused from another part):", "",
+                   "| part | stages | wall time [min] | commit | machine | heuristic successes per set |", "|---|---|---|---|---|---|"]
         rep.md += [f"| {p['part']} | {p['stages']} | {p['wall_time_s'] / 60:.1f} | "
-                   f"{(p.get('provenance') or {}).get('git_commit') or '-'}{' (dirty)' if (p.get('provenance') or {}).get('git_dirty') else ''} |"
-                   for p in parts]
+                   f"{(p.get('provenance') or {}).get('git_commit') or '-'}{' (dirty)' if (p.get('provenance') or {}).get('git_dirty') else ''} | "
+                   f"{'; '.join(_machine_words(machines.get(k)) for k in p.get('machines', [])) or '-'} | "
+                   f"{' / '.join(str(x) for x in p.get('heuristic_successes', [])) or '-'} |" for p in parts]
         rep.md.append("")
+        if meta.get("differ_by_machine"):
+            rep.md += [f"Stages that came out differently on the parts' machines (contact simulation amplifies the last bits of "
+                       f"another CPU's arithmetic): {', '.join(meta['differ_by_machine'])}. "
+                       + ("Each part's heuristic evaluation is paired with its own seeds." if meta.get("heuristic_per_seed") else ""), ""]
     rep.md += ["Parts of the driver's wall time (simulation: trials and settling in workers or the oracle; perception: observing "
                "the scenes; planning; training; saving checkpoints). An evaluation's workers plan and simulate side by side: "
                "its planning column is their summed planning seconds, not wall time.", "",
@@ -701,6 +707,15 @@ def _stages_section(rep: _Report) -> None:
         cells = [f"{tp[p]:.0f}" if p in tp else (f"({wt[p]:.0f})" if p in wt else "") for p in PARTS]
         rep.md.append(f"| {k} | {v.get('kind', '-')} | {v.get('wall_time_s', '-')} | " + " | ".join(cells) + " |")
     rep.md.append("")
+
+
+def _machine_words(m: dict | None) -> str:
+    """A machine record in a few words: CPU, cores, GPU, torch's kernels and threads."""
+    if not m:
+        return "-"
+    cpu = (m.get("cpu") or {}).get("model") or "?"
+    gpu = f", {m['gpu']}" if m.get("gpu") else ""
+    return f"{cpu} ({m.get('logical_cpus')} cores{gpu}, {m.get('torch_cpu_capability')}, {m.get('torch_threads')} threads)"
 
 
 def _write_report(out: Path) -> dict:

@@ -47,9 +47,18 @@ from activegrasp.experiment.config import (
     EXPERIMENT_FORMAT_VERSION,
     ExperimentConfig,
 )
-from activegrasp.experiment.layout import LEARNED, SECONDARY_SET, VARIANCE_SOURCES, Layout
+from activegrasp.experiment.layout import (
+    FINISHED,
+    LEARNED,
+    MACHINES,
+    META_KINDS,
+    SECONDARY_SET,
+    VARIANCE_SOURCES,
+    Layout,
+)
+from activegrasp.experiment.reading import read_json
 from activegrasp.outputs import OwnedFolder, write_text_atomic
-from activegrasp.provenance import provenance
+from activegrasp.provenance import code_of, machine_key, provenance
 from activegrasp.runtime import Runtime
 
 
@@ -83,16 +92,17 @@ class _Folder:
         self.stages[stage] = record
         _write_json(self.stages_file, self.stages)
 
+    def forget(self, stage: str) -> None:
+        self.stages.pop(stage)
+        _write_json(self.stages_file, self.stages)
+
 
 def _read_stages(path: Path) -> dict:
     """The finished stages (name -> record), or a one-line error naming a damaged file."""
     if not path.is_file():
         return {}
-    try:
-        stages = json.loads(path.read_text())
-    except (OSError, ValueError, UnicodeDecodeError):
-        raise InputError(f"{path} is damaged (not JSON); remove it to redo every stage, or restore it") from None
-    if not isinstance(stages, dict) or not all(isinstance(v, dict) for v in stages.values()):
+    stages = read_json(path, hint="remove it to redo every stage, or restore it")
+    if not all(isinstance(v, dict) for v in stages.values()):
         raise InputError(f"{path} is damaged (not a mapping of stage records); remove it to redo every stage, or restore it")
     return stages
 
@@ -102,27 +112,83 @@ def _write_json(path: Path, obj) -> None:
 
 
 def run_experiment(config: ExperimentConfig, out: str | Path, workers: int = 1, quiet: bool = False,
-                   cache_dir: str | None = None, backend=None, device: str = "cpu", runtime: Runtime | None = None) -> dict:
+                   cache_dir: str | None = None, backend=None, device: str = "cpu", runtime: Runtime | None = None,
+                   reuse: str | Path | None = None) -> dict:
     """Run (or resume) the whole experiment into ``out``; returns the stages' records and the report.
     ``runtime`` (or the loose arguments) says where: the simulated trials on local processes or Ray,
-    the training, planning and active learning on ``device`` (cpu or cuda)."""
+    the training, planning and active learning on ``device`` (cpu or cuda). ``reuse``: an earlier part's
+    folder of the same experiment and code, whose shared stages (:data:`SHARED_STAGES`) are copied, not rebuilt."""
     rt = (runtime or Runtime(workers, backend, device, cache_dir, quiet)).resolved()
-    exp = _Experiment(config, Path(out), rt)  # every input checked before anything is written
+    exp = _Experiment(config, Path(out), rt, reuse)  # every input checked before anything is written
     with rt.session():
         return exp.run()
+
+
+class _Reuse:
+    """An earlier part's folder whose shared stages this part copies instead of running them again: the same
+    settings but for the part (and the seeds), the same code. Its files are copied (hard-linked where the file
+    system allows), its records taken with their paths moved here and ``reused_from`` naming the folder."""
+
+    def __init__(self, path: str | Path, config: dict, code: dict) -> None:
+        config = json.loads(json.dumps(config, sort_keys=True, default=str))  # as stored
+        self.root = Path(path)
+        meta_file = self.root / "experiment.json"
+        hint = "--reuse names an earlier part's folder of this experiment"
+        meta, stages = read_json(meta_file, hint=hint), read_json(self.root / "stages.json", hint=hint)
+        if meta.get("format") != EXPERIMENT_FORMAT or meta.get("format_version") != EXPERIMENT_FORMAT_VERSION:
+            raise InputError(f"--reuse {path}: not an experiment folder of format {EXPERIMENT_FORMAT_VERSION}")
+        theirs = meta.get("config") or {}
+        diff = sorted(k for k in set(theirs) | set(config) if k not in ("part", "seeds") and theirs.get(k) != config.get(k))
+        if diff:
+            raise InputError(f"--reuse {path} was run with other settings (differs in: {', '.join(diff)}); reuse a part of this experiment")
+        if theirs.get("part") == "merged":
+            raise InputError(f"--reuse {path} is a merge (records only); reuse a part's own folder")
+        if code_of(meta.get("provenance") or {}) != code:
+            raise InputError(f"--reuse {path} came from other code (src tree {code_of(meta.get('provenance') or {})['src_tree']}, "
+                             f"this {code['src_tree']}); reuse a part run on the same code")
+        self.stages = stages
+
+    def take(self, name: str, files, root: Path) -> dict | None:
+        """Stage ``name``'s record with its files (paths relative to the folder) copied into ``root``, or None
+        when the earlier part has not finished it (or lost a file)."""
+        import os
+        import shutil
+
+        rec = self.stages.get(name)
+        if not isinstance(rec, dict) or any(not (self.root / f).is_file() for f in files(rec)):
+            return None
+        for f in files(rec):
+            dst = root / f
+            dst.parent.mkdir(parents=True, exist_ok=True)
+            tmp = dst.with_name(dst.name + ".reuse-tmp")
+            tmp.unlink(missing_ok=True)
+            try:
+                os.link(self.root / f, tmp)
+            except OSError:
+                shutil.copyfile(self.root / f, tmp)
+            os.replace(tmp, dst)
+        src = str(self.root.resolve())
+        moved = {k: (str(root.resolve()) + v[len(src):] if isinstance(v, str) and v.startswith(src) else v) for k, v in rec.items()}
+        return {**moved, "reused_from": src}
 
 
 class _Experiment:
     """One experiment: its settings, folder and test sets; one method per stage."""
 
-    def __init__(self, config: ExperimentConfig, out: Path, rt: Runtime) -> None:
+    def __init__(self, config: ExperimentConfig, out: Path, rt: Runtime, reuse: str | Path | None = None) -> None:
         from activegrasp.experiment.report import check_report_outputs
         from activegrasp.planning.config import MapConfig
+        from activegrasp.provenance import machine
         from activegrasp.sim.catalogue import ObjectRegistry
 
         self.config, self.rt, self.sz = config, rt, config.sizes
         self.layout = Layout(out)
         self.folder = _Folder(self.layout, config)
+        import torch  # noqa: F401 - loaded before the machine is read: its kernels and threads are part of it
+
+        self.code, self.machine = code_of(provenance()), machine()
+        self.machine_key = machine_key(self.machine)
+        self.reuse = None if reuse is None else _Reuse(reuse, config.resolved(), self.code)
         registry = ObjectRegistry.default(config.objects_dir, cache_dir=rt.cache_dir)
         self.train_objects = self.sz.train_objects or tuple(registry.names("train"))
         self.train_dir = config.train_objects_dir  # heuristic data and active queries simulate in this setup
@@ -164,14 +230,23 @@ class _Experiment:
         if not self.rt.quiet:
             print(f"[experiment {time.strftime('%H:%M:%S')}] {msg}", file=sys.stderr, flush=True)
 
-    def stage(self, name: str, fn, **what) -> dict:
-        """Run stage ``name`` unless it is finished; its record gets ``what`` (kind, set, method, seed)."""
+    def stage(self, name: str, fn, files=None, **what) -> dict:
+        """Run stage ``name`` unless it is finished; its record gets ``what`` (kind, set, method, seed), the code
+        and the machine that ran it. ``files(record)``: the stage's files (relative to the folder), for a stage that
+        ``--reuse`` may copy from an earlier part."""
         if self.folder.done(name):
             return self.folder.stages[name]
+        if FINISHED in self.folder.stages:  # a stage to run (more seeds): unfinished until the end of this run
+            self.folder.forget(FINISHED)
+        if files is not None and self.reuse is not None and (record := self.reuse.take(name, files, self.layout.root)) is not None:
+            self.folder.finish(name, record)
+            self.say(f"{name} reused from {self.reuse.root}")
+            return record
         self.say(f"{name} ...")
         t0 = time.perf_counter()
         record = {**fn(), **what}  # what the stage is wins over its summary's own keys
         record["wall_time_s"] = round(time.perf_counter() - t0, 2)
+        record["code"], record["machine"] = self.code, self.machine_key
         self.folder.finish(name, record)
         self.say(f"{name} done in {record['wall_time_s']:.0f} s")
         return record
@@ -203,6 +278,9 @@ class _Experiment:
     # ---- the stages
     def run(self) -> dict:
         self.folder.open()
+        seen = dict(self.folder.stages.get(MACHINES, {}).get("machines", {}))
+        if self.machine_key not in seen:
+            self.folder.finish(MACHINES, {"kind": MACHINES, "machines": {**seen, self.machine_key: self.machine}})
         self.sets = self.heuristic_data()
         self.initial_sets = [str(p) for p in self.sets[: self.sz.initial_sets]]
         part, seeds = self.config.part, range(self.folder.seeds)
@@ -228,6 +306,9 @@ class _Experiment:
             self.entropy(chains)
         if 0 in chains:
             self.pictures()
+        done = [k for k, v in self.folder.stages.items() if v.get("kind") not in META_KINDS]
+        if self.folder.stages.get(FINISHED, {}).get("stages") != done:
+            self.folder.finish(FINISHED, {"kind": FINISHED, "stages": done})
         from activegrasp.experiment.report import write_report
 
         report = write_report(self.layout.root)
@@ -243,7 +324,7 @@ class _Experiment:
             cfg = CollectConfig(objects=self.set_objects(i), scenes_per_object=self.sz.scenes_per_object, objects_dir=self.train_dir,
                                 grasps_per_scene=self.sz.grasps_per_scene, seed=child_seed(self.config.seed, 0x5E7, i) % (2**31))
             self.stage(self.layout.heuristic_stage(i), lambda cfg=cfg, path=path: _summary(collect(cfg, path, quiet=True, **self.rt.sim)),
-                       kind="heuristic", set_index=i)
+                       files=lambda rec, path=path: [path.relative_to(self.layout.root)], kind="heuristic", set_index=i)
         return sets
 
     def set_objects(self, i: int) -> tuple[str, ...]:
@@ -270,12 +351,18 @@ class _Experiment:
         initial, passive = L.model("initial", k), L.model("passive", k)
         tc = TrainConfig(epochs=self.sz.epochs, ae_epochs=self.sz.ae_epochs, ensemble=self.recipe.ensemble, planner=self.planner, seed=self.seed_of(k), heldout_fraction=0.2,
                          device=self.rt.device)
-        if k > 0:  # one encoder per experiment (seed 0's): the seeds differ in their heads, and a part rebuilds it
+        own = k == 0 or self.config.encoders == "per-seed"
+        if not own:  # one encoder per experiment (seed 0's): the seeds differ in their heads, and a part rebuilds it
             self.learning(0, methods=("initial",))
-        shared = None if k == 0 else str(L.model("initial", 0))
+        shared = None if own else str(L.model("initial", 0))
+        shared_stage = k == 0 and self.config.encoders == "shared"  # the seed-0 initial model other parts rebuild
+
+        def model_files(rec: dict) -> list:
+            return [initial.relative_to(L.root), L.encoders.relative_to(L.root) / f"encoder_{rec.get('encoder')}.pt"]
+
         self.stage(L.learn_stage("initial", k), lambda: _train_summary(train_model(self.initial_sets, initial, tc, encoder=shared, quiet=True,
                                                                                    encoder_store=L.encoders)),
-                   kind="learn", method="initial", seed_index=k)
+                   files=model_files if shared_stage else None, kind="learn", method="initial", seed_index=k)
         if "passive" not in methods:
             return
         self.stage(L.learn_stage("passive", k), lambda: _train_summary(
@@ -305,6 +392,7 @@ class _Experiment:
             out = self.layout.eval_file(set_name, method, k)
             self.stage(self.layout.eval_stage(set_name, method, k),
                        lambda model=model, out=out: self.evaluate(objects, objects_dir, poses, model, out),
+                       files=(lambda rec, out=out: [out.relative_to(self.layout.root)]) if k is None else None,
                        kind="eval", test_set=set_name, method=method, seed_index=k)
 
     def quarters(self) -> list[int]:

@@ -13,23 +13,13 @@ CACHE = Path(__file__).resolve().parent / ".cache"
 
 
 def machine() -> dict:
-    """The machine a figure was measured on (CPU model, cores, GPU, library versions, date)."""
-    import mujoco
-    import numpy as np
-    import torch
+    """The machine a figure was measured on (:func:`activegrasp.provenance.machine`: CPU, cores, kernels, threads,
+    GPU, versions), the platform and the date."""
+    import torch  # noqa: F401 - loaded first: its kernels and threads are part of the record
 
-    cpu = platform.processor()
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                cpu = line.split(":", 1)[1].strip()
-                break
-    except OSError:
-        pass
-    info = {"cpu": cpu, "cpu_count": os.cpu_count(), "platform": platform.platform(), "python": platform.python_version(),
-            "numpy": np.__version__, "mujoco": mujoco.__version__, "torch": torch.__version__,
-            "gpu": torch.cuda.get_device_name(0) if torch.cuda.is_available() else None,
-            "measured_at": time.strftime("%Y-%m-%dT%H:%M:%S%z")}
+    from activegrasp.provenance import machine as arithmetic
+
+    info = {**arithmetic(), "platform": platform.platform(), "measured_at": time.strftime("%Y-%m-%dT%H:%M:%S%z")}
     try:
         import ray
 

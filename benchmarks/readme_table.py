@@ -83,10 +83,13 @@ def table(results: Path) -> str:
     lines.append("")
     for script, d in data.items():
         m = d.get("machine", {})
-        if m:
-            lines.append(f"- `{script}`: {m.get('cpu', '?')}, {m.get('cpu_count', '?')} cores"
-                         f"{', GPU ' + m['gpu'] if m.get('gpu') else ', no GPU'}, MuJoCo {m.get('mujoco', '?')}, "
-                         f"torch {m.get('torch', '?')}{', Ray ' + m['ray'] if m.get('ray') else ''}; "
+        if m:  # (records before provenance.machine: cpu a string, cpu_count, versions at the top)
+            cpu = m.get("cpu", "?")
+            cpu = cpu.get("model", "?") if isinstance(cpu, dict) else cpu
+            v = {**m, **(m.get("versions") or {})}
+            lines.append(f"- `{script}`: {cpu}, {m.get('cpu_count', m.get('logical_cpus', '?'))} cores"
+                         f"{', GPU ' + m['gpu'] if m.get('gpu') else ', no GPU'}, MuJoCo {v.get('mujoco', '?')}, "
+                         f"torch {v.get('torch', '?')}{', Ray ' + m['ray'] if m.get('ray') else ''}; "
                          f"measured {m.get('measured_at', '?')}")
     return "\n".join(lines)
 

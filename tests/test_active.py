@@ -409,3 +409,45 @@ def test_the_no_query_control_runs_algorithm_1s_schedule_without_queries(tiny_mo
         run_control(_fake_config(seed=2), tiny_model[0], [str(tiny_dataset)], cut, quiet=True)
     with pytest.raises(RunFolderError, match="other settings"):  # a control folder is no active run's
         run_active(cfg, tiny_model[0], [str(tiny_dataset)], out, FakeOracle(), quiet=True)
+
+
+class FakeParallelOracle(FakeOracle):
+    """The fake oracle, claiming that its work runs outside the driver (so the loop observes ahead), and recording
+    which jobs each observe was asked for and on which thread."""
+
+    parallel = True
+
+    def __init__(self):
+        super().__init__()
+        self.calls = []
+
+    def observe(self, jobs):
+        import threading
+
+        self.calls.append(([j.index for j in jobs], threading.current_thread().name))
+        return super().observe(jobs)
+
+
+def test_observing_ahead_gives_the_same_run(tiny_model, tiny_dataset, tmp_path):
+    """The next round's scenes observed during this round's update: the same rows, log and model as observing each
+    round when it starts; every round after the first was observed in the background, each scene once."""
+    cfg = _fake_config()
+    ref, ahead = tmp_path / "ref", tmp_path / "ahead"
+    run_active(cfg, tiny_model[0], [str(tiny_dataset)], ref, FakeParallelOracle(), quiet=True, observe_ahead=False)
+    oracle = FakeParallelOracle()
+    run_active(cfg, tiny_model[0], [str(tiny_dataset)], ahead, oracle, quiet=True)
+    _same_run(ref, ahead)
+    assert [c[0] for c in oracle.calls] == [[0, 1, 2, 3], [4, 5, 6, 7], [8, 9, 10, 11]]
+    assert [c[1] for c in oracle.calls] == ["MainThread", "observe-ahead", "observe-ahead"]
+
+    class DiesAhead(FakeParallelOracle):
+        def observe(self, jobs):
+            if jobs[0].index == 8:
+                raise RuntimeError("a worker pool gave up")
+            return super().observe(jobs)
+
+    cut = tmp_path / "cut"
+    with pytest.raises(RuntimeError, match="gave up"):  # an error ahead reaches the driver when it needs the scenes
+        run_active(cfg, tiny_model[0], [str(tiny_dataset)], cut, DiesAhead(), quiet=True)
+    run_active(cfg, tiny_model[0], [str(tiny_dataset)], cut, FakeParallelOracle(), quiet=True)
+    _same_run(ref, cut)

@@ -39,6 +39,7 @@ import numpy as np
 import torch
 
 from activegrasp.active import registry
+from activegrasp.active.ahead import ObservationsAhead
 from activegrasp.active.arms import ArmConfig, QueryArms
 from activegrasp.active.bandit import Bandit
 from activegrasp.active.oracle import Oracle
@@ -182,38 +183,53 @@ def _log_line(t: int, row: dict, scores: dict, counts: dict, strategy: str, labe
 
 
 def run_active(config: ActiveConfig, model_path: str | Path, data_paths: list[str], out: str | Path, oracle: Oracle,
-               quiet: bool = False, device: str | torch.device = "cpu") -> dict:
+               quiet: bool = False, device: str | torch.device = "cpu", observe_ahead: bool = True) -> dict:
     """Run (or resume) Algorithm 1 into the run folder ``out``; returns the run's summary. ``device``
     runs the encoder and the head updates (cpu or cuda); the queries are planned on the CPU in float64.
     The loop is the paper's; what a run folder remembers (resume, the bandit's replay, the logs, the
-    checkpoints) is :class:`ActiveJournal`'s."""
+    checkpoints) is :class:`ActiveJournal`'s. ``observe_ahead``: a parallel oracle observes the next round's
+    scenes during this round's update (:mod:`activegrasp.active.ahead`; the same records either way)."""
     t_start = time.perf_counter()
+    ahead = ObservationsAhead(oracle, observe_ahead)
     with ActiveJournal(config, model_path, data_paths, out, resolve_device(device)) as run:
-        for r in run.rounds_left():
-            arms, features = QueryArms(run.model, config.map, config.arms), ObjectFeatures(run.model)
-            todo = run.queries_left(r)
-            jobs = [config.job(t) for t in todo]
-            with run.times("perception"):  # the scenes settle in simulation, then the camera sees them
-                seen = oracle.observe(jobs) if jobs else []
-            planned, lost, earlier = [], {}, run.earlier_queries(r)
-            for t, job, seen_t in zip(todo, jobs, seen, strict=True):
-                if isinstance(seen_t, WorkerDied):  # its scene killed the worker twice: recorded, no arm pulled
-                    lost[t] = job
-                    continue
-                srow, obs = seen_t
-                arm = run.bandit.select()  # the bandit picks the arm, which plans the query
-                scores, counts = run.bandit.scores(), dict(run.bandit.counts)
-                with run.times("planning"):
-                    query = arms.query(arm, features(obs), obs.size, job.streams.planner % (2**31))
-                run.pulled(arm, query)
-                order = _candidate_order(query, earlier.setdefault(t // config.object_every, []), run.model, run.rec)
-                planned.append((t, job, srow, obs, query, order, scores, counts))
-            outcomes, tries = _label_round(oracle, planned, arms, features, earlier, run)  # the simulated robot labels
-            run.record_round(r, todo, lost, planned, outcomes, features)
-            run.update(r, full=(r + 1) % config.full_update_every == 0, **tries)  # the heads; every K-th on all data
-            if not quiet:
-                print(f"round {r + 1}/{config.rounds}: {run.bandit.summary()}", file=sys.stderr, flush=True)
+        try:
+            for r in run.rounds_left():
+                _active_round(config, run, oracle, ahead, r, quiet)
+        finally:
+            ahead.close()
     return run.finish(t_start)
+
+
+def _active_round(config: ActiveConfig, run: ActiveJournal, oracle: Oracle, ahead: ObservationsAhead, r: int, quiet: bool) -> None:
+    """Round ``r`` of Algorithm 1."""
+    arms, features = QueryArms(run.model, config.map, config.arms), ObjectFeatures(run.model)
+    todo = run.queries_left(r)
+    jobs = [config.job(t) for t in todo]
+    with run.times("perception"):  # the scenes settle in simulation, then the camera sees them
+        seen = ahead.take(jobs)
+        if seen is None:
+            seen = oracle.observe(jobs) if jobs else []
+    planned, lost, earlier = [], {}, run.earlier_queries(r)
+    for t, job, seen_t in zip(todo, jobs, seen, strict=True):
+        if isinstance(seen_t, WorkerDied):  # its scene killed the worker twice: recorded, no arm pulled
+            lost[t] = job
+            continue
+        srow, obs = seen_t
+        arm = run.bandit.select()  # the bandit picks the arm, which plans the query
+        scores, counts = run.bandit.scores(), dict(run.bandit.counts)
+        with run.times("planning"):
+            query = arms.query(arm, features(obs), obs.size, job.streams.planner % (2**31))
+        run.pulled(arm, query)
+        order = _candidate_order(query, earlier.setdefault(t // config.object_every, []), run.model, run.rec)
+        planned.append((t, job, srow, obs, query, order, scores, counts))
+    outcomes, tries = _label_round(oracle, planned, arms, features, earlier, run)  # the simulated robot labels
+    if r + 1 < config.rounds:  # the next round's scenes, seen by the workers while the driver learns
+        M = config.queries_per_round
+        ahead.start([config.job(t) for t in range((r + 1) * M, (r + 2) * M)])
+    run.record_round(r, todo, lost, planned, outcomes, features)
+    run.update(r, full=(r + 1) % config.full_update_every == 0, **tries)  # the heads; every K-th on all data
+    if not quiet:
+        print(f"round {r + 1}/{config.rounds}: {run.bandit.summary()}", file=sys.stderr, flush=True)
 
 
 def _label_round(oracle: Oracle, planned: list, arms: QueryArms, features, earlier: dict, run: ActiveJournal) -> tuple[list, dict]:

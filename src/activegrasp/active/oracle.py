@@ -78,6 +78,7 @@ class SimOracle:
         backend = Backend.of(backend)
         runner = ActiveWorker(setup, cache_dir, observations) if workers == 1 and backend.name == "local" else None
         self._ex = make_executor(factory, workers, backend, runner=runner)
+        self.parallel = runner is None  # its work runs outside the driver (worker processes or Ray actors)
 
     def __enter__(self) -> SimOracle:
         self._ex.__enter__()

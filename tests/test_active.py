@@ -451,3 +451,17 @@ def test_observing_ahead_gives_the_same_run(tiny_model, tiny_dataset, tmp_path):
         run_active(cfg, tiny_model[0], [str(tiny_dataset)], cut, DiesAhead(), quiet=True)
     run_active(cfg, tiny_model[0], [str(tiny_dataset)], cut, FakeParallelOracle(), quiet=True)
     _same_run(ref, cut)
+
+
+def test_both_cores_give_the_records_of_one(tiny_model, tiny_dataset, tmp_path):
+    """The real oracle on two worker processes: the round's queries planned in the workers and the next round
+    observed during the update give bit for bit the rows, log and model of planning and observing in turn."""
+    from activegrasp.active import SimOracle
+
+    cfg = ActiveConfig(objects=("can_01", "box_02"), rounds=3, queries_per_round=4, full_update_every=2, epochs=1, seed=3,
+                       object_every=2, recipe="ensemble", map=MapConfig(n_starts=3, max_iter=5))
+    for name, both in (("turns", False), ("both", True)):
+        with SimOracle(cfg.setup, workers=2) as oracle:
+            run_active(cfg, tiny_model[0], [str(tiny_dataset)], tmp_path / name, oracle, quiet=True, observe_ahead=both,
+                       plan_in_workers=both)
+    _same_run(tmp_path / "turns", tmp_path / "both")

@@ -256,3 +256,37 @@ def test_the_control_follows_the_ensemble_schedule(tiny_model, tiny_dataset, tmp
     assert [u["update"] for u in ups] == ["round", "full", "round", "full"]
     assert all(u["n_grasps"] == n_split for u in ups if u["update"] == "full")
     assert all(u["n_new"] == 4 and u["n_replay"] == min(16, n_split) for u in ups if u["update"] == "round")
+
+
+class FakeWorkersOracle(FakeOracle):
+    """The fake oracle with workers of its own: ``plan`` runs each request through the worker's planner on heads
+    that went through pickle, as to a worker process (a fake of SimOracle.plan)."""
+
+    parallel = True
+
+    def __init__(self):
+        super().__init__()
+        self.planned = 0
+        from activegrasp.active.worker_planning import WorkerPlanner
+
+        self.worker = WorkerPlanner()
+
+    def plan(self, heads, requests):
+        import pickle
+
+        self.planned += len(requests)
+        return [self.worker.plan(*pickle.loads(pickle.dumps((heads, r)))) for r in requests]
+
+
+def test_queries_planned_in_the_workers_are_the_drivers(tiny_model, tiny_dataset, tmp_path):
+    """With rewards paid with the labels, the round's queries planned by the workers give the same rows, log and
+    model as planned one after another in the driver; the paper recipe (rewards at once) plans in the driver."""
+    here, there = tmp_path / "here", tmp_path / "there"
+    run_active(_cfg(), tiny_model[0], [str(tiny_dataset)], here, FakeWorkersOracle(), quiet=True, plan_in_workers=False)
+    oracle = FakeWorkersOracle()
+    run_active(_cfg(), tiny_model[0], [str(tiny_dataset)], there, oracle, quiet=True)
+    assert oracle.planned == 16
+    _same_run(here, there)
+    paper = FakeWorkersOracle()
+    run_active(_cfg(recipe="paper"), tiny_model[0], [str(tiny_dataset)], tmp_path / "paper", paper, quiet=True)
+    assert paper.planned == 0

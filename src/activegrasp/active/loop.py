@@ -183,24 +183,28 @@ def _log_line(t: int, row: dict, scores: dict, counts: dict, strategy: str, labe
 
 
 def run_active(config: ActiveConfig, model_path: str | Path, data_paths: list[str], out: str | Path, oracle: Oracle,
-               quiet: bool = False, device: str | torch.device = "cpu", observe_ahead: bool = True) -> dict:
+               quiet: bool = False, device: str | torch.device = "cpu", observe_ahead: bool = True,
+               plan_in_workers: bool = True) -> dict:
     """Run (or resume) Algorithm 1 into the run folder ``out``; returns the run's summary. ``device``
     runs the encoder and the head updates (cpu or cuda); the queries are planned on the CPU in float64.
     The loop is the paper's; what a run folder remembers (resume, the bandit's replay, the logs, the
     checkpoints) is :class:`ActiveJournal`'s. ``observe_ahead``: a parallel oracle observes the next round's
-    scenes during this round's update (:mod:`activegrasp.active.ahead`; the same records either way)."""
+    scenes during this round's update (:mod:`activegrasp.active.ahead`); ``plan_in_workers``: with rewards paid
+    with the labels, its workers plan the round's queries side by side (:mod:`activegrasp.active.worker_planning`).
+    The records are the same either way."""
     t_start = time.perf_counter()
     ahead = ObservationsAhead(oracle, observe_ahead)
     with ActiveJournal(config, model_path, data_paths, out, resolve_device(device)) as run:
         try:
             for r in run.rounds_left():
-                _active_round(config, run, oracle, ahead, r, quiet)
+                _active_round(config, run, oracle, ahead, r, quiet, plan_in_workers)
         finally:
             ahead.close()
     return run.finish(t_start)
 
 
-def _active_round(config: ActiveConfig, run: ActiveJournal, oracle: Oracle, ahead: ObservationsAhead, r: int, quiet: bool) -> None:
+def _active_round(config: ActiveConfig, run: ActiveJournal, oracle: Oracle, ahead: ObservationsAhead, r: int, quiet: bool,
+                  plan_in_workers: bool) -> None:
     """Round ``r`` of Algorithm 1."""
     arms, features = QueryArms(run.model, config.map, config.arms), ObjectFeatures(run.model)
     todo = run.queries_left(r)
@@ -209,7 +213,7 @@ def _active_round(config: ActiveConfig, run: ActiveJournal, oracle: Oracle, ahea
         seen = ahead.take(jobs)
         if seen is None:
             seen = oracle.observe(jobs) if jobs else []
-    planned, lost, earlier = [], {}, run.earlier_queries(r)
+    picked, lost, earlier = [], {}, run.earlier_queries(r)
     for t, job, seen_t in zip(todo, jobs, seen, strict=True):
         if isinstance(seen_t, WorkerDied):  # its scene killed the worker twice: recorded, no arm pulled
             lost[t] = job
@@ -217,9 +221,15 @@ def _active_round(config: ActiveConfig, run: ActiveJournal, oracle: Oracle, ahea
         srow, obs = seen_t
         arm = run.bandit.select()  # the bandit picks the arm, which plans the query
         scores, counts = run.bandit.scores(), dict(run.bandit.counts)
-        with run.times("planning"):
-            query = arms.query(arm, features(obs), obs.size, job.streams.planner % (2**31))
-        run.pulled(arm, query)
+        query = None if run.delayed else _plan(oracle, run, arms, features, [(arm, obs, job)], False)[0]
+        run.pulled(arm, query)  # (rewards paid with the labels: every arm of the round is picked before planning)
+        picked.append([t, job, srow, obs, query, scores, counts, arm])
+    if run.delayed:  # the round's queries are independent: planned side by side in the oracle's workers
+        for item, q in zip(picked, _plan(oracle, run, arms, features, [(x[7], x[3], x[1]) for x in picked], plan_in_workers),
+                           strict=True):
+            item[4] = q
+    planned = []
+    for t, job, srow, obs, query, scores, counts, _ in picked:
         order = _candidate_order(query, earlier.setdefault(t // config.object_every, []), run.model, run.rec)
         planned.append((t, job, srow, obs, query, order, scores, counts))
     outcomes, tries = _label_round(oracle, planned, arms, features, earlier, run)  # the simulated robot labels
@@ -230,6 +240,22 @@ def _active_round(config: ActiveConfig, run: ActiveJournal, oracle: Oracle, ahea
     run.update(r, full=(r + 1) % config.full_update_every == 0, **tries)  # the heads; every K-th on all data
     if not quiet:
         print(f"round {r + 1}/{config.rounds}: {run.bandit.summary()}", file=sys.stderr, flush=True)
+
+
+def _plan(oracle: Oracle, run: ActiveJournal, arms: QueryArms, features, requests: list, in_workers: bool) -> list:
+    """The queries of ``requests`` (arm, observation, job): in the oracle's workers where it has them and
+    ``in_workers`` (a query whose worker died is planned here), else here one after another."""
+    from activegrasp.active.worker_planning import Heads, PlanRequest
+
+    with run.times("planning"):
+        if in_workers and len(requests) > 1 and getattr(oracle, "parallel", False) and hasattr(oracle, "plan"):
+            heads = Heads.of(run.model, run.config.map, run.config.arms)
+            out = oracle.plan(heads, [PlanRequest(arm, features(obs).numpy(), obs.size, job.streams.planner % (2**31))
+                                      for arm, obs, job in requests])
+        else:
+            out = [None] * len(requests)
+        return [q if q is not None and not isinstance(q, WorkerDied) else
+                arms.query(arm, features(obs), obs.size, job.streams.planner % (2**31)) for q, (arm, obs, job) in zip(out, requests, strict=True)]
 
 
 def _label_round(oracle: Oracle, planned: list, arms: QueryArms, features, earlier: dict, run: ActiveJournal) -> tuple[list, dict]:

@@ -53,11 +53,18 @@ class ActiveWorker:
         from activegrasp.pipeline.scene import SceneRunner
 
         self.scenes = SceneRunner(setup, cache_dir, observations)
+        self.planner = None  # made at the first ("plan", heads, request) task
 
     def run(self, task: tuple) -> Any:
         from activegrasp.pipeline.rows import scene_row
 
         kind, job = task[0], task[1]
+        if kind == "plan":  # a query planned here (job: the model's heads, task[2]: the request)
+            if self.planner is None:
+                from activegrasp.active.worker_planning import WorkerPlanner
+
+                self.planner = WorkerPlanner()
+            return self.planner.plan(job, task[2])
         if kind == "observe":
             observed = self.scenes.observe(job)
             return scene_row(observed, self.scenes.full_grid(observed)), observed.obs
@@ -95,3 +102,7 @@ class SimOracle:
 
     def label_first_free(self, jobs, candidates):
         return list(self._ex.map([("label_first_free", j, list(c)) for j, c in zip(jobs, candidates, strict=True)]))
+
+    def plan(self, heads, requests):
+        """Queries planned in the workers (:mod:`activegrasp.active.worker_planning`), in request order."""
+        return list(self._ex.map([("plan", heads, r) for r in requests]))

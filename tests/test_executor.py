@@ -225,3 +225,73 @@ def _alive(pid: int) -> bool:
         return False
     with open(f"/proc/{pid}/stat") as f:  # a zombie is gone for our purposes
         return f.read().split()[2] != "Z"
+
+
+class FakeBrokenPools:
+    """A fake of the executor's process pools (`_pool` / `_drop_pool`): the first ``broken`` pools are broken before
+    any job reaches them (submit raises, as a pool whose worker died while idle does); later ones run the jobs in a
+    thread pool. ``events`` records each submit and each result, to see which jobs were submitted together."""
+
+    def __init__(self, broken: int) -> None:
+        from concurrent.futures import ThreadPoolExecutor
+
+        self.broken, self.made, self.events = broken, 0, []
+        self.current = None
+        self.threads = ThreadPoolExecutor(2)
+
+    def pool(self, workers: int):
+        from concurrent.futures.process import BrokenProcessPool
+
+        if self.current is None:
+            self.made += 1
+            fake = self
+
+            class Pool:
+                is_broken = self.made <= self.broken
+
+                def submit(self, fn, *args):
+                    if self.is_broken:
+                        raise BrokenProcessPool("a fake pool, broken before any job reached it")
+                    fake.events.append("submit")
+                    f = fake.threads.submit(fn, *args)
+                    return _Recorded(f, fake.events)
+
+            self.current = Pool()
+        return self.current
+
+    def drop(self, workers: int) -> None:
+        self.current = None
+
+
+class _Recorded:
+    def __init__(self, f, events) -> None:
+        self.f, self.events = f, events
+
+    def result(self):
+        r = self.f.result()
+        self.events.append("result")
+        return r
+
+    def cancel(self):
+        return self.f.cancel()
+
+
+def test_a_pool_broken_at_submit_is_not_a_job_death_and_three_in_a_row_give_up(monkeypatch):
+    """A pool found broken when the jobs are submitted is replaced and every job submitted to the new one at once
+    (no job is run alone, as after a death, none is blamed); three such pools in a row give up, naming why."""
+    from activegrasp.pipeline import executor
+
+    fake = FakeBrokenPools(broken=1)
+    monkeypatch.setattr(executor, "_pool", fake.pool)
+    monkeypatch.setattr(executor, "_drop_pool", fake.drop)
+    with LocalExecutor(_make_runner, 2) as ex:
+        got = list(ex.map(range(3)))
+    assert [r[0] for r in got] == [7, 8, 11] and ex.restarts == 1
+    assert fake.events == ["submit"] * 3 + ["result"] * 3  # all three submitted together after the replacement
+    fake = FakeBrokenPools(broken=3)
+    monkeypatch.setattr(executor, "_pool", fake.pool)
+    monkeypatch.setattr(executor, "_drop_pool", fake.drop)
+    with LocalExecutor(_make_runner, 2) as ex:
+        with pytest.raises(executor.TooManyDeaths, match="broke 3 times before a job ran"):
+            list(ex.map(range(3)))
+    assert fake.made == 3 and fake.events == []

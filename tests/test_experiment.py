@@ -173,6 +173,20 @@ def test_report_json_holds_the_numbers_the_markdown_shows(tiny_experiment):
             lo, hi = j["ci95_objects"]
             assert cells[1] == f"{100 * j['success_rate']:.1f} % [{100 * lo:.0f}, {100 * hi:.0f}]", (set_name, method)
             assert cells[4].startswith(f"{j['n']} (")
+    lines = md.splitlines()
+    start = next(i for i, x in enumerate(lines) if x.startswith("## Pooled over every test set"))
+    pooled_rows = {}
+    for line in lines[start + 4:]:  # (the heading, a blank line, the header and its rule)
+        if not line.startswith("| "):
+            break
+        cells = [c.strip() for c in line.strip("|").split("|")]
+        pooled_rows[cells[0]] = cells
+    assert set(pooled_rows) == set(rep["success"]["pooled"]) and "active" in pooled_rows
+    for method, cells in pooled_rows.items():  # the headline table is report.json's pooled rates
+        j = rep["success"]["pooled"][method]
+        lo, hi = j["ci95_objects"]
+        assert cells[1] == f"{100 * j['success_rate']:.1f} % [{100 * lo:.0f}, {100 * hi:.0f}]", method
+        assert cells[2].startswith(f"{j['n']} (")
     tables = {}  # "### Which differences survive (set, ...)" and the pooled table: comparison -> cells
     current = None
     for line in md.splitlines():
@@ -244,3 +258,23 @@ def test_the_packaged_paper_headline_is_the_checked_in_runs():
             assert v["success_rate"] == rep["success"]["pooled"][m]["success_rate"], (r["folder"], m)
         for k, v in r["differences"].items():
             assert v["difference"] == rep["differences"]["pooled"][k]["difference"] and v["verdict"] == rep["differences"]["pooled"][k]["verdict"]
+
+
+def test_the_summary_box_files_each_difference_by_its_verdict():
+    """The box at the top lists under "survive" exactly the differences whose verdict is survives (a fake report's
+    data: the tiny experiment's differences rarely survive)."""
+    from types import SimpleNamespace
+
+    from activegrasp.experiment.report import _summary_box
+
+    diffs = {"active - passive": {"difference": 0.081, "ci95": [0.02, 0.14], "p_value": 0.004, "verdict": "survives"},
+             "active - control": {"difference": -0.012, "ci95": [-0.05, 0.03], "p_value": 0.61,
+                                  "verdict": "does not survive (not separated from 0)"}}
+    rep = SimpleNamespace(data={"differences": {"pooled": diffs}}, exp={"seeds": 2},
+                          stages={"e": {"kind": "eval", "seed_index": 0}, "f": {"kind": "eval", "seed_index": 1}})
+    box = "\n".join(_summary_box(rep))
+    survive = next(x for x in box.splitlines() if x.startswith("> Differences that survive"))
+    not_survive = next(x for x in box.splitlines() if x.startswith("> Differences that do not survive"))
+    assert "active − passive: +8.1 points [+2.0, +14.0], p = 0.004" in survive and "control" not in survive
+    assert "active − control: -1.2 points" in not_survive and "passive" not in not_survive
+    assert "pooled over every test set, 2 learning seed(s) of the experiment's 2" in box

@@ -86,6 +86,14 @@ def test_the_checkpoints_name_their_encoder_stored_once(parts, tmp_path):
     (tmp_path / "encoders" / encoders[0].name).write_bytes(encoders[0].read_bytes()[:-4096])
     with pytest.raises(ModelError):
         load_model(alone)
+    import torch  # an encoder file of the right name and format holding other weights: refused by its digest
+
+    blob = torch.load(encoders[0], weights_only=True)
+    k = next(iter(blob["state_dict"]))
+    blob["state_dict"][k] = blob["state_dict"][k] + 1e-3
+    torch.save(blob, tmp_path / "encoders" / encoders[0].name)
+    with pytest.raises(ModelError, match="weights do not have the digest"):
+        load_model(alone)
 
 
 def test_merged_parts_give_one_report_with_both_seeds(parts, tmp_path):

@@ -45,6 +45,21 @@ def test_early_stopping_keeps_the_start_when_no_epoch_is_better(tiny_model, tiny
         assert torch.equal(v, start[f"classifier.{k}"]), k
 
 
+def test_the_prior_stops_early_too(tiny_model, tiny_dataset):
+    """Held-out grasps far from every training grasp (each coordinate moved by 5): each epoch that fits the prior to
+    the training grasps takes density away from them, so the prior the fit started from is kept, bit for bit."""
+    model, train, _ = _heads_data(tiny_model, tiny_dataset)
+    far = HeadData(train.q + 5.0, train.obj, train.y, torch.ones_like(train.prior))
+    start = {k: v.clone() for k, v in model.prior.state_dict().items()}
+    with torch.no_grad():
+        start_nll = float(-model.log_prior(far.q, far.obj).mean())
+    curve = update_heads(model, train, HeadUpdateConfig(epochs=6, lr=1e-2, prior_lr=1e-2, patience=2), heldout=far)
+    nll = [row["prior_heldout_nll"] for row in curve if "prior_heldout_nll" in row]
+    assert len(nll) == 2 and min(nll) > start_nll and not any(row.get("prior_kept") for row in curve)
+    for k, v in model.prior.state_dict().items():
+        assert torch.equal(v, start[k]), k
+
+
 def test_early_stopping_keeps_the_best_epoch(tiny_model, tiny_dataset):
     """Held-out grasps that are the training grasps: the loss falls, and the kept weights are the best epoch's."""
     model, train, data = _heads_data(tiny_model, tiny_dataset)

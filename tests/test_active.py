@@ -367,7 +367,7 @@ def test_the_active_command_killed_and_resumed(real_run, tiny_model, tiny_datase
 def test_full_updates_see_only_the_initial_models_training_split(tiny_model, tiny_dataset):
     """The tiny model holds out jar_00: the full updates' heuristic grasps are the other objects' feasible ones,
     and the held-out split (which the teach recipe's full updates watch) is jar_00's."""
-    from activegrasp.active.loop import _Features, _splits
+    from activegrasp.active.updates import _Features, _splits
     from activegrasp.models.grasp_model import load_model
     from activegrasp.training.data import load_grasp_data
 
@@ -384,7 +384,7 @@ def test_full_updates_see_only_the_initial_models_training_split(tiny_model, tin
 
 def test_the_no_query_control_runs_algorithm_1s_schedule_without_queries(tiny_model, tiny_dataset, tmp_path):
     from activegrasp.active import run_control
-    from activegrasp.active.loop import model_hash
+    from activegrasp.active.journal import model_hash
     from activegrasp.models.grasp_model import load_model, read_checkpoint
 
     cfg = _fake_config()

@@ -36,7 +36,7 @@ def _updates(run_dir):
 
 
 def _n_split(tiny_model, tiny_dataset):
-    from activegrasp.active.loop import _Features, _splits
+    from activegrasp.active.updates import _Features, _splits
     from activegrasp.training.data import load_grasp_data
 
     model, info = load_model(tiny_model[0])
@@ -172,7 +172,7 @@ def test_delayed_rewards_resume_mid_round_to_the_same_run(tiny_model, tiny_datas
 
 def test_delayed_rewards_resume_after_a_round_stored_but_not_updated(tiny_model, tiny_dataset, tmp_path, monkeypatch):
     """Killed between a round's last stored query and its checkpoint: its rewards are paid once."""
-    import activegrasp.active.loop as loop
+    import activegrasp.active.journal as loop  # where the journal calls the update
 
     cfg = _cfg(rounds=3)
     ref = tmp_path / "ref"

@@ -63,7 +63,7 @@ def test_every_flag_a_page_names_belongs_to_some_command(page):
     named = {f for code in _code(page.read_text()) for f in re.findall(r"(?<![\w-])(--[a-z][a-z0-9-]*)", code)}
     non_cli = {"--extra-index-url", "--index-url", "--no-sandbox", "--headless", "--screenshot", "--window-size",
                "--disable-gpu", "--head", "--address", "--port", "--num-cpus", "--durations", "--merge",
-               "--ensemble-model"}  # other programs' (pip, chromium, ray, pytest) and the benchmarks'
+               "--ensemble-model", "--experiment"}  # other programs' (pip, chromium, ray, pytest) and the benchmarks'
     assert not sorted(named - known - non_cli), f"{page.name}: {sorted(named - known - non_cli)}"
 
 

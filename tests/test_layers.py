@@ -134,7 +134,7 @@ def test_algorithm_1_is_a_short_top_loop():
     the same loop without the queries."""
     import inspect
 
-    from activegrasp.active.loop import run_active, run_control
+    from activegrasp.active import run_active, run_control
 
     for fn, most in ((run_active, 40), (run_control, 25)):
         src = inspect.getsource(fn)

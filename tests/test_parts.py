@@ -299,3 +299,34 @@ def test_bad_parts_are_refused_in_one_line(tmp_path, args, msg):
     assert not (tmp_path / "x").exists()
     p = run_cli("experiment", "--scale", "tiny", "--seeds", "1", "--part", "variance", "--out", str(tmp_path / "y"), check=False)
     assert p.returncode == 2 and "needs 2 seeds or more" in p.stderr
+
+
+def test_ray_runs_the_parts_side_by_side_on_two_nodes(tmp_path):
+    """`experiment --parts seed-0,seed-1 --backend ray` on a local Ray cluster of two one-CPU nodes started here: the
+    parts run at once, one on each node, and their merge gives the report.json of the same parts run one after the
+    other in this process."""
+    import socket
+
+    pytest.importorskip("ray")
+    from ray.cluster_utils import Cluster
+
+    args = ("experiment", "--scale", "tiny", "--seeds", "2", "--quiet", "--json", "--parts", "seed-0,seed-1")
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    cluster = Cluster(initialize_head=True, head_node_args={"num_cpus": 1, "gcs_server_port": port, "include_dashboard": False})
+    try:
+        cluster.add_node(num_cpus=1)
+        side = last_json(run_cli(*args, "--backend", "ray", "--ray-address", cluster.address, "--out", str(tmp_path / "ray")))
+    finally:
+        cluster.shutdown()
+    seq = last_json(run_cli(*args, "--out", str(tmp_path / "local")))
+    a, b = side["parts"]
+    assert len({a["node"], b["node"]}) == 2 and a["pid"] != b["pid"]
+    assert abs(a["finished_at"] - b["finished_at"]) < min(a["wall_time_s"], b["wall_time_s"])  # at once, not in turn
+    assert seq["parts"][0]["node"] is None and not side["merged"]["differ_by_machine"]
+    ja = json.loads((tmp_path / "ray" / "merged" / "report.json").read_text())
+    jb = json.loads((tmp_path / "local" / "merged" / "report.json").read_text())
+    assert ja["success"] == jb["success"] and ja["differences"] == jb["differences"]
+    st = json.loads((tmp_path / "local" / "seed-1" / "stages.json").read_text())
+    assert "reused_from" in st["heuristic_set_00"] and "reused_from" not in st["initial_s1"]  # in turn: seed-0's shared stages reused

@@ -11,8 +11,9 @@ import torch
 
 from activegrasp.active import run_active, run_control
 from activegrasp.active.arms import Query
-from activegrasp.active.loop import _candidate_order, _Features, _splits, query_weight
+from activegrasp.active.loop import _candidate_order
 from activegrasp.active.recipes import recipe
+from activegrasp.active.updates import _Features, _splits, query_weight
 from activegrasp.errors import ParameterError
 from activegrasp.models import load_model
 from activegrasp.training.data import load_grasp_data

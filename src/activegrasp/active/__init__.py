@@ -2,7 +2,10 @@
 
 from activegrasp.active.arms import ARMS, ArmConfig, Query, QueryArms, UncertaintyObjective, squash
 from activegrasp.active.bandit import STRATEGIES, Bandit
-from activegrasp.active.loop import ActiveConfig, run_active, run_control, summarise_run
+from activegrasp.active.config import ActiveConfig
+from activegrasp.active.control import run_control
+from activegrasp.active.journal import summarise_run
+from activegrasp.active.loop import run_active
 from activegrasp.active.oracle import ActiveWorker, Oracle, SimOracle
 
 __all__ = [

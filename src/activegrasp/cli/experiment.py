@@ -33,6 +33,10 @@ def add_arguments(p) -> None:
                    help="run one part of the experiment into --out: seed-K (the heuristic data and evaluation, seed K's models, "
                         "active run, control, evaluations, label efficiency), ablations or variance; merge the parts with "
                         "activegrasp report --merge (default: every part, in one folder)")
+    p.add_argument("--parts", default=None, metavar="P,P,...",
+                   help="several parts (seed-0,seed-1,...) into --out/<part>, merged into --out/merged: one after another "
+                        "(the later ones reusing the first's shared stages), or side by side as Ray tasks with --backend ray "
+                        "(--out on a file system every node sees)")
     p.add_argument("--encoders", default="shared", choices=["shared", "per-seed"],
                    help="shared (default): every learning seed's heads on seed 0's frozen encoder; per-seed: each seed's "
                         "initial model pre-trains an encoder of its own (the seed spread then holds the encoder's)")
@@ -59,6 +63,14 @@ def run(args) -> dict:
                               objects_dir=str(Path(args.objects_dir).resolve()) if args.objects_dir else None,
                               test_objects=test_objects, poses=args.poses, recipe=args.recipe, part=args.part, initial_sets=args.initial_sets,
                               encoders=args.encoders, train_objects_dir=str(Path(args.train_objects_dir).resolve()) if args.train_objects_dir else None)
+    if args.parts is not None:
+        from activegrasp.experiment.parts import run_parts
+
+        if args.part is not None or args.reuse is not None:
+            raise InputError("--parts runs several parts (and reuses what they share): give it without --part and --reuse")
+        r = run_parts(config, [s.strip() for s in args.parts.split(",")], args.out, args.workers, _args.backend(args), args.device,
+                      args.cache_dir, args.quiet)
+        return {"out": r["out"], "stages": {}, "report": r["report"], "parts": r["parts"], "merged": r["merged"]}
     runtime = Runtime(args.workers, _args.backend(args), args.device, args.cache_dir, args.quiet)
     return run_experiment(config, args.out, runtime=runtime, reuse=args.reuse)
 

@@ -57,6 +57,7 @@ from activegrasp.experiment.layout import (
     Layout,
 )
 from activegrasp.experiment.reading import read_json
+from activegrasp.experiment.reuse import ReusedPart
 from activegrasp.outputs import OwnedFolder, write_text_atomic
 from activegrasp.provenance import code_of, machine_key, provenance
 from activegrasp.runtime import Runtime
@@ -117,59 +118,12 @@ def run_experiment(config: ExperimentConfig, out: str | Path, workers: int = 1, 
     """Run (or resume) the whole experiment into ``out``; returns the stages' records and the report.
     ``runtime`` (or the loose arguments) says where: the simulated trials on local processes or Ray,
     the training, planning and active learning on ``device`` (cpu or cuda). ``reuse``: an earlier part's
-    folder of the same experiment and code, whose shared stages (:data:`SHARED_STAGES`) are copied, not rebuilt."""
+    folder of the same experiment and code, whose shared stages (the heuristic data and evaluations, seed 0's
+    initial model when the seeds share its encoder) are copied, not rebuilt (:mod:`activegrasp.experiment.reuse`)."""
     rt = (runtime or Runtime(workers, backend, device, cache_dir, quiet)).resolved()
     exp = _Experiment(config, Path(out), rt, reuse)  # every input checked before anything is written
     with rt.session():
         return exp.run()
-
-
-class _Reuse:
-    """An earlier part's folder whose shared stages this part copies instead of running them again: the same
-    settings but for the part (and the seeds), the same code. Its files are copied (hard-linked where the file
-    system allows), its records taken with their paths moved here and ``reused_from`` naming the folder."""
-
-    def __init__(self, path: str | Path, config: dict, code: dict) -> None:
-        config = json.loads(json.dumps(config, sort_keys=True, default=str))  # as stored
-        self.root = Path(path)
-        meta_file = self.root / "experiment.json"
-        hint = "--reuse names an earlier part's folder of this experiment"
-        meta, stages = read_json(meta_file, hint=hint), read_json(self.root / "stages.json", hint=hint)
-        if meta.get("format") != EXPERIMENT_FORMAT or meta.get("format_version") != EXPERIMENT_FORMAT_VERSION:
-            raise InputError(f"--reuse {path}: not an experiment folder of format {EXPERIMENT_FORMAT_VERSION}")
-        theirs = meta.get("config") or {}
-        diff = sorted(k for k in set(theirs) | set(config) if k not in ("part", "seeds") and theirs.get(k) != config.get(k))
-        if diff:
-            raise InputError(f"--reuse {path} was run with other settings (differs in: {', '.join(diff)}); reuse a part of this experiment")
-        if theirs.get("part") == "merged":
-            raise InputError(f"--reuse {path} is a merge (records only); reuse a part's own folder")
-        if code_of(meta.get("provenance") or {}) != code:
-            raise InputError(f"--reuse {path} came from other code (src tree {code_of(meta.get('provenance') or {})['src_tree']}, "
-                             f"this {code['src_tree']}); reuse a part run on the same code")
-        self.stages = stages
-
-    def take(self, name: str, files, root: Path) -> dict | None:
-        """Stage ``name``'s record with its files (paths relative to the folder) copied into ``root``, or None
-        when the earlier part has not finished it (or lost a file)."""
-        import os
-        import shutil
-
-        rec = self.stages.get(name)
-        if not isinstance(rec, dict) or any(not (self.root / f).is_file() for f in files(rec)):
-            return None
-        for f in files(rec):
-            dst = root / f
-            dst.parent.mkdir(parents=True, exist_ok=True)
-            tmp = dst.with_name(dst.name + ".reuse-tmp")
-            tmp.unlink(missing_ok=True)
-            try:
-                os.link(self.root / f, tmp)
-            except OSError:
-                shutil.copyfile(self.root / f, tmp)
-            os.replace(tmp, dst)
-        src = str(self.root.resolve())
-        moved = {k: (str(root.resolve()) + v[len(src):] if isinstance(v, str) and v.startswith(src) else v) for k, v in rec.items()}
-        return {**moved, "reused_from": src}
 
 
 class _Experiment:
@@ -188,7 +142,7 @@ class _Experiment:
 
         self.code, self.machine = code_of(provenance()), machine()
         self.machine_key = machine_key(self.machine)
-        self.reuse = None if reuse is None else _Reuse(reuse, config.resolved(), self.code)
+        self.reuse = None if reuse is None else ReusedPart(reuse, config.resolved(), self.code)
         registry = ObjectRegistry.default(config.objects_dir, cache_dir=rt.cache_dir)
         self.train_objects = self.sz.train_objects or tuple(registry.names("train"))
         self.train_dir = config.train_objects_dir  # heuristic data and active queries simulate in this setup
@@ -546,7 +500,7 @@ class _Experiment:
         arm (the paper's Fig. 5); skipped, and said so, without a GL backend."""
 
         def pictures_stage() -> dict:
-            from activegrasp.active.loop import _stored_rows
+            from activegrasp.active.journal import _stored_rows
             from activegrasp.models import load_model
             from activegrasp.pictures import preshape_picture
             from activegrasp.pipeline.scene import SceneRunner, SceneSetup, scene_jobs

@@ -301,6 +301,7 @@ def test_bad_parts_are_refused_in_one_line(tmp_path, args, msg):
     assert p.returncode == 2 and "needs 2 seeds or more" in p.stderr
 
 
+@pytest.mark.slow  # 2.5 minutes (four tiny parts and a Ray cluster): `make test-all`
 def test_ray_runs_the_parts_side_by_side_on_two_nodes(tmp_path):
     """`experiment --parts seed-0,seed-1 --backend ray` on a local Ray cluster of two one-CPU nodes started here: the
     parts run at once, one on each node, and their merge gives the report.json of the same parts run one after the

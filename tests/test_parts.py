@@ -205,27 +205,21 @@ def test_a_part_from_a_dirty_tree_is_refused(parts, tmp_path):
     and the report then marks the part dirty), and so is a merge that holds one."""
     root, _ = parts
 
-    def dirty(d):
-        meta = json.loads((d / "experiment.json").read_text())
-        meta["provenance"]["git_dirty"] = True
-        (d / "experiment.json").write_text(json.dumps(meta))
-        st = json.loads((d / "stages.json").read_text())
-        for rec in st.values():
-            if "code" in rec:
-                rec["code"]["dirty"] = True
-        (d / "stages.json").write_text(json.dumps(st))
+    def said(dirty):  # what a part's records say of its tree
+        def edit(d):
+            meta = json.loads((d / "experiment.json").read_text())
+            meta["provenance"]["git_dirty"] = dirty
+            (d / "experiment.json").write_text(json.dumps(meta))
+            st = json.loads((d / "stages.json").read_text())
+            for rec in st.values():
+                if "code" in rec:
+                    rec["code"]["dirty"] = dirty
+            (d / "stages.json").write_text(json.dumps(st))
+        return edit
 
-    clean0, clean1 = (_copy(root / p, tmp_path / f"clean{p}", lambda d: None) for p in ("seed-0", "seed-1"))
-    for d in (clean0, clean1):  # this checkout may be dirty itself: the copies say clean
-        meta = json.loads((d / "experiment.json").read_text())
-        meta["provenance"]["git_dirty"] = False
-        (d / "experiment.json").write_text(json.dumps(meta))
-        st = json.loads((d / "stages.json").read_text())
-        for rec in st.values():
-            if "code" in rec:
-                rec["code"]["dirty"] = False
-        (d / "stages.json").write_text(json.dumps(st))
-    d1 = _copy(clean1, tmp_path / "dirty1", dirty)
+    # this checkout may be dirty itself: the copies say clean
+    clean0, clean1 = (_copy(root / p, tmp_path / f"clean{p}", said(False)) for p in ("seed-0", "seed-1"))
+    d1 = _copy(clean1, tmp_path / "dirty1", said(True))
     p = run_cli("report", "--merge", str(clean0), str(d1), "--out", str(tmp_path / "m"), check=False)
     assert p.returncode == 2 and "uncommitted changes" in p.stderr and "dirty1" in p.stderr
     run_cli("report", "--merge", str(clean0), str(clean1), "--out", str(tmp_path / "ok"))  # clean parts merge without the flag

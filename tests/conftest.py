@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import os
 import subprocess
 import sys
 import time
@@ -176,3 +177,25 @@ def objective_gradient_error(objective, obj, x: np.ndarray) -> float:
         return grad[0].numpy()
 
     return check_grad(f, g, x, epsilon=1e-6) / max(1.0, float(np.linalg.norm(g(x))))
+
+
+TINY_PARTS = ("experiment", "--scale", "tiny", "--seeds", "2", "--quiet", "--json")
+
+
+@pytest.fixture(scope="session")
+def parts(tmp_path_factory):
+    """The parts of a tiny experiment of two seeds, built once by the one worker of the xdist group ``parts``
+    (test_parts, test_screen): seed-0 and seed-1, one after the other; seed-1 again reusing seed-0's shared stages
+    (``reused``) and again in a fresh interpreter whose torch runs its portable kernels (``other``: another machine's
+    arithmetic)."""
+    root = tmp_path_factory.mktemp("parts")
+    out = {}
+    for p in ("seed-0", "seed-1"):
+        out[p] = last_json(run_cli(*TINY_PARTS, "--part", p, "--out", str(root / p)))
+    out["reused"] = last_json(run_cli(*TINY_PARTS, "--part", "seed-1", "--reuse", str(root / "seed-0"), "--out", str(root / "reused")))
+    env = {**os.environ, "ATEN_CPU_CAPABILITY": "default", "OMP_NUM_THREADS": "1"}
+    p = subprocess.run([sys.executable, "-m", "activegrasp", *TINY_PARTS, "--part", "seed-1", "--out", str(root / "other")], env=env,
+                       capture_output=True, text=True)
+    assert p.returncode == 0, p.stderr
+    out["other"] = last_json(p)
+    return root, out

@@ -27,6 +27,7 @@ from activegrasp.active import (
     squash,
 )
 from activegrasp.active.run_folder import RunFolderError
+from activegrasp.errors import ParameterError
 from activegrasp.geometry.grasp import CONFIG_DIM
 from activegrasp.models import GraspModel, load_model
 from activegrasp.perception.observation import ObjectObservation
@@ -80,6 +81,14 @@ def test_baseline_strategies():
         r1.update(a, 0.0)
         r2.update(a, 0.0)
     assert set(picks) == set(ARMS)
+    mixed = Bandit("uncertainty+success")  # three max-uncertainty queries, then the planner's own grasp
+    seq = []
+    for _ in range(8):
+        seq.append(mixed.select())
+        mixed.pend(seq[-1])
+    assert seq == ["max_uncertainty"] * 3 + ["max_success"] + ["max_uncertainty"] * 3 + ["max_success"]
+    with pytest.raises(ParameterError, match="max_success"):
+        Bandit("uncertainty+success", arms=("max_uncertainty", "explore"))
 
 
 def test_squash_bases():
@@ -336,7 +345,7 @@ def test_the_active_command_is_identical_with_two_workers(real_run, tiny_model, 
     _same_run(ref, out)
 
 
-@pytest.mark.parametrize("kill_after", [pytest.param(1, marks=pytest.mark.slow), 4, pytest.param(7, marks=pytest.mark.slow)])
+@pytest.mark.parametrize("kill_after", [pytest.param(k, marks=pytest.mark.slow) for k in (1, 4, 7)])  # the CLI killed: slow; test_crash_safety kills active runs at random moments by default
 def test_the_active_command_killed_and_resumed(real_run, tiny_model, tiny_dataset, tmp_path, kill_after):
     """SIGKILL once ``kill_after`` queries are committed (mid round, at a round's end, late), rerun:
     the same records, log and final model as the uninterrupted run."""

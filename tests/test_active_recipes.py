@@ -290,3 +290,43 @@ def test_queries_planned_in_the_workers_are_the_drivers(tiny_model, tiny_dataset
     paper = FakeWorkersOracle()
     run_active(_cfg(recipe="paper"), tiny_model[0], [str(tiny_dataset)], tmp_path / "paper", paper, quiet=True)
     assert paper.planned == 0
+
+
+def test_full_updates_start_warm_shrunk_or_fresh(tiny_model):
+    """The recipe's ``full_start``: warm keeps the heads; shrink makes each weight 0.5 w + 0.01 e; fresh draws new
+    heads from the seed (the same seed, the same heads) and keeps the encoder and the standardisation."""
+    from activegrasp.active.recipes import PERTURB, SHRINK
+    from activegrasp.active.updates import restart_heads
+    from activegrasp.errors import ParameterError
+
+    model, _ = load_model(tiny_model[0])
+    before = {k: v.clone() for k, v in model.state_dict().items()}
+    restart_heads(model, "warm", 3)
+    assert all(torch.equal(before[k], v) for k, v in model.state_dict().items())
+    restart_heads(model, "shrink", 3)
+    w = [k for k in before if k.startswith(("classifier.", "prior.")) and before[k].is_floating_point() and before[k].numel() > 100]
+    noise = torch.cat([(model.state_dict()[k] - SHRINK * before[k]).flatten() for k in w])
+    assert 0.8 * PERTURB < float(noise.std()) < 1.2 * PERTURB and abs(float(noise.mean())) < 0.1 * PERTURB
+    fresh = []
+    for _ in range(2):
+        m, _ = load_model(tiny_model[0])
+        restart_heads(m, "fresh", 5)
+        fresh.append(m.state_dict())
+    assert all(torch.equal(fresh[0][k], fresh[1][k]) for k in fresh[0])
+    assert all(torch.equal(fresh[0][k], before[k]) for k in before if k.startswith("encoder.") or k in ("q_mean", "q_std"))
+    assert not any(torch.equal(fresh[0][k], before[k]) for k in w)
+    with pytest.raises(ParameterError, match="full_start"):
+        recipe("paper", {"full_start": "fresh"})  # the paper's constant full updates have no start of their own
+    with pytest.raises(ParameterError, match="full_start"):
+        recipe("ensemble", {"full_start": "cold"})
+
+
+def test_a_run_whose_full_updates_start_fresh_learns_from_its_queries(tiny_model, tiny_dataset, tmp_path):
+    """Fresh heads at every full update: the run ends (resumable like any other) with heads that are not the warm run's."""
+    warm, fresh = tmp_path / "warm", tmp_path / "fresh"
+    run_active(_cfg(), tiny_model[0], [str(tiny_dataset)], warm, FakeOracle(), quiet=True)
+    run_active(_cfg(recipe_changes={"full_start": "fresh"}), tiny_model[0], [str(tiny_dataset)], fresh, FakeOracle(), quiet=True)
+    a, b = (torch.load(d / "final.pt", weights_only=True)["state_dict"] for d in (warm, fresh))
+    assert not torch.equal(a["classifier.obj1.weight"], b["classifier.obj1.weight"])
+    assert torch.equal(a["q_mean"], b["q_mean"])
+    assert [u["update"] for u in _updates(fresh)] == ["round", "full", "round", "full"]

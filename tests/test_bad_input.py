@@ -200,6 +200,7 @@ BASE = {
     "entropy": ["entropy", "--data", "{d}/good.h5"],
     "experiment": ["experiment", "--scale", "tiny", "--out", "{d}/newexp", "--quiet"],
     "report": ["report", "{d}/exp_ok"],
+    "screen": ["screen", "{d}/exp_ok", "--out", "{d}/newscreen", "--quiet"],
     "render": ["render", "--object", "mug", "--grasps", "1", "--out", "{d}/pics", "--quiet"],
     "objects": ["objects"],
 }
@@ -331,6 +332,14 @@ def _cases() -> list[tuple[str, str, list[str]]]:
     add("report", "", _paths(["missing", "words.txt", "somedir", "exp_foreign", "exp_badstages", "exp_badconfig", "exp_badjson",
                               "exp_stagelist", "exp_badeval", "exp_evalshape", "exp_badentropy", "exp_badarms", "exp_badbandit",
                               "exp_myreport", "good.h5"]))
+    # screen (exp_ok is a whole experiment, not a seed part: refused too)
+    add("screen", "", _paths(["missing", "words.txt", "somedir", "exp_ok", "exp_foreign", "exp_badstages", "exp_badjson", "good.h5"]))
+    add("screen", "--variants", ["bogus", "", ",", "default,nope"])
+    add("screen", "--seeds", ["x", "0,0", "-1", "", "1.5", "9"])
+    add("screen", "--workers", COUNT_BAD[:4])
+    add("screen", "--device", DEVICE_BAD[:2])
+    add("screen", "--out", _paths(["words.txt", "good.h5", "exp_foreign"]))
+    raw("screen", "--summary-only", ["screen", "{d}/exp_ok", "--out", "{d}/newscreen", "--summary-only"])
     # render
     add("render", "--object", ["no_such_object", ""])
     add("render", "--scene-seed", SEED_BAD)

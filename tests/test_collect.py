@@ -162,7 +162,7 @@ def test_version_1_datasets_are_read_in_todays_conventions(one_worker, tmp_path)
         GraspStore.open(old, json.loads(h5py.File(ref, "r").attrs["config"]))
 
 
-@pytest.mark.parametrize("workers", [1, 2])
+@pytest.mark.parametrize("workers", [pytest.param(1, marks=pytest.mark.slow), 2])
 def test_ctrl_c_stops_cleanly_says_how_to_resume_and_resumes(one_worker, tmp_path, workers):
     """SIGINT (Ctrl-C) mid collection: exit 130, one line saying how to resume, every committed scene
     readable; the same command again ends with the uninterrupted run's data."""

@@ -55,6 +55,7 @@ def test_a_scene_that_kills_its_worker_is_recorded_as_lost_and_the_rest_is_uncha
         assert a.attrs["format_version"] == 3
 
 
+@pytest.mark.slow  # 40 s; the scene-level kill below runs by default (the same pool recovery, one level up)
 def test_a_pose_that_kills_its_worker_is_a_failed_attempt(tmp_path):
     args = ["evaluate", "--planner", "heuristic", "--objects", "can_01", "--poses-per-object", "3", "--workers", "2", "--quiet"]
     _run(*args, "--out", str(tmp_path / "ref.json"))

@@ -8,35 +8,15 @@ encoder instead of holding it."""
 from __future__ import annotations
 
 import json
-import os
 import re
 import shutil
-import subprocess
-import sys
 
 import pytest
 
+from conftest import TINY_PARTS as TINY
 from conftest import last_json, run_cli
 
 pytestmark = pytest.mark.xdist_group("parts")  # one worker builds the parts once
-TINY = ("experiment", "--scale", "tiny", "--seeds", "2", "--quiet", "--json")
-
-
-@pytest.fixture(scope="module")
-def parts(tmp_path_factory):
-    """seed-0 and seed-1, one after the other; seed-1 again reusing seed-0's shared stages (``reused``) and again in
-    a fresh interpreter whose torch runs its portable kernels (``other``: another machine's arithmetic)."""
-    root = tmp_path_factory.mktemp("parts")
-    out = {}
-    for p in ("seed-0", "seed-1"):
-        out[p] = last_json(run_cli(*TINY, "--part", p, "--out", str(root / p)))
-    out["reused"] = last_json(run_cli(*TINY, "--part", "seed-1", "--reuse", str(root / "seed-0"), "--out", str(root / "reused")))
-    env = {**os.environ, "ATEN_CPU_CAPABILITY": "default", "OMP_NUM_THREADS": "1"}
-    p = subprocess.run([sys.executable, "-m", "activegrasp", *TINY, "--part", "seed-1", "--out", str(root / "other")], env=env,
-                       capture_output=True, text=True)
-    assert p.returncode == 0, p.stderr
-    out["other"] = last_json(p)
-    return root, out
 
 
 def merge(*folders, out, check=True):

@@ -132,6 +132,7 @@ def _actor_pids(root: int) -> list[int]:
     return pids
 
 
+@pytest.mark.slow  # 22 s; a job that kills its actor (below) runs by default
 def test_a_ray_worker_killed_mid_collection_changes_nothing(local_collection, tmp_path):
     out = tmp_path / "ray_killed.h5"
     proc = subprocess.Popen([sys.executable, "-m", "activegrasp", *COLLECT, "--out", str(out), "--workers", "2",

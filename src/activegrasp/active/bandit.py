@@ -2,7 +2,8 @@
 
 UCB1: play each arm once, then ``argmax_i mean_i + c sqrt(ln t / n_i)`` with t the pulls so far
 (c = sqrt(2), the authors' value). Baselines: ``round-robin``, ``random`` (uniform, seeded per
-decision) and each arm of the registry alone. The state is the pull counts and reward sums, so a
+decision), each arm of the registry alone, and the fixed mixture ``uncertainty+success`` (three
+max-uncertainty queries, then one of the planner's own grasps, in turn). The state is the pull counts and reward sums, so a
 bandit is rebuilt exactly by replaying the stored (arm, reward) history.
 
 Delayed rewards (a reward known only once the round's labels are in): ``pend(arm)`` records a pull
@@ -40,9 +41,9 @@ class Bandit:
     def __post_init__(self) -> None:
         if self.strategy not in registry.strategies():
             raise ParameterError("strategy", f"must be one of {', '.join(registry.strategies())}, got {self.strategy!r}")
-        alone = registry.arm_alone(self.strategy)
-        if alone is not None and alone not in self.arms:
-            raise ParameterError("strategy", f"{self.strategy!r} plays {alone}, which is not one of this run's arms "
+        missing = [a for a in registry.arms_played(self.strategy) if a not in self.arms]
+        if missing:
+            raise ParameterError("strategy", f"{self.strategy!r} plays {', '.join(missing)}, which is not one of this run's arms "
                                              f"({', '.join(self.arms)})")
         if not (math.isfinite(self.c) and self.c >= 0):
             raise ParameterError("ucb_c", f"must be a finite number >= 0, got {self.c}")
@@ -76,6 +77,9 @@ class Bandit:
         alone = registry.arm_alone(self.strategy)
         if alone is not None:
             return alone
+        if self.strategy in registry.MIXED:  # each arm of the mixture in turn, for its count of pulls
+            cycle = [a for a, n in registry.MIXED[self.strategy] for _ in range(n)]
+            return cycle[self.t % len(cycle)]
         if self.strategy == "round-robin":
             return self.arms[self.t % len(self.arms)]
         if self.strategy == "random":

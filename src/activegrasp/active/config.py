@@ -15,7 +15,7 @@ from activegrasp.pipeline.jobs import SceneJob
 from activegrasp.planning.map_inference import MapConfig
 from activegrasp.rng import child_seed
 
-KEY_OBJECT, KEY_SCENE, KEY_UPDATE, KEY_REPLAY, KEY_PROBE = 0xB10C, 0x5CE7E, 0x0DA7E, 0x4E91A, 0x940BE
+KEY_OBJECT, KEY_SCENE, KEY_UPDATE, KEY_REPLAY, KEY_PROBE, KEY_RESTART = 0xB10C, 0x5CE7E, 0x0DA7E, 0x4E91A, 0x940BE, 0x5E7A27
 
 
 N_PROBE = 256
@@ -62,9 +62,9 @@ class ActiveConfig:
             raise ParameterError("lr", f"must be a positive finite number, got {self.lr}")
         if self.strategy not in registry.strategies():
             raise ParameterError("strategy", f"must be one of {', '.join(registry.strategies())}, got {self.strategy!r}")
-        alone = registry.arm_alone(self.strategy)
-        if alone is not None and alone not in self.arm_names:
-            raise ParameterError("strategy", f"{self.strategy!r} plays {alone}, not one of this run's arms ({', '.join(self.arm_names)})")
+        missing = [a for a in registry.arms_played(self.strategy) if a not in self.arm_names]
+        if missing:
+            raise ParameterError("strategy", f"{self.strategy!r} plays {', '.join(missing)}, not one of this run's arms ({', '.join(self.arm_names)})")
         if not self.objects:
             raise ParameterError("objects", "selects no object")
 

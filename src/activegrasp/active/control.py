@@ -12,13 +12,12 @@ import torch
 
 from activegrasp.active.config import ActiveConfig
 from activegrasp.active.journal import (
-    _append_jsonl,
     _read_jsonl,
-    _rewrite_jsonl,
     _start_run,
     encoder_store,
 )
 from activegrasp.active.updates import _probe, _update_round
+from activegrasp.jsonl import append_jsonl, rewrite_jsonl
 from activegrasp.models.grasp_model import (
     load_model,
     resolve_device,
@@ -63,7 +62,7 @@ class ControlJournal:
         self.empty = tuple(x[:0] for x in self.heur)
         self.probe = _probe(config, self.heur[0], self.heur[2])
         self.times, self.store_dir = PartTimes(), encoder_store(self.run, self.init_model)
-        _rewrite_jsonl(self.run.file("updates.jsonl"), [x for x in _read_jsonl(self.run.file("updates.jsonl")) if x["round"] < self.k])
+        rewrite_jsonl(self.run.file("updates.jsonl"), [x for x in _read_jsonl(self.run.file("updates.jsonl")) if x["round"] < self.k])
 
     def rounds_left(self) -> range:
         return range(self.k, self.config.rounds)
@@ -79,7 +78,7 @@ class ControlJournal:
         with self.times("training"):
             entry = _update_round(self.model, r, full, self.config, self.prior_data, self.device, self.probe, new, self.empty,
                                   self.heur, self.heldout)
-        _append_jsonl(self.run.file("updates.jsonl"), entry)
+        append_jsonl(self.run.file("updates.jsonl"), entry)
         with self.times("saving"):
             save_model(self.run.checkpoint(r + 1), self.model, {**self.info["config"], "control": self.identity["config"]},
                        self.info["datasets"], {"round": r + 1, "n_active": 0, "update": entry["update"],

@@ -8,7 +8,6 @@ import dataclasses
 import hashlib
 import json
 import math
-import os
 import time
 from pathlib import Path
 
@@ -30,6 +29,7 @@ from activegrasp.active.updates import (
 from activegrasp.data.store import GraspStore, open_for_reading, read_table
 from activegrasp.errors import ParameterError
 from activegrasp.geometry.grasp import grasp_type, pose_from_config
+from activegrasp.jsonl import append_jsonl, read_jsonl, rewrite_jsonl
 from activegrasp.models.grasp_model import (
     ENCODER_DIR,
     GraspModel,
@@ -117,8 +117,8 @@ class ActiveJournal:
             if self.delayed and (t + 1) % M == 0:  # a finished round: its rewards were paid at its end
                 _pay(bandit, rows["arm"][t + 1 - M : t + 1], rows["reward"][t + 1 - M : t + 1])
                 self.paid = t + 1
-        _rewrite_jsonl(run.file("bandit.jsonl"), log_lines)
-        _rewrite_jsonl(run.file("updates.jsonl"), [x for x in _read_jsonl(run.file("updates.jsonl")) if x["round"] < k])
+        rewrite_jsonl(run.file("bandit.jsonl"), log_lines)
+        rewrite_jsonl(run.file("updates.jsonl"), [x for x in _read_jsonl(run.file("updates.jsonl")) if x["round"] < k])
         self.scene_obj = {}  # active scene row -> object input, for the updates
         if n_done:
             kept = np.flatnonzero(rows["fault"] != "worker_died")
@@ -202,7 +202,7 @@ class ActiveJournal:
                                   self.heur, self.heldout)
         entry.update({"replanned": replanned, "fallback": fallback,
                       "no_free_grasp": int((rows["feasible"][r * M : n_done] == 0).sum())})
-        _append_jsonl(self.run.file("updates.jsonl"), entry)
+        append_jsonl(self.run.file("updates.jsonl"), entry)
         with self.times("saving"):
             save_model(self.run.checkpoint(r + 1), self.model, {**self.info["config"], "active": self.identity["config"]},
                        self.info["datasets"], {"round": r + 1, "n_active": n_done, "update": "full" if full else "round",
@@ -293,29 +293,8 @@ def _stored_rows(path: Path, with_voxels: bool = False) -> dict[str, np.ndarray]
 
 
 def _read_jsonl(path: Path) -> list[dict]:
-    if not path.is_file():
-        return []
-    out = []
-    for line in path.read_text().splitlines():
-        try:
-            out.append(json.loads(line))
-        except ValueError:  # a line cut by a kill: the round is redone
-            break
-    return out
-
-
-def _append_jsonl(path: Path, line: dict) -> None:
-    with open(path, "a") as f:
-        f.write(json.dumps(line) + "\n")
-        f.flush()
-
-
-def _rewrite_jsonl(path: Path, lines: list[dict]) -> None:
-    tmp = path.with_name(path.name + ".tmp")
-    with open(tmp, "w") as f:
-        for line in lines:
-            f.write(json.dumps(line) + "\n")
-    os.replace(tmp, path)
+    """A run's own log as it resumes: a line cut by a kill, and what follows, dropped (that round is redone)."""
+    return read_jsonl(path, torn_tail_ok=True)
 
 
 def near_duplicates(rows: dict[str, np.ndarray], config: ActiveConfig, q_mean: np.ndarray, q_std: np.ndarray,

@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import sys
 import time
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -91,15 +92,15 @@ def _active_round(config: ActiveConfig, run: ActiveJournal, oracle: Oracle, ahea
         scores, counts = run.bandit.scores(), dict(run.bandit.counts)
         query = None if run.delayed else _plan(oracle, run, arms, features, [(arm, obs, job)], False)[0]
         run.pulled(arm, query)  # (rewards paid with the labels: every arm of the round is picked before planning)
-        picked.append([t, job, srow, obs, query, scores, counts, arm])
+        picked.append(_Pick(t, job, srow, obs, query, scores, counts, arm))
     if run.delayed:  # the round's queries are independent: planned side by side in the oracle's workers
-        for item, q in zip(picked, _plan(oracle, run, arms, features, [(x[7], x[3], x[1]) for x in picked], plan_in_workers),
+        for item, q in zip(picked, _plan(oracle, run, arms, features, [(x.arm, x.obs, x.job) for x in picked], plan_in_workers),
                            strict=True):
-            item[4] = q
+            item.query = q
     planned = []
-    for t, job, srow, obs, query, scores, counts, _ in picked:
-        order = _candidate_order(query, earlier.setdefault(t // config.object_every, []), run.model, run.rec)
-        planned.append((t, job, srow, obs, query, order, scores, counts))
+    for x in picked:
+        order = _candidate_order(x.query, earlier.setdefault(x.t // config.object_every, []), run.model, run.rec)
+        planned.append((x.t, x.job, x.srow, x.obs, x.query, order, x.scores, x.counts))
     outcomes, tries = _label_round(oracle, planned, arms, features, earlier, run)  # the simulated robot labels
     if r + 1 < config.rounds:  # the next round's scenes, seen by the workers while the driver learns
         M = config.queries_per_round
@@ -108,6 +109,20 @@ def _active_round(config: ActiveConfig, run: ActiveJournal, oracle: Oracle, ahea
     run.update(r, full=(r + 1) % config.full_update_every == 0, **tries)  # the heads; every K-th on all data
     if not quiet:
         print(f"round {r + 1}/{config.rounds}: {run.bandit.summary()}", file=sys.stderr, flush=True)
+
+
+@dataclass
+class _Pick:
+    """A query of the round once its arm is picked (its plan comes later when rewards wait for the labels)."""
+
+    t: int
+    job: object
+    srow: dict
+    obs: object
+    query: object
+    scores: dict
+    counts: dict
+    arm: str
 
 
 def _plan(oracle: Oracle, run: ActiveJournal, arms: QueryArms, features, requests: list, in_workers: bool) -> list:

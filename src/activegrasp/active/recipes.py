@@ -71,12 +71,17 @@ class ActiveRecipe:
     on_policy: tuple[str, ...] = ()  # arms whose alternatives keep the planner's order
     common_draws: bool = False  # bootstrap resamples of the heuristic grasps independent of the queries
     fallback_samples: int = 0  # after the re-plans: this many prior samples, the first free one labelled (0: off)
+    full_start: str = "warm"  # full updates start from the current heads ("warm"), them shrunk and perturbed ("shrink"), or new heads ("fresh")
 
     def __post_init__(self) -> None:
         if self.full_schedule not in FULL_SCHEDULES:
             raise ParameterError("full_schedule", f"must be one of {', '.join(FULL_SCHEDULES)}, got {self.full_schedule!r}")
         if self.full_schedule == "finetune" and self.patience < 1:
             raise ParameterError("patience", f"must be a positive integer with the finetune schedule, got {self.patience!r}")
+        if self.full_start not in FULL_STARTS:
+            raise ParameterError("full_start", f"must be one of {', '.join(FULL_STARTS)}, got {self.full_start!r}")
+        if self.full_start != "warm" and self.full_schedule == "constant":
+            raise ParameterError("full_start", f"{self.full_start!r} needs a full schedule of its own (step or finetune), not constant")
         if not 0.0 <= self.query_share < 1.0:
             raise ParameterError("query_share", f"must be in [0, 1), got {self.query_share}")
         for k in ("max_query_weight",):
@@ -88,6 +93,10 @@ class ActiveRecipe:
 
 
 FULL_SCHEDULES = ("constant", "step", "finetune")
+FULL_STARTS = ("warm", "shrink", "fresh")
+SHRINK, PERTURB = 0.5, 0.01
+"""``shrink``: every head weight w becomes SHRINK w + PERTURB e, e ~ N(0, 1) seeded by the update (Ash & Adams, NeurIPS
+2020, propose shrink-and-perturb against warm starting; these two values are ours)."""
 RECIPES = {
     "paper": ActiveRecipe("paper", "arm", False, 1, 0.0, None, None, 0, "constant", None, None, False),
     "ensemble": ActiveRecipe("ensemble", "surprise", True, 8, 0.5, 5, 1e-3, 4, "step", 30, 1e-3, True),
@@ -98,7 +107,7 @@ RECIPES = {
 DEFAULT = "ensemble"
 CHANGEABLE = ("round_epochs", "round_lr", "replay", "full_schedule", "full_epochs", "full_lr", "patience", "query_share",
               "max_query_weight", "replans", "learn_infeasible", "on_policy", "common_draws", "min_distance", "n_candidates",
-              "fallback_samples")
+              "fallback_samples", "full_start")
 """The fields an ablation may change (``ActiveConfig.recipe_changes``): one change of the recipe at a time."""
 
 

@@ -59,12 +59,20 @@ def load(name: str) -> type:
     return getattr(importlib.import_module(module), cls)
 
 
-BASE_STRATEGIES = ("ucb", "round-robin", "random")
+BASE_STRATEGIES = ("ucb", "round-robin", "random", "uncertainty+success")
+MIXED = {"uncertainty+success": (("max_uncertainty", 3), ("max_success", 1))}
+"""Fixed mixtures: each arm in turn for its count of pulls (3 max-uncertainty queries, then the planner's own grasp)."""
 
 
 def strategies() -> tuple[str, ...]:
-    """The bandit's strategies: UCB, the two baselines, and each registered arm alone."""
+    """The bandit's strategies: UCB, the two baselines, the fixed mixtures, and each registered arm alone."""
     return (*BASE_STRATEGIES, *(s.alone for s in _ARMS.values()))
+
+
+def arms_played(strategy: str) -> tuple[str, ...]:
+    """The arms a strategy must have: the one of a single-arm strategy, those of a mixture, none for the others."""
+    alone = arm_alone(strategy)
+    return (alone,) if alone is not None else tuple(a for a, _ in MIXED.get(strategy, ()))
 
 
 def arm_alone(strategy: str) -> str | None:

@@ -9,7 +9,14 @@ import math
 import numpy as np
 import torch
 
-from activegrasp.active.config import KEY_PROBE, KEY_REPLAY, KEY_UPDATE, N_PROBE, ActiveConfig
+from activegrasp.active.config import (
+    KEY_PROBE,
+    KEY_REPLAY,
+    KEY_RESTART,
+    KEY_UPDATE,
+    N_PROBE,
+    ActiveConfig,
+)
 from activegrasp.errors import ParameterError
 from activegrasp.models.grasp_model import (
     GraspModel,
@@ -150,6 +157,7 @@ def _update_round(model: GraspModel, r: int, full: bool, config: ActiveConfig, p
                                    common=len(heur[0]) if rec.common_draws else 0, patience=rec.patience if finetune else 0,
                                    seed=child_seed(config.seed, KEY_UPDATE, r) % (2**63))
             held = _head_data(*_reorder(heldout), prior_data, device) if finetune else None
+            restart_heads(model, rec.full_start, child_seed(config.seed, KEY_RESTART, r) % (2**63))
         else:
             pool = _cat(heur, old)
             n_replay = min(len(pool[0]), rec.replay * len(new[0]))
@@ -172,6 +180,31 @@ def _update_round(model: GraspModel, r: int, full: bool, config: ActiveConfig, p
             "new_abs_error_before": float(np.abs(y_new - before_new).mean()) if len(y_new) else None,
             "new_abs_error_after": float(np.abs(y_new - after_new).mean()) if len(y_new) else None,
             "probe_abs_dp_mean": float(np.abs(after_probe - before_probe).mean()) if len(before_probe) else None}
+
+
+def restart_heads(model: GraspModel, start: str, seed: int) -> None:
+    """Where a full update starts (the recipe's ``full_start``): the current heads (``warm``), them shrunk and
+    perturbed (``shrink``, :data:`~activegrasp.active.recipes.SHRINK` and ``PERTURB``), or heads initialised anew
+    as the initial model's were (``fresh``: PyTorch's default initialisation, drawn from ``seed``). The encoder and
+    the standardisation stay."""
+    if start == "warm":
+        return
+    from activegrasp.active.recipes import PERTURB, SHRINK
+    from activegrasp.models.networks import EnsembleClassifier, MDNPrior
+
+    gen = torch.Generator().manual_seed(seed)
+    with torch.no_grad():
+        if start == "shrink":
+            for p in [*model.classifier.parameters(), *model.prior.parameters()]:
+                p.mul_(SHRINK).add_(PERTURB * torch.randn(p.shape, generator=gen, dtype=p.dtype).to(p.device))
+        elif start == "fresh":
+            with torch.random.fork_rng(devices=[]):
+                torch.manual_seed(int(torch.randint(2**62, (1,), generator=gen)))
+                new = {"classifier": EnsembleClassifier(model.n_members), "prior": MDNPrior()}
+            for name, head in new.items():
+                getattr(model, name).load_state_dict(head.state_dict())
+        else:
+            raise ParameterError("full_start", f"must be warm, shrink or fresh, got {start!r}")
 
 
 def summarise_updates(lines: list[dict]) -> dict:

@@ -18,7 +18,7 @@ import warnings
 
 from activegrasp.errors import ActiveGraspError, InputError, ParameterError
 
-COMMANDS = ("objects", "collect", "info", "train", "plan", "evaluate", "render", "active", "entropy", "experiment", "report")
+COMMANDS = ("objects", "collect", "info", "train", "plan", "evaluate", "render", "active", "entropy", "experiment", "screen", "report")
 
 
 class _Parser(argparse.ArgumentParser):

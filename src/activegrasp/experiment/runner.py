@@ -211,15 +211,24 @@ class _Experiment:
         return child_seed(self.config.seed, 0x1EA2, k) % (2**31)
 
     def evaluate(self, objects, objects_dir, poses: int, model_path: str | None, out: Path, map_config=None,
-                 scene_seed: int | None = None, planner_seed: int = 0) -> dict:
+                 scene_seed: int | None = None, planner_seed: int = 0, observations: Path | None = None) -> dict:
         from activegrasp.evaluation.evaluate import EvalConfig, evaluate
 
         ec = EvalConfig(objects=tuple(objects), poses_per_object=poses, planner="heuristic" if model_path is None else "model",
                         model_path=model_path, seed=self.config.seed if scene_seed is None else scene_seed,
                         objects_dir=objects_dir, map=map_config or self.map_config, planner_seed=planner_seed)
         out.parent.mkdir(parents=True, exist_ok=True)
-        return _eval_summary(evaluate(ec, out, device=self.rt.device, quiet=True, observations=str(self.layout.observations),
+        return _eval_summary(evaluate(ec, out, device=self.rt.device, quiet=True,
+                                      observations=str(observations or self.layout.observations),
                                       **self.rt.sim))
+
+    def train_config(self, k: int):
+        """How every model of seed ``k`` is trained (initial, passive, the label-efficiency and variance models, the
+        screen's fresh fits): the experiment's epochs and planner, a held-out fifth of the training objects, seed ``k``'s seed."""
+        from activegrasp.training import TrainConfig
+
+        return TrainConfig(epochs=self.sz.epochs, ae_epochs=self.sz.ae_epochs, ensemble=self.recipe.ensemble, planner=self.planner,
+                           seed=self.seed_of(k), heldout_fraction=0.2, device=self.rt.device)
 
     def active_config(self, k: int, **changes):
         from activegrasp.active import ActiveConfig
@@ -298,13 +307,12 @@ class _Experiment:
         """Seed ``k``'s initial and passive models, its active run and its no-query control (``methods``: the
         first of these only, for a part that needs them)."""
         from activegrasp.active import SimOracle, run_active, run_control
-        from activegrasp.training import TrainConfig, train_model
+        from activegrasp.training import train_model
 
         L = self.layout
         L.models_dir.mkdir(exist_ok=True)
         initial, passive = L.model("initial", k), L.model("passive", k)
-        tc = TrainConfig(epochs=self.sz.epochs, ae_epochs=self.sz.ae_epochs, ensemble=self.recipe.ensemble, planner=self.planner, seed=self.seed_of(k), heldout_fraction=0.2,
-                         device=self.rt.device)
+        tc = self.train_config(k)
         own = k == 0 or self.config.encoders == "per-seed"
         if not own:  # one encoder per experiment (seed 0's): the seeds differ in their heads, and a part rebuilds it
             self.learning(0, methods=("initial",))
@@ -357,7 +365,7 @@ class _Experiment:
         checkpoints, and passive models given the same numbers of extra heuristic grasps (seed ``k``'s encoder
         and seed), each trained once (in the secondary set's stage) and evaluated on every set."""
         from activegrasp.rng import child_seed
-        from activegrasp.training import TrainConfig, train_model
+        from activegrasp.training import train_model
 
         L = self.layout
         L.label_dir().mkdir(exist_ok=True)
@@ -371,7 +379,7 @@ class _Experiment:
                            objects_dir=objects_dir: self.evaluate(objects, objects_dir, self.config.poses_of(set_name), ckpt,
                                                                   L.label_file("active", k, r * M, set_name)),
                            kind="label", method="active", seed_index=k, test_set=set_name, extra_grasps=r * M)
-        tc = TrainConfig(epochs=self.sz.epochs, ae_epochs=self.sz.ae_epochs, ensemble=self.recipe.ensemble, planner=self.planner, seed=self.seed_of(k), device=self.rt.device)
+        tc = self.train_config(k)
         for r in [*self.quarters(), self.sz.rounds]:
             n_extra = r * M
             model = L.label_model(k, n_extra)
@@ -395,7 +403,7 @@ class _Experiment:
         """Where the seed spread comes from: around the seed-0 passive model, each source varied alone over
         the experiment's seeds (variant 0 is the seed-0 passive model's own evaluation)."""
         from activegrasp.rng import child_seed
-        from activegrasp.training import TrainConfig, train_model
+        from activegrasp.training import train_model
 
         if self.folder.seeds < 2:
             return
@@ -409,8 +417,7 @@ class _Experiment:
                     out = L.variance_file(source, k)
                     if source in ("encoder", "heads"):
                         model = L.variance_model(source, k)
-                        tc = TrainConfig(epochs=self.sz.epochs, ae_epochs=self.sz.ae_epochs, ensemble=self.recipe.ensemble, planner=self.planner, heldout_fraction=0.2, device=self.rt.device,
-                                         seed=self.seed_of(0 if source == "encoder" else k))
+                        tc = self.train_config(0 if source == "encoder" else k)
                         encoder = L.model("initial", 0)
                         model.parent.mkdir(exist_ok=True)
                         if source == "encoder":  # an encoder of its own: the initial model of seed k as it would be alone

@@ -4,16 +4,15 @@ differences every section computes the same way."""
 
 from __future__ import annotations
 
-import json
 import math
 from pathlib import Path
 
-from activegrasp.errors import InputError
 from activegrasp.experiment.layout import (
     Layout,
     records,
 )
 from activegrasp.experiment.reading import read_json
+from activegrasp.jsonl import read_jsonl
 from activegrasp.metrics import cluster_rate, paired_difference
 
 PAPER = {
@@ -57,15 +56,9 @@ def _load(path: Path, kind: type = dict):
 
 
 def _load_lines(path: Path) -> list[dict]:
-    """A JSON-lines log (the bandit's decisions)."""
+    """A JSON-lines log (the bandit's decisions, the updates)."""
     _LOADED.append(path)
-    try:
-        lines = [json.loads(x) for x in path.read_text().splitlines() if x.strip()]
-    except (OSError, ValueError, UnicodeDecodeError):
-        raise InputError(f"{path} is damaged (a line is not JSON); rerun activegrasp experiment on the folder") from None
-    if not all(isinstance(x, dict) for x in lines):
-        raise InputError(f"{path} is damaged (a line is not a JSON object)")
-    return lines
+    return read_jsonl(path, hint="rerun activegrasp experiment on the folder")
 
 
 def _pct(x) -> str:

@@ -1,0 +1,220 @@
+"""The screen: changes of a recipe, each turned on alone, over learning seeds (``activegrasp screen``).
+
+From the seed parts of one experiment (``experiment --part seed-K``, best with ``--encoders per-seed``), per
+seed and per variant of :data:`VARIANTS`: the variant's active run from the part's initial model (the part's
+training scenes, seed and heuristic data), its no-query control when it changes the updates, the final model
+fitted from scratch exactly as the passive models are (the initial data plus the run's queries: what the
+queries are worth as data), and every model evaluated on the part's test sets with the experiment's scenes.
+The ``default`` variant is the part's own active run and control; what the part already evaluated (initial,
+passive given 512 ... 2,048 extra random heuristic grasps, active round checkpoints) is read, not redone.
+
+The folder holds ``screen.json`` (what it screens: the experiment's settings, the parts), ``stages.json``
+(one record per finished stage: what it gave, its wall time, code and machine), ``s<K>/<variant>/`` (runs,
+fitted models, evaluations), ``observations`` (the scenes seen, shared) and ``summary.json`` / ``summary.md``
+(:mod:`activegrasp.experiment.screen_summary`). Killed and run again, it continues where it stopped; a variant
+is more than ``STOP_BELOW`` under the default after two seeds is not run on later seeds (recorded as stopped).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import time
+from pathlib import Path
+
+from activegrasp.errors import InputError
+from activegrasp.experiment.config import ExperimentConfig
+from activegrasp.experiment.layout import FINISHED, Layout
+from activegrasp.experiment.reading import read_json
+from activegrasp.experiment.screen_variants import (
+    DEFAULT,
+    STOP_BELOW,
+    VARIANTS,
+    Variant,
+    eval_file,
+    run_dir,
+    variant_names,
+)
+from activegrasp.outputs import OwnedFolder, write_text_atomic
+from activegrasp.provenance import code_of, machine, machine_key, provenance
+
+SCREEN_FORMAT, SCREEN_FORMAT_VERSION = "activegrasp.screen", 1
+__all__ = ["DEFAULT", "VARIANTS", "Variant", "run_screen", "variant_names"]
+
+
+class Part:
+    """One finished seed part of the experiment: its settings, seed and folder."""
+
+    def __init__(self, path: str | Path) -> None:
+        self.root = Path(path)
+        hint = "give the folder of a finished `activegrasp experiment --part seed-K`"
+        meta = read_json(self.root / "experiment.json", hint=hint)
+        stages = read_json(self.root / "stages.json", hint=hint)
+        self.config_dict = meta.get("config") or {}
+        part = self.config_dict.get("part")
+        if not (isinstance(part, str) and part.startswith("seed-")):
+            raise InputError(f"{self.root} is not a seed part (part {part!r}); {hint}")
+        if FINISHED not in stages:
+            raise InputError(f"{self.root} is unfinished (no {FINISHED!r} record); run its experiment command again to finish it")
+        self.k = int(part[5:])
+        self.stages = stages
+        self.layout = Layout(self.root)
+        self.provenance = meta.get("provenance") or {}
+
+    def settings(self) -> dict:
+        """The experiment's settings but the part."""
+        return {k: v for k, v in self.config_dict.items() if k != "part"}
+
+    def config(self) -> ExperimentConfig:
+        fields = {f.name for f in dataclasses.fields(ExperimentConfig)}
+        c = {k: (tuple(v) if isinstance(v, list) else v) for k, v in self.config_dict.items() if k in fields}
+        cfg = ExperimentConfig(**c)
+        if json.loads(json.dumps(cfg.resolved(), sort_keys=True, default=str)) != \
+                json.loads(json.dumps(self.config_dict, sort_keys=True, default=str)):
+            raise InputError(f"{self.root} was made by another version of activegrasp (its settings resolve differently here); "
+                             "screen parts made by this version")
+        return cfg
+
+
+def _parts(paths) -> dict[int, Part]:
+    parts = [Part(p) for p in paths]
+    if not parts:
+        raise InputError("give the folders of the experiment's seed parts")
+    first = parts[0].settings()
+    by_seed: dict[int, Part] = {}
+    for p in parts:
+        if p.settings() != first:
+            diff = sorted(k for k in set(first) | set(p.settings()) if first.get(k) != p.settings().get(k))
+            raise InputError(f"{p.root} is a part of another experiment (differs in: {', '.join(diff)}); screen the parts of one")
+        if p.k in by_seed:
+            raise InputError(f"{p.root} and {by_seed[p.k].root} are both seed {p.k}; give each seed once")
+        by_seed[p.k] = p
+    return dict(sorted(by_seed.items()))
+
+
+class _Stages:
+    """The screen's record of finished stages (append-only in effect: a stage is written once, when it ends)."""
+
+    def __init__(self, path: Path, code: dict, machine_id: str) -> None:
+        self.path, self.code, self.machine = path, code, machine_id
+        self.records = read_json(path, hint="remove it to redo the screen") if path.is_file() else {}
+
+    def run(self, name: str, fn, say) -> dict:
+        if name in self.records:
+            return self.records[name]
+        say(f"{name} ...")
+        t0 = time.perf_counter()
+        rec = dict(fn() or {})
+        rec.update(wall_time_s=round(time.perf_counter() - t0, 2), code=self.code, machine=self.machine)
+        self.records[name] = rec
+        write_text_atomic(self.path, json.dumps(self.records, indent=1, default=str))
+        say(f"{name} done in {rec['wall_time_s']:.0f} s")
+        return rec
+
+
+def run_screen(parts, out: str | Path, variants: tuple[str, ...] | None = None, seeds: tuple[int, ...] | None = None,
+               runtime=None) -> dict:
+    """Run (or resume) the screen of ``variants`` over the seed parts ``parts`` into ``out``; returns its summary."""
+    from activegrasp.experiment.runner import _Experiment
+    from activegrasp.experiment.screen_summary import write_summary
+    from activegrasp.runtime import Runtime
+
+    rt = (runtime or Runtime()).resolved()
+    by_seed = _parts(parts)
+    seeds = tuple(by_seed) if seeds is None else seeds
+    missing = [k for k in seeds if k not in by_seed]
+    if missing:
+        raise InputError(f"--seeds {','.join(map(str, missing))}: no part of that seed given (parts: seeds "
+                         f"{', '.join(map(str, by_seed))})")
+    variants = tuple(VARIANTS) if variants is None else variants
+    out = Path(out)
+    first = next(iter(by_seed.values()))
+    owned = OwnedFolder(out, "screen.json", SCREEN_FORMAT, SCREEN_FORMAT_VERSION, "activegrasp screen", key="experiment")
+    owned.check(first.settings(), extra={"provenance": provenance()})
+    exps = {k: _Experiment(by_seed[k].config(), by_seed[k].root, rt) for k in seeds}  # every part checked before a write
+    for k, e in exps.items():
+        if not e.layout.model("initial", k).is_file():
+            raise InputError(f"{by_seed[k].root} lost its initial model {e.layout.model('initial', k).name}; run its part again")
+    owned.open()
+    import torch  # noqa: F401 - loaded before the machine is read: its kernels and threads are part of it
+
+    m = machine()
+    stages = _Stages(out / "stages.json", code_of(provenance()), machine_key(m))
+    meta = read_json(out / "screen.json", hint="remove the folder to start again")
+    meta.setdefault("machines", {})[machine_key(m)] = m
+    meta["parts"] = {**meta.get("parts", {}), **{str(k): str(by_seed[k].root.resolve()) for k in seeds}}
+    write_text_atomic(out / "screen.json", json.dumps(meta, indent=1, default=str))
+
+    def say(msg: str) -> None:
+        if not rt.quiet:
+            print(f"[screen {time.strftime('%H:%M:%S')}] {msg}", flush=True, file=__import__("sys").stderr)
+
+    with rt.session():
+        for i, k in enumerate(seeds):
+            for name in variants:
+                if i >= 2 and name != DEFAULT and _stopped(out, stages, name, seeds[:i]):
+                    why = f"more than {STOP_BELOW:.0%} under the default after seeds {', '.join(map(str, seeds[:i]))}"
+                    stages.run(f"s{k}/{name}/stopped", lambda why=why: {"reason": why}, say)
+                    continue
+                _variant(exps[k], k, VARIANTS[name], out, stages, rt, say)
+            write_summary(out)
+    return write_summary(out)
+
+
+def _stopped(out: Path, stages: _Stages, name: str, done: tuple[int, ...]) -> bool:
+    from activegrasp.experiment.screen_summary import online_minus_default
+
+    d = online_minus_default(out, name, done)
+    return d is not None and d < -STOP_BELOW
+
+
+def online_rounds(exp) -> list[int]:
+    """The round checkpoints screened beside the final model: a quarter and half of the rounds (512 and 1,024
+    queries at paper scale)."""
+    return exp.quarters()[:2]
+
+
+def _variant(exp, k: int, v: Variant, out: Path, stages: _Stages, rt, say) -> None:
+    from activegrasp.active import SimOracle, run_active, run_control
+    from activegrasp.training import train_model
+
+    L, d = exp.layout, run_dir(out, k, v.name)
+    initial = L.model("initial", k)
+    initial_sets = [str(L.heuristic_set(i)) for i in range(exp.sz.initial_sets)]
+    observations = out / "observations"
+    if v.name == DEFAULT:
+        active = L.run_dir("active", k)
+    else:
+        active = d / "active"
+        acfg = exp.active_config(k, strategy=v.strategy, recipe_changes=dict(v.changes))
+
+        def run() -> dict:
+            with SimOracle(acfg.setup, observations=str(observations), **rt.sim) as oracle:
+                return run_active(acfg, initial, initial_sets, active, oracle, quiet=True, device=rt.device)
+
+        stages.run(f"s{k}/{v.name}/active", run, say)
+        if v.own_control:
+            stages.run(f"s{k}/{v.name}/control", lambda: run_control(acfg, initial, initial_sets, d / "control", quiet=True,
+                                                                     device=rt.device), say)
+
+    def fresh() -> dict:  # the initial data and the queries, fitted as the passive models are
+        from activegrasp.experiment.runner import _train_summary
+
+        d.mkdir(parents=True, exist_ok=True)
+        return _train_summary(train_model([*initial_sets, str(active / "active.h5")], d / "fresh.pt", exp.train_config(k),
+                                          encoder=str(initial), quiet=True, encoder_store=out / f"s{k}" / "encoders"))
+
+    stages.run(f"s{k}/{v.name}/fresh", fresh, say)
+    models = {"fresh": d / "fresh.pt"}
+    if v.name != DEFAULT:
+        M = exp.sz.queries_per_round
+        models.update({f"online_n{r * M}": active / "checkpoints" / f"round_{r:04d}.pt" for r in online_rounds(exp)})
+        models["online"] = active / "final.pt"
+        if v.own_control:
+            models["control"] = d / "control" / "final.pt"
+    for set_name, (objects, objects_dir) in exp.test_sets.items():
+        for model, path in models.items():
+            f = eval_file(out, k, v.name, set_name, model)
+            stages.run(f"s{k}/{v.name}/eval/{set_name}/{model}",
+                       lambda f=f, path=path, objects=objects, objects_dir=objects_dir, set_name=set_name:
+                       exp.evaluate(objects, objects_dir, exp.config.poses_of(set_name), str(path), f, observations=observations), say)

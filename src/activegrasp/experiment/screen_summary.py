@@ -1,0 +1,266 @@
+"""The screen's table (``summary.json`` and ``summary.md`` of an ``activegrasp screen`` folder): per variant, pooled
+over the test sets and the seeds it ran on, its online model and its fresh fit against passive models given as
+many random heuristic labels, its control, the initial model and the default; intervals over objects x seeds,
+the sign-flip test over objects (:func:`activegrasp.metrics.paired_difference`). Read from the evaluations only:
+the parts' (initial, passive, the default's runs) and the screen's."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+
+from activegrasp.experiment.layout import Layout
+from activegrasp.experiment.reading import read_json
+from activegrasp.outputs import write_text_atomic
+
+ALPHA = 0.05
+
+
+def _scenes(path: Path, k: int, set_name: str) -> tuple[dict, list] | None:
+    """(outcomes keyed (seed, set/object, pose), [(p_success, success)] of the planned grasps), or None: not there."""
+    if not path.is_file():
+        return None
+    r = read_json(path, hint="rerun activegrasp screen (or the part) to redo it")
+    sc = {(k, f"{set_name}/{s['object']}", int(s["pose"])): bool(s["success"]) for s in r.get("scenes", [])}
+    planned = [(float(s["p_success"]), float(s["success"])) for s in r.get("scenes", []) if s.get("p_success") is not None]
+    return sc, planned
+
+
+class _Seed:
+    """What one seed's part and the screen hold for it: outcomes per (variant, model)."""
+
+    def __init__(self, out: Path, k: int, part: Path) -> None:
+        from activegrasp.experiment.screen_variants import DEFAULT, eval_file
+
+        self.k, self.L = k, Layout(part)
+        stages = read_json(self.L.stages, hint="the part's records are needed to summarise the screen")
+        self.part_stages = stages
+        self.sets = sorted({v["test_set"] for v in stages.values() if isinstance(v, dict) and v.get("kind") == "eval"
+                            and v.get("method") == "initial"})
+        self.label_counts = sorted({int(v["extra_grasps"]) for v in stages.values() if isinstance(v, dict)
+                                    and v.get("kind") == "label" and v.get("method") == "passive"})
+        L = self.L
+        base = {"initial": lambda s: L.eval_file(s, "initial", k), "passive": lambda s: L.eval_file(s, "passive", k)}
+        base.update({f"passive_n{n}": (lambda s, n=n: L.label_file("passive", k, n, s)) for n in self.label_counts})
+        default = {"online": lambda s: L.eval_file(s, "active", k), "control": lambda s: L.eval_file(s, "control", k),
+                   "fresh": lambda s: eval_file(out, k, DEFAULT, s, "fresh")}
+        default.update({f"online_n{n}": (lambda s, n=n: L.label_file("active", k, n, s)) for n in self.label_counts})
+        self.base = {m: self._read(f) for m, f in base.items()}
+        self.default = {m: self._read(f) for m, f in default.items()}
+        self.out = out
+
+    def _read(self, file_of) -> tuple[dict, list] | None:
+        """A model's outcomes over every test set (None unless every set is there)."""
+        sc, planned = {}, []
+        for s in self.sets:
+            got = _scenes(file_of(s), self.k, s)
+            if got is None:
+                return None
+            sc.update(got[0])
+            planned.extend(got[1])
+        return sc, planned
+
+    def variant(self, name: str, models: tuple[str, ...]) -> dict:
+        from activegrasp.experiment.screen_variants import DEFAULT, eval_file
+
+        if name == DEFAULT:
+            return dict(self.default)
+        return {m: self._read(lambda s, m=m: eval_file(self.out, self.k, name, s, m)) for m in models}
+
+
+def _diff(a: dict | None, b: dict | None) -> dict | None:
+    from activegrasp.metrics import paired_difference
+
+    if not a or not b:
+        return None
+    p = paired_difference(a, b, alpha=ALPHA)
+    if not p:
+        return None
+    return {k: (list(p[k]) if k == "ci95" else p[k]) for k in ("difference", "ci95", "per_seed", "p_value", "survives", "verdict",
+                                                             "wins", "losses", "n_objects", "n_seeds") if k in p}
+
+
+def _rate(sc: dict | None) -> dict | None:
+    from activegrasp.metrics import cluster_rate
+
+    if not sc:
+        return None
+    keys = sorted(sc, key=repr)
+    c = cluster_rate([sc[x] for x in keys], [x[1] for x in keys], [x[0] for x in keys])
+    return {"success_rate": c["success_rate"], "ci95_objects": list(c["ci95_objects"]), "n_scenes": len(keys)}
+
+
+def _pool(seeds: list[_Seed], get) -> dict | None:
+    """The union over seeds of one model's outcomes (None when a seed lacks it)."""
+    out = {}
+    for s in seeds:
+        got = get(s)
+        if got is None:
+            return None
+        out.update(got[0])
+    return out or None
+
+
+def _calibration(seeds: list[_Seed], get) -> dict | None:
+    pr = []
+    for s in seeds:
+        got = get(s)
+        if got is None:
+            return None
+        pr.extend(got[1])
+    if not pr:
+        return None
+    p, y = np.array(pr).T
+    return {"predicted": float(p.mean()), "achieved": float(y.mean()), "gap": float(p.mean() - y.mean())}
+
+
+def _run_facts(out: Path, stages: dict, seed: _Seed, name: str) -> dict:
+    """The variant's queries on this seed: without a free grasp, their success, their entropy; the wall time."""
+    from activegrasp.evaluation.entropy import gaussian_entropy, read_configs
+    from activegrasp.experiment.screen_variants import DEFAULT, run_dir
+
+    k = seed.k
+    if name == DEFAULT:
+        rec = seed.part_stages.get(f"active_s{k}", {})
+        run = seed.L.run_dir("active", k)
+        wall = sum(float(seed.part_stages.get(f"{m}_s{k}", {}).get("wall_time_s", 0.0)) for m in ("active", "control"))
+    else:
+        rec = stages.get(f"s{k}/{name}/active", {})
+        run = run_dir(out, k, name) / "active"
+        wall = 0.0
+    wall += sum(float(v.get("wall_time_s", 0.0)) for key, v in stages.items() if key.startswith(f"s{k}/{name}/"))
+    facts = {"infeasible_share": rec.get("infeasible_share"), "query_success_rate": rec.get("query_success_rate"),
+             "pulls": {a: v.get("pulls") for a, v in (rec.get("arms") or {}).items()}, "wall_time_s": round(wall, 1)}
+    if (run / "active.h5").is_file():
+        try:
+            facts["query_entropy"] = gaussian_entropy(read_configs(run / "active.h5"), "queries")
+        except Exception as exc:  # too few queries for a 14-D fit (a tiny screen): say so
+            facts["query_entropy"] = None
+            facts["query_entropy_skipped"] = str(exc).splitlines()[0]
+    return facts
+
+
+def summarise(out: str | Path) -> dict:
+    """The screen's table from what its folder and its parts hold now (variants and seeds so far)."""
+    from activegrasp.experiment.screen_variants import DEFAULT, VARIANTS
+
+    out = Path(out)
+    meta = read_json(out / "screen.json", hint="not an activegrasp screen folder")
+    stages = read_json(out / "stages.json") if (out / "stages.json").is_file() else {}
+    seeds = [_Seed(out, int(k), Path(p)) for k, p in sorted(meta.get("parts", {}).items(), key=lambda x: int(x[0]))]
+    counts = seeds[0].label_counts if seeds else []
+    res = {"experiment": meta.get("experiment"), "parts": meta.get("parts"), "machines": meta.get("machines"),
+           "label_counts": counts, "variants": {}}
+    default_online = {s.k: s.default.get("online") for s in seeds}
+    default_fresh = {s.k: s.default.get("fresh") for s in seeds}
+    for name, v in VARIANTS.items():
+        models = ("online", "fresh", *(f"online_n{n}" for n in counts), *(("control",) if v.own_control else ()))
+        per = {s.k: s.variant(name, models) for s in seeds}
+        ran = [s for s in seeds if per[s.k].get("online") is not None]
+        stopped = sorted(int(key.split("/")[0][1:]) for key in stages if key.endswith(f"/{name}/stopped"))
+        row: dict = {"description": v.description, "strategy": v.strategy, "changes": v.changes, "seeds": [s.k for s in ran],
+                     "stopped_on_seeds": stopped}
+        if not ran:
+            res["variants"][name] = row
+            continue
+
+        def model(m, per=per):
+            return lambda sd: per[sd.k].get(m) if m in per[sd.k] else None
+
+        def own_or_default_control(s, per=per, v=v):
+            return per[s.k].get("control") if v.own_control else s.default.get("control")
+
+        def base(m):
+            return lambda sd: sd.base.get(m)
+
+        pool = {m: _pool(ran, model(m)) for m in models}
+        pool["control"] = _pool(ran, own_or_default_control)
+        for m in ("initial", "passive", *(f"passive_n{n}" for n in counts)):
+            pool[m] = _pool(ran, base(m))
+        d_online, d_fresh = _pool(ran, lambda s: default_online[s.k]), _pool(ran, lambda s: default_fresh[s.k])
+        final = counts[-1] if counts else None
+        diffs = {f"online - passive_n{n}": _diff(pool.get(f"online_n{n}") if n != final else pool["online"], pool.get(f"passive_n{n}"))
+                 for n in counts}
+        diffs.update({
+            f"fresh - passive_n{final}": _diff(pool["fresh"], pool.get(f"passive_n{final}")),
+            "online - passive (twice the data)": _diff(pool["online"], pool["passive"]),
+            "online - control": _diff(pool["online"], pool["control"]),
+            "control - initial": _diff(pool["control"], pool["initial"]),
+            "online - initial": _diff(pool["online"], pool["initial"]),
+            "fresh - online": _diff(pool["fresh"], pool["online"]),
+            "online - default": None if name == DEFAULT else _diff(pool["online"], d_online),
+            "fresh - default fresh": None if name == DEFAULT else _diff(pool["fresh"], d_fresh),
+        })
+        row["success"] = {m: _rate(pool.get(m)) for m in ("online", "fresh", "control", "initial", "passive")}
+        row["differences"] = diffs
+        row["calibration"] = {"online": _calibration(ran, model("online")), "initial": _calibration(ran, base("initial"))}
+        row["per_seed"] = {str(s.k): {"initial": _rate(s.base["initial"][0] if s.base.get("initial") else None),
+                                      f"online - passive_n{final}": _diff(per[s.k]["online"][0], (s.base.get(f"passive_n{final}") or ({},))[0]),
+                                      f"fresh - passive_n{final}": _diff((per[s.k].get("fresh") or ({},))[0],
+                                                                         (s.base.get(f"passive_n{final}") or ({},))[0]),
+                                      "queries": _run_facts(out, stages, s, name)} for s in ran}
+        res["variants"][name] = row
+    return res
+
+
+def online_minus_default(out: Path, name: str, seeds) -> float | None:
+    """The pooled difference of a variant's online model to the default's over ``seeds`` (None: not all there)."""
+    res = summarise(out)
+    row = res["variants"].get(name, {})
+    if sorted(row.get("seeds", [])) != sorted(seeds):
+        return None
+    d = (row.get("differences") or {}).get("online - default")
+    return None if d is None else d["difference"]
+
+
+def _pp(d: dict | None) -> str:
+    if not d:
+        return "-"
+    mark = "**" if d.get("survives") else ""
+    return f"{mark}{100 * d['difference']:+.1f}{mark} [{100 * d['ci95'][0]:+.1f}, {100 * d['ci95'][1]:+.1f}]"
+
+
+def _markdown(res: dict) -> str:
+    counts = res["label_counts"]
+    final = counts[-1] if counts else None
+    shown = sorted(set(counts[:2] + counts[-1:]))  # 512, 1,024 and 2,048 at paper scale
+    head = ["variant", "seeds", "online", *(f"online - passive n{n}" for n in shown),
+            f"fresh - passive n{final}", "online - control", "control - initial", "online - default", "fresh - default fresh",
+            "calibration gap (initial)", "no free grasp", "query entropy", "wall [min]"]
+    lines = ["# The screen", "",
+             "Each variant is the recipe with one change on; pooled over the test sets and the seeds it ran on. Differences in "
+             "points with the 95 % interval over objects x seeds; **bold**: survives (interval excludes 0 and sign-flip p < 0.05). "
+             "*online*: the active run's own model; *fresh*: the initial data plus its queries fitted as the passive models are; "
+             "*passive nN*: the initial data plus N random heuristic grasps.", "",
+             "| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for name, row in res["variants"].items():
+        if "success" not in row:
+            lines.append(f"| {name} | {'stopped' if row.get('stopped_on_seeds') else 'not run'} |" + " |" * (len(head) - 2))
+            continue
+        d, cal = row["differences"], row["calibration"]
+        facts = list(row["per_seed"].values())
+        nofree = [f["queries"]["infeasible_share"] for f in facts if f["queries"].get("infeasible_share") is not None]
+        ent = [f["queries"]["query_entropy"] for f in facts if f["queries"].get("query_entropy") is not None]
+        wall = sum(f["queries"]["wall_time_s"] for f in facts) / 60
+        gap = (f"{100 * cal['online']['gap']:+.0f} ({100 * cal['initial']['gap']:+.0f})" if cal.get("online") and cal.get("initial")
+               else "-")
+        cells = [name, ",".join(map(str, row["seeds"])), f"{100 * row['success']['online']['success_rate']:.1f}",
+                 *(_pp(d.get(f"online - passive_n{n}")) for n in shown),
+                 _pp(d.get(f"fresh - passive_n{final}")), _pp(d.get("online - control")), _pp(d.get("control - initial")),
+                 _pp(d.get("online - default")), _pp(d.get("fresh - default fresh")), gap,
+                 f"{100 * float(np.mean(nofree)):.1f} %" if nofree else "-", f"{float(np.mean(ent)):.1f}" if ent else "-", f"{wall:.0f}"]
+        lines.append("| " + " | ".join(cells) + " |")
+    lines += ["", "Initial model per seed (pooled success): " + ", ".join(
+        f"seed {k}: {100 * v['initial']['success_rate']:.1f} %" for k, v in
+        next((r["per_seed"] for r in res["variants"].values() if r.get("per_seed")), {}).items() if v.get("initial")), ""]
+    return "\n".join(lines)
+
+
+def write_summary(out: str | Path) -> dict:
+    out = Path(out)
+    res = summarise(out)
+    write_text_atomic(out / "summary.json", json.dumps(res, indent=1, default=str))
+    write_text_atomic(out / "summary.md", _markdown(res))
+    return res

@@ -1,0 +1,59 @@
+"""The screen's variants (each the recipe with one change on) and where their files go in a screen folder."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from activegrasp.errors import InputError
+
+UPDATE_FIELDS = frozenset({"round_epochs", "round_lr", "replay", "full_schedule", "full_epochs", "full_lr", "patience",
+                           "query_share", "max_query_weight", "common_draws", "full_start"})
+"""Recipe fields that change how the model learns (not which queries it asks): a variant that changes one has a
+no-query control of its own."""
+STOP_BELOW = 0.05
+DEFAULT = "default"
+
+
+@dataclass(frozen=True)
+class Variant:
+    name: str
+    description: str
+    strategy: str = "ucb"
+    changes: dict = field(default_factory=dict)  # recipe fields changed (recipes.CHANGEABLE)
+
+    @property
+    def own_control(self) -> bool:
+        return bool(set(self.changes) & UPDATE_FIELDS)
+
+
+VARIANTS = {v.name: v for v in (
+    Variant(DEFAULT, "the recipe as it is (the part's own active run and control)"),
+    Variant("uncertainty", "max uncertainty alone", strategy="uncertainty"),
+    Variant("bald", "BALD alone (the ensemble's mutual information)", strategy="bald"),
+    Variant("round-robin", "the arms in turn (the authors' code's default)", strategy="round-robin"),
+    Variant("uncertainty+success", "max uncertainty, every fourth query the planner's own grasp", strategy="uncertainty+success"),
+    Variant("shrink-perturb", "full updates start from the heads shrunk and perturbed (Ash & Adams 2020)",
+            changes={"full_start": "shrink"}),
+    Variant("fresh-heads", "full updates start from new heads (a fixed budget of the recipe's full epochs)",
+            changes={"full_start": "fresh"}),
+)}
+
+
+def variant_names(text: str | None) -> tuple[str, ...]:
+    """``--variants a,b`` (default: all), the default first."""
+    if text is None:
+        return tuple(VARIANTS)
+    names = [s.strip() for s in text.split(",") if s.strip()]
+    bad = [n for n in names if n not in VARIANTS]
+    if bad or not names:
+        raise InputError(f"--variants names {', '.join(bad) or 'nothing'}; the variants are {', '.join(VARIANTS)}")
+    return tuple(dict.fromkeys([DEFAULT, *names]))
+
+
+def run_dir(out: Path, k: int, name: str) -> Path:
+    return out / f"s{k}" / name
+
+
+def eval_file(out: Path, k: int, name: str, set_name: str, model: str) -> Path:
+    return run_dir(out, k, name) / "eval" / set_name / f"{model}.json"

@@ -1,0 +1,104 @@
+"""The screen (``activegrasp screen``): a variant's active run, fresh fit and evaluations over the seed parts of a
+tiny experiment, its table against the parts' passive models, a resume that redoes nothing, and inputs refused in
+one line with nothing written."""
+
+from __future__ import annotations
+
+import json
+import shutil
+
+import pytest
+
+from conftest import last_json, run_cli
+
+pytestmark = pytest.mark.xdist_group("parts")  # beside test_parts: the same worker builds the tiny parts once
+
+
+@pytest.fixture(scope="module")
+def seed_parts(parts):
+    """seed-0 and seed-1 (run after it, reusing its shared stages) of the tiny experiment of conftest."""
+    root, _ = parts
+    return root
+
+
+@pytest.fixture(scope="module")
+def screen(seed_parts, tmp_path_factory):
+    out = tmp_path_factory.mktemp("screen") / "s"
+    r = last_json(run_cli("screen", str(seed_parts / "seed-0"), str(seed_parts / "reused"), "--variants", "uncertainty+success",
+                          "--out", str(out), "--workers", "2", "--quiet", "--json"))
+    return out, r
+
+
+def test_a_variant_is_screened_on_every_seed_against_the_parts_passive_models(screen, seed_parts):
+    out, r = screen
+    rows = r["summary"]["variants"]
+    assert rows["default"]["seeds"] == rows["uncertainty+success"]["seeds"] == [0, 1]
+    assert rows["bald"]["seeds"] == []  # not asked for
+    stages = json.loads((out / "stages.json").read_text())
+    for k in (0, 1):
+        assert f"s{k}/default/fresh" in stages and f"s{k}/default/active" not in stages  # the part's own run, fitted afresh
+        for name in ("active", "fresh", "eval/novel/online", "eval/builtin/fresh", "eval/novel/online_n6"):
+            assert f"s{k}/uncertainty+success/{name}" in stages, name
+        assert f"s{k}/uncertainty+success/control" not in stages  # the updates are the default's: so is the control
+        assert all(v["code"]["src_tree"] and v["machine"] for key, v in stages.items() if key.startswith(f"s{k}/"))
+    arms = stages["s0/uncertainty+success/active"]["arms"]
+    n = sum(a["pulls"] for a in arms.values())
+    assert arms["max_success"]["pulls"] == n // 4 and arms["max_uncertainty"]["pulls"] == n - n // 4
+    row = rows["uncertainty+success"]
+    counts = r["summary"]["label_counts"]
+    assert counts == [6, 12, 18]
+    for name in ("online - passive_n6", "online - passive_n18", "fresh - passive_n18", "online - control", "control - initial",
+                 "online - default", "fresh - default fresh"):
+        d = row["differences"][name]
+        assert d["n_seeds"] == 2 and d["n_objects"] > 2 and d["ci95"][0] <= d["difference"] <= d["ci95"][1], name
+    # the default's control is the part's, and so this variant's (its updates are the default's)
+    assert row["differences"]["control - initial"] == rows["default"]["differences"]["control - initial"]
+    assert set(row["per_seed"]) == {"0", "1"} and all(v["initial"]["n_scenes"] > 0 for v in row["per_seed"].values())
+    cal = row["calibration"]
+    assert 0 <= cal["online"]["predicted"] <= 1 and cal["online"]["gap"] == pytest.approx(cal["online"]["predicted"] - cal["online"]["achieved"])
+    md = (out / "summary.md").read_text()
+    assert "| uncertainty+success | 0,1 |" in md and "| bald | not run |" in md
+
+
+def test_the_screen_run_again_redoes_nothing(screen, seed_parts):
+    out, r = screen
+    before = (out / "stages.json").read_text()
+    again = last_json(run_cli("screen", str(seed_parts / "seed-0"), str(seed_parts / "reused"), "--variants", "uncertainty+success",
+                              "--out", str(out), "--quiet", "--json"))
+    assert (out / "stages.json").read_text() == before
+    assert again["summary"]["variants"] == json.loads(json.dumps(r["summary"]["variants"]))
+    only = last_json(run_cli("screen", str(seed_parts / "seed-0"), "--out", str(out), "--summary-only", "--quiet", "--json"))
+    assert only["summary"]["variants"]["uncertainty+success"]["seeds"] == [0, 1]
+
+
+def test_bad_screens_are_refused_in_one_line_and_write_nothing(seed_parts, tmp_path):
+    p0, p1 = str(seed_parts / "seed-0"), str(seed_parts / "reused")
+    unfinished = tmp_path / "unfinished"
+    shutil.copytree(seed_parts / "reused", unfinished, ignore=shutil.ignore_patterns("*.h5", "*.pt", "observations*"))
+    st = json.loads((unfinished / "stages.json").read_text())
+    st.pop("finished")
+    (unfinished / "stages.json").write_text(json.dumps(st))
+    other = tmp_path / "other"
+    shutil.copytree(seed_parts / "reused", other, ignore=shutil.ignore_patterns("*.h5", "*.pt", "observations*"))
+    meta = json.loads((other / "experiment.json").read_text())
+    meta["config"]["seed"] = 9
+    (other / "experiment.json").write_text(json.dumps(meta))
+    foreign = tmp_path / "foreign"
+    foreign.mkdir()
+    (foreign / "notes.txt").write_text("mine")
+    cases = [
+        ((p0, "--variants", "bald,nope"), "--variants names nope"),
+        ((p0, "--seeds", "0,0"), "--seeds"),
+        ((p0, "--seeds", "3"), "no part of that seed"),
+        ((p0, p0), "both seed 0"),
+        ((p0, str(unfinished)), "unfinished"),
+        ((p0, str(other)), "another experiment (differs in: seed)"),
+        ((str(seed_parts),), "experiment.json"),
+    ]
+    for args, msg in cases:
+        out = tmp_path / "s"
+        p = run_cli("screen", *args, "--out", str(out), check=False)
+        assert p.returncode == 2 and msg in p.stderr and len(p.stderr.strip().splitlines()) == 1, (args, p.stderr)
+        assert not out.exists(), args
+    p = run_cli("screen", p0, p1, "--out", str(foreign), check=False)
+    assert p.returncode == 2 and "did not write" in p.stderr and sorted(x.name for x in foreign.iterdir()) == ["notes.txt"]

@@ -102,3 +102,18 @@ def test_bad_screens_are_refused_in_one_line_and_write_nothing(seed_parts, tmp_p
         assert not out.exists(), args
     p = run_cli("screen", p0, p1, "--out", str(foreign), check=False)
     assert p.returncode == 2 and "did not write" in p.stderr and sorted(x.name for x in foreign.iterdir()) == ["notes.txt"]
+
+
+def test_a_variant_far_under_the_default_after_two_seeds_stops(tmp_path, monkeypatch):
+    """More than 5 points under the default over two finished seeds: not run on the next (a seed begun is finished)."""
+    from activegrasp.experiment import screen, screen_summary
+
+    monkeypatch.setattr(screen_summary, "variant_seeds", lambda out, name: [0, 1])
+    monkeypatch.setattr(screen_summary, "online_minus_default", lambda out, name, seeds: -0.06)
+    assert screen._stopped(tmp_path, "bald", 2) == [0, 1]
+    assert screen._stopped(tmp_path, "bald", 1) is None  # one other seed only
+    monkeypatch.setattr(screen_summary, "online_minus_default", lambda out, name, seeds: -0.04)
+    assert screen._stopped(tmp_path, "bald", 2) is None
+    monkeypatch.setattr(screen_summary, "online_minus_default", lambda out, name, seeds: -0.06)
+    (tmp_path / "stages.json").write_text(json.dumps({"s2/bald/active": {}}))
+    assert screen._stopped(tmp_path, "bald", 2) is None

@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import sys
 import time
 from pathlib import Path
 
@@ -147,13 +148,14 @@ def run_screen(parts, out: str | Path, variants: tuple[str, ...] | None = None, 
 
     def say(msg: str) -> None:
         if not rt.quiet:
-            print(f"[screen {time.strftime('%H:%M:%S')}] {msg}", flush=True, file=__import__("sys").stderr)
+            print(f"[screen {time.strftime('%H:%M:%S')}] {msg}", flush=True, file=sys.stderr)
 
     with rt.session():
-        for i, k in enumerate(seeds):
+        for k in seeds:
             for name in variants:
-                if i >= 2 and name != DEFAULT and _stopped(out, stages, name, seeds[:i]):
-                    why = f"more than {STOP_BELOW:.0%} under the default after seeds {', '.join(map(str, seeds[:i]))}"
+                before = _stopped(out, name, k) if name != DEFAULT else None
+                if before:
+                    why = f"more than {STOP_BELOW:.0%} under the default after seeds {', '.join(map(str, before))}"
                     stages.run(f"s{k}/{name}/stopped", lambda why=why: {"reason": why}, say)
                     continue
                 _variant(exps[k], k, VARIANTS[name], out, stages, rt, say)
@@ -161,11 +163,17 @@ def run_screen(parts, out: str | Path, variants: tuple[str, ...] | None = None, 
     return write_summary(out)
 
 
-def _stopped(out: Path, stages: _Stages, name: str, done: tuple[int, ...]) -> bool:
-    from activegrasp.experiment.screen_summary import online_minus_default
+def _stopped(out: Path, name: str, k: int) -> list[int] | None:
+    """The seeds after which variant ``name`` stops before seed ``k`` (two or more others done, its online model more
+    than ``STOP_BELOW`` under the default's over them), or None: it runs. A seed it already began is finished."""
+    from activegrasp.experiment.screen_summary import online_minus_default, variant_seeds
 
+    done = [s for s in variant_seeds(out, name) if s != k]
+    if len(done) < 2 or (out / "stages.json").is_file() and any(key.startswith(f"s{k}/{name}/") for key in
+                                                                read_json(out / "stages.json")):
+        return None
     d = online_minus_default(out, name, done)
-    return d is not None and d < -STOP_BELOW
+    return done if d is not None and d < -STOP_BELOW else None
 
 
 def online_rounds(exp) -> list[int]:

@@ -205,6 +205,11 @@ def summarise(out: str | Path) -> dict:
     return res
 
 
+def variant_seeds(out: Path, name: str) -> list[int]:
+    """The seeds on which variant ``name`` has its online model evaluated on every test set."""
+    return list(summarise(out)["variants"].get(name, {}).get("seeds", []))
+
+
 def online_minus_default(out: Path, name: str, seeds) -> float | None:
     """The pooled difference of a variant's online model to the default's over ``seeds`` (None: not all there)."""
     res = summarise(out)

@@ -60,7 +60,7 @@ def test_a_variant_is_screened_on_every_seed_against_the_parts_passive_models(sc
     assert "| uncertainty+success | 0,1 |" in md and "| bald | not run |" in md
 
 
-def test_the_screen_run_again_redoes_nothing(screen, seed_parts):
+def test_the_screen_run_again_redoes_nothing(screen, seed_parts, tmp_path):
     out, r = screen
     before = (out / "stages.json").read_text()
     again = last_json(run_cli("screen", str(seed_parts / "seed-0"), str(seed_parts / "reused"), "--variants", "uncertainty+success",
@@ -69,6 +69,13 @@ def test_the_screen_run_again_redoes_nothing(screen, seed_parts):
     assert again["summary"]["variants"] == json.loads(json.dumps(r["summary"]["variants"]))
     only = last_json(run_cli("screen", str(seed_parts / "seed-0"), "--out", str(out), "--summary-only", "--quiet", "--json"))
     assert only["summary"]["variants"]["uncertainty+success"]["seeds"] == [0, 1]
+    # a records copy: the outcomes beside each evaluation, not the evaluations themselves, give the same table
+    kept = tmp_path / "records"
+    shutil.copytree(out, kept, ignore=lambda d, names: [n for n in names if n.endswith((".pt", ".h5")) or
+                                                        (n.endswith(".json") and not n.endswith(".outcomes.json") and "/eval/" in f"{d}/")])
+    assert not list(kept.rglob("eval/*/online.json")) and list(kept.rglob("eval/*/online.outcomes.json"))
+    again = last_json(run_cli("screen", str(seed_parts / "seed-0"), "--out", str(kept), "--summary-only", "--quiet", "--json"))
+    assert again["summary"]["variants"] == only["summary"]["variants"]
 
 
 def test_bad_screens_are_refused_in_one_line_and_write_nothing(seed_parts, tmp_path):

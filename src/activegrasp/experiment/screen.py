@@ -176,6 +176,14 @@ def _stopped(out: Path, name: str, k: int) -> list[int] | None:
     return done if d is not None and d < -STOP_BELOW else None
 
 
+def _evaluated(summary: dict, record: Path) -> dict:
+    """An evaluation's summary, once its outcomes are written beside its record."""
+    from activegrasp.experiment.screen_summary import write_outcomes
+
+    write_outcomes(record)
+    return summary
+
+
 def online_rounds(exp) -> list[int]:
     """The round checkpoints screened beside the final model: a quarter and half of the rounds (512 and 1,024
     queries at paper scale)."""
@@ -207,10 +215,12 @@ def _variant(exp, k: int, v: Variant, out: Path, stages: _Stages, rt, say) -> No
 
     def fresh() -> dict:  # the initial data and the queries, fitted as the passive models are
         from activegrasp.experiment.runner import _train_summary
+        from activegrasp.experiment.screen_summary import query_entropy
 
         d.mkdir(parents=True, exist_ok=True)
-        return _train_summary(train_model([*initial_sets, str(active / "active.h5")], d / "fresh.pt", exp.train_config(k),
-                                          encoder=str(initial), quiet=True, encoder_store=out / f"s{k}" / "encoders"))
+        rec = _train_summary(train_model([*initial_sets, str(active / "active.h5")], d / "fresh.pt", exp.train_config(k),
+                                         encoder=str(initial), quiet=True, encoder_store=out / f"s{k}" / "encoders"))
+        return {**rec, **query_entropy(active / "active.h5")}  # recorded: the table needs no dataset
 
     stages.run(f"s{k}/{v.name}/fresh", fresh, say)
     models = {"fresh": d / "fresh.pt"}
@@ -225,4 +235,5 @@ def _variant(exp, k: int, v: Variant, out: Path, stages: _Stages, rt, say) -> No
             f = eval_file(out, k, v.name, set_name, model)
             stages.run(f"s{k}/{v.name}/eval/{set_name}/{model}",
                        lambda f=f, path=path, objects=objects, objects_dir=objects_dir, set_name=set_name:
-                       exp.evaluate(objects, objects_dir, exp.config.poses_of(set_name), str(path), f, observations=observations), say)
+                       _evaluated(exp.evaluate(objects, objects_dir, exp.config.poses_of(set_name), str(path), f,
+                                               observations=observations), f), say)

@@ -18,10 +18,30 @@ from activegrasp.outputs import write_text_atomic
 ALPHA = 0.05
 
 
+OUTCOME_KEYS = ("object", "pose", "success", "p_success")
+"""What the table reads of an evaluation's scenes; the screen keeps them beside each of its evaluations
+(``<model>.outcomes.json``, a few KB, what a records folder commits) and may drop the full record."""
+
+
+def outcomes_file(path: Path) -> Path:
+    return path.with_name(path.stem + ".outcomes.json")
+
+
+def write_outcomes(path: Path) -> dict:
+    """The outcomes of the evaluation record ``path``, written beside it; returns {"n": scenes}."""
+    r = read_json(path, hint="rerun activegrasp screen to redo it")
+    scenes = [{k: s.get(k) for k in OUTCOME_KEYS} for s in r.get("scenes", [])]
+    write_text_atomic(outcomes_file(path), json.dumps({"scenes": scenes}))
+    return {"n": len(scenes)}
+
+
 def _scenes(path: Path, k: int, set_name: str) -> tuple[dict, list] | None:
-    """(outcomes keyed (seed, set/object, pose), [(p_success, success)] of the planned grasps), or None: not there."""
+    """(outcomes keyed (seed, set/object, pose), [(p_success, success)] of the planned grasps), or None: not there.
+    Read from the evaluation record or, without it, its outcomes file."""
     if not path.is_file():
-        return None
+        path = outcomes_file(path)
+        if not path.is_file():
+            return None
     r = read_json(path, hint="rerun activegrasp screen (or the part) to redo it")
     sc = {(k, f"{set_name}/{s['object']}", int(s["pose"])): bool(s["success"]) for s in r.get("scenes", [])}
     planned = [(float(s["p_success"]), float(s["success"])) for s in r.get("scenes", []) if s.get("p_success") is not None]
@@ -116,9 +136,18 @@ def _calibration(seeds: list[_Seed], get) -> dict | None:
     return {"predicted": float(p.mean()), "achieved": float(y.mean()), "gap": float(p.mean() - y.mean())}
 
 
+def query_entropy(queries: Path) -> dict:
+    """The Gaussian entropy of a run's query configurations (14-D), or why there is none (too few for the fit)."""
+    from activegrasp.evaluation.entropy import gaussian_entropy, read_configs
+
+    try:
+        return {"query_entropy": gaussian_entropy(read_configs(queries), "queries")}
+    except Exception as exc:  # DatasetError: too few queries for a 14-D fit (a tiny screen)
+        return {"query_entropy": None, "query_entropy_skipped": str(exc).splitlines()[0]}
+
+
 def _run_facts(out: Path, stages: dict, seed: _Seed, name: str) -> dict:
     """The variant's queries on this seed: without a free grasp, their success, their entropy; the wall time."""
-    from activegrasp.evaluation.entropy import gaussian_entropy, read_configs
     from activegrasp.experiment.screen_variants import DEFAULT, run_dir
 
     k = seed.k
@@ -133,12 +162,11 @@ def _run_facts(out: Path, stages: dict, seed: _Seed, name: str) -> dict:
     wall += sum(float(v.get("wall_time_s", 0.0)) for key, v in stages.items() if key.startswith(f"s{k}/{name}/"))
     facts = {"infeasible_share": rec.get("infeasible_share"), "query_success_rate": rec.get("query_success_rate"),
              "pulls": {a: v.get("pulls") for a, v in (rec.get("arms") or {}).items()}, "wall_time_s": round(wall, 1)}
-    if (run / "active.h5").is_file():
-        try:
-            facts["query_entropy"] = gaussian_entropy(read_configs(run / "active.h5"), "queries")
-        except Exception as exc:  # too few queries for a 14-D fit (a tiny screen): say so
-            facts["query_entropy"] = None
-            facts["query_entropy_skipped"] = str(exc).splitlines()[0]
+    recorded = stages.get(f"s{k}/{name}/fresh", {})
+    if "query_entropy" in recorded:
+        facts.update({x: recorded[x] for x in ("query_entropy", "query_entropy_skipped") if x in recorded})
+    elif (run / "active.h5").is_file():  # a fresh fit recorded before the entropy was
+        facts.update(query_entropy(run / "active.h5"))
     return facts
 
 

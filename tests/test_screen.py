@@ -67,15 +67,21 @@ def test_the_screen_run_again_redoes_nothing(screen, seed_parts, tmp_path):
                               "--out", str(out), "--quiet", "--json"))
     assert (out / "stages.json").read_text() == before
     assert again["summary"]["variants"] == json.loads(json.dumps(r["summary"]["variants"]))
-    only = last_json(run_cli("screen", str(seed_parts / "seed-0"), "--out", str(out), "--summary-only", "--quiet", "--json"))
-    assert only["summary"]["variants"]["uncertainty+success"]["seeds"] == [0, 1]
-    # a records copy: the outcomes beside each evaluation, not the evaluations themselves, give the same table
+    only = last_json(run_cli("screen", str(seed_parts / "seed-0"), str(seed_parts / "reused"), "--out", str(out), "--summary-only",
+                             "--quiet", "--json"))
+    assert only["summary"]["variants"] == again["summary"]["variants"]
+    p = run_cli("screen", str(seed_parts / "seed-0"), "--out", str(out), "--summary-only", check=False)
+    assert p.returncode == 2 and "seeds 1 too" in p.stderr
+    # records only: the screen's outcomes (not its evaluations, models or datasets) and the parts merged into a
+    # records folder, as both are checked in, give the same table
     kept = tmp_path / "records"
     shutil.copytree(out, kept, ignore=lambda d, names: [n for n in names if n.endswith((".pt", ".h5")) or
                                                         (n.endswith(".json") and not n.endswith(".outcomes.json") and "/eval/" in f"{d}/")])
     assert not list(kept.rglob("eval/*/online.json")) and list(kept.rglob("eval/*/online.outcomes.json"))
-    again = last_json(run_cli("screen", str(seed_parts / "seed-0"), "--out", str(kept), "--summary-only", "--quiet", "--json"))
-    assert again["summary"]["variants"] == only["summary"]["variants"]
+    merged = tmp_path / "merged"
+    run_cli("report", "--merge", str(seed_parts / "seed-0"), str(seed_parts / "reused"), "--out", str(merged), "--allow-dirty")
+    records = last_json(run_cli("screen", str(merged), "--out", str(kept), "--summary-only", "--quiet", "--json"))
+    assert records["summary"]["variants"] == only["summary"]["variants"]
 
 
 def test_bad_screens_are_refused_in_one_line_and_write_nothing(seed_parts, tmp_path):

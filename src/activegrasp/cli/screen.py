@@ -15,7 +15,9 @@ def add_arguments(p) -> None:
                    help="which variants (default: every one; `default`, the recipe as it is, always): default, uncertainty, bald, "
                         "round-robin, uncertainty+success, shrink-perturb, fresh-heads")
     p.add_argument("--seeds", default=None, metavar="K,K,...", help="which of the parts' seeds, in this order (default: every part's)")
-    p.add_argument("--summary-only", action="store_true", help="write summary.md and summary.json from what the folder holds now; run nothing")
+    p.add_argument("--summary-only", action="store_true",
+                   help="write summary.md and summary.json from what the folder holds now, reading each seed's part records "
+                        "from PART (a part's folder or a merged records folder, e.g. a checked-in one); run nothing")
     p.add_argument("--cache-dir", default=None, help="where convex decompositions are cached")
     _args.device(p)
     _args.common(p, with_seed=False, workers=True)
@@ -44,7 +46,9 @@ def run(args) -> dict:
     if args.summary_only:
         if not (Path(args.out) / "screen.json").is_file():
             raise InputError(f"--out {args.out} is not a screen folder (no screen.json); run the screen first")
-        return {"out": args.out, "summary": write_summary(args.out)}
+        from activegrasp.experiment.screen_summary import part_records
+
+        return {"out": args.out, "summary": write_summary(args.out, part_records(args.parts))}
     runtime = Runtime(args.workers, _args.backend(args), args.device, args.cache_dir, args.quiet)
     return {"out": args.out, "summary": run_screen(args.parts, args.out, variants, seeds, runtime=runtime)}
 

@@ -11,6 +11,7 @@ from pathlib import Path
 
 import numpy as np
 
+from activegrasp.errors import InputError
 from activegrasp.experiment.layout import Layout
 from activegrasp.experiment.reading import read_json
 from activegrasp.outputs import write_text_atomic
@@ -170,14 +171,22 @@ def _run_facts(out: Path, stages: dict, seed: _Seed, name: str) -> dict:
     return facts
 
 
-def summarise(out: str | Path) -> dict:
-    """The screen's table from what its folder and its parts hold now (variants and seeds so far)."""
+def summarise(out: str | Path, parts: dict[int, Path] | None = None) -> dict:
+    """The screen's table from what its folder and its parts hold now (variants and seeds so far). ``parts``: where
+    each seed's part records are now (a part's folder, or a merged records folder holding it), in place of the
+    folders the screen ran from (``screen.json``)."""
     from activegrasp.experiment.screen_variants import DEFAULT, VARIANTS
 
     out = Path(out)
     meta = read_json(out / "screen.json", hint="not an activegrasp screen folder")
     stages = read_json(out / "stages.json") if (out / "stages.json").is_file() else {}
-    seeds = [_Seed(out, int(k), Path(p)) for k, p in sorted(meta.get("parts", {}).items(), key=lambda x: int(x[0]))]
+    where = {int(k): Path(p) for k, p in meta.get("parts", {}).items()}
+    if parts is not None:
+        missing = sorted(set(where) - set(parts))
+        if missing:
+            raise InputError(f"the screen ran seeds {', '.join(map(str, missing))} too; give their parts' records as well")
+        where = {k: parts[k] for k in where}
+    seeds = [_Seed(out, k, where[k]) for k in sorted(where)]
     counts = seeds[0].label_counts if seeds else []
     res = {"experiment": meta.get("experiment"), "parts": meta.get("parts"), "machines": meta.get("machines"),
            "label_counts": counts, "variants": {}}
@@ -291,9 +300,29 @@ def _markdown(res: dict) -> str:
     return "\n".join(lines)
 
 
-def write_summary(out: str | Path) -> dict:
+def part_records(paths) -> dict[int, Path]:
+    """Seed -> folder, for the records of seed parts: a part's own folder (``seed-K``) or a merged records folder (every
+    seed it holds)."""
+    found: dict[int, Path] = {}
+    for p in map(Path, paths):
+        meta = read_json(p / "experiment.json", hint="give a seed part's folder or a merged records folder")
+        part = (meta.get("config") or {}).get("part")
+        if isinstance(part, str) and part.startswith("seed-"):
+            ks = [int(part[5:])]
+        elif part == "merged":
+            stages = read_json(p / "stages.json", hint="give a seed part's folder or a merged records folder")
+            ks = sorted({int(v["seed_index"]) for v in stages.values() if isinstance(v, dict) and v.get("kind") == "eval"
+                         and isinstance(v.get("seed_index"), int)})
+        else:
+            raise InputError(f"{p} holds no seed part (part {part!r}); give a seed part's folder or a merged records folder")
+        for k in ks:
+            found.setdefault(k, p)
+    return found
+
+
+def write_summary(out: str | Path, parts: dict[int, Path] | None = None) -> dict:
     out = Path(out)
-    res = summarise(out)
+    res = summarise(out, parts)
     write_text_atomic(out / "summary.json", json.dumps(res, indent=1, default=str))
     write_text_atomic(out / "summary.md", _markdown(res))
     return res

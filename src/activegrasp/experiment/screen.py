@@ -25,7 +25,7 @@ from pathlib import Path
 
 from activegrasp.errors import InputError
 from activegrasp.experiment.config import ExperimentConfig
-from activegrasp.experiment.layout import FINISHED, Layout
+from activegrasp.experiment.layout import FINISHED
 from activegrasp.experiment.reading import read_json
 from activegrasp.experiment.screen_variants import (
     DEFAULT,
@@ -59,8 +59,6 @@ class Part:
             raise InputError(f"{self.root} is unfinished (no {FINISHED!r} record); run its experiment command again to finish it")
         self.k = int(part[5:])
         self.stages = stages
-        self.layout = Layout(self.root)
-        self.provenance = meta.get("provenance") or {}
 
     def settings(self) -> dict:
         """The experiment's settings but the part."""

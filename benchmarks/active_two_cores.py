@@ -1,11 +1,20 @@
 """The active stage of an experiment on both cores against one after the other: from an experiment folder that
-holds the heuristic data and seed 0's initial model (``activegrasp experiment --part seed-0``, stopped or
-finished), seed 0's active run made twice in one process, first planning and observing in turn in the driver
-(as before issue 30), then with the next round observed during the update and the round's queries planned in
-the workers; their wall times and parts, and whether the two runs' rows, logs and final weights are the same
-(then every evaluation of the two models is the same too).
+holds the heuristic data and seed K's initial model (``activegrasp experiment --part seed-K``, stopped or
+finished), seed K's active run made in one process in each of ``--ways``:
 
-    python benchmarks/active_two_cores.py --experiment runs/seed-0 [--rounds N] [--workers 2] [--out benchmarks/results/active_two_cores.json]
+- ``in_turn``: planning and observing in turn in the driver (as before issue 30), the optimiser's loop on
+  autograd's gradient (as before the NumPy loop);
+- ``both_cores``: the next round observed during the update and the round's queries planned in the workers,
+  autograd's gradient: the same arithmetic as ``in_turn``, so the same rows, logs and final weights;
+- ``both_cores_numpy``: the same with the optimiser's loop in NumPy (today's default; equal to rounding, so
+  other queries where an optimisation is sensitive to the last bits).
+
+Their wall times and parts, whether rows, logs and final weights are the same as the first way's, and with
+``--evaluate`` each way's final model on the experiment's test sets (its scenes) with the paired difference
+over objects against the first way's.
+
+    python benchmarks/active_two_cores.py --experiment runs/seed-0 [--seed K] [--rounds N] [--workers 2]
+        [--ways in_turn,both_cores_numpy] [--evaluate] [--out benchmarks/results/active_two_cores.json]
 """
 
 from __future__ import annotations
@@ -13,6 +22,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
+import os
 import tempfile
 import time
 from pathlib import Path
@@ -25,10 +35,15 @@ from _common import write
 from activegrasp.active import SimOracle, run_active
 from activegrasp.experiment.config import ExperimentConfig
 from activegrasp.experiment.runner import _Experiment
+from activegrasp.metrics import paired_difference
 from activegrasp.models import load_model
+from activegrasp.planning.numpy_objective import AUTOGRAD_ENV, NumpyGradient
 from activegrasp.runtime import Runtime
 
-WAYS = {"in_turn": {"observe_ahead": False, "plan_in_workers": False}, "both_cores": {"observe_ahead": True, "plan_in_workers": True}}
+# how the run is made, and whether the optimiser's loop takes the NumPy gradient (driver and workers alike)
+WAYS = {"in_turn": ({"observe_ahead": False, "plan_in_workers": False}, False),
+        "both_cores": ({"observe_ahead": True, "plan_in_workers": True}, False),
+        "both_cores_numpy": ({"observe_ahead": True, "plan_in_workers": True}, True)}
 
 
 def _same(a: Path, b: Path) -> dict:
@@ -42,7 +57,10 @@ def _same(a: Path, b: Path) -> dict:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--experiment", required=True)
+    ap.add_argument("--seed", type=int, default=0, help="which seed part's initial model (default 0)")
     ap.add_argument("--rounds", type=int, default=None, help="default: the experiment's")
+    ap.add_argument("--ways", default=",".join(WAYS), help=f"which, in order, comma-separated (default all: {', '.join(WAYS)})")
+    ap.add_argument("--evaluate", action="store_true", help="evaluate each way's final model on the experiment's test sets")
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--out", default="benchmarks/results/active_two_cores.json")
     args = ap.parse_args()
@@ -51,23 +69,48 @@ def main() -> None:
     fields = {f.name for f in dataclasses.fields(ExperimentConfig)}
     config = ExperimentConfig(**{k: (tuple(v) if isinstance(v, list) else v) for k, v in stored.items() if k in fields})
     exp = _Experiment(config, root, Runtime(args.workers).resolved())
-    acfg = exp.active_config(0)
+    ways = [w.strip() for w in args.ways.split(",")]
+    if not ways or any(w not in WAYS for w in ways):
+        raise SystemExit(f"--ways {args.ways!r}: give some of {', '.join(WAYS)}, comma-separated")
+    k = args.seed
+    acfg = exp.active_config(k)
     if args.rounds:
         acfg = dataclasses.replace(acfg, rounds=args.rounds)
-    initial = exp.layout.model("initial", 0)
+    initial = exp.layout.model("initial", k)
     sets = [str(exp.layout.heuristic_set(i)) for i in range(config.sizes.initial_sets)]
     work = Path(tempfile.mkdtemp(prefix="two_cores_", dir=root.parent))
     runs = {}
-    for name, how in WAYS.items():
+    for name in ways:
+        how, numpy_gradient = WAYS[name]
+        os.environ[AUTOGRAD_ENV] = "" if numpy_gradient else "1"  # read by the workers, which this oracle starts
+        NumpyGradient.numpy_gradient = numpy_gradient
         with SimOracle(acfg.setup, workers=args.workers) as oracle:
             t0 = time.perf_counter()
             s = run_active(acfg, initial, sets, work / name, oracle, quiet=True, **how)
-            runs[name] = {"wall_time_s": round(time.perf_counter() - t0, 1), "time_parts_s": s.get("time_parts_s"), **how}
+            runs[name] = {"wall_time_s": round(time.perf_counter() - t0, 1), "time_parts_s": s.get("time_parts_s"), **how,
+                          "numpy_gradient": numpy_gradient}
         print(name, runs[name], flush=True)
-    write(args.out, {"experiment": str(root.resolve()), "recipe": config.recipe, "rounds": acfg.rounds,
+    first = ways[0]
+    for name in ways[1:]:
+        runs[name]["same_as_" + first] = _same(work / first, work / name)
+        runs[name]["speedup_over_" + first] = round(runs[first]["wall_time_s"] / runs[name]["wall_time_s"], 3)
+    if args.evaluate:
+        NumpyGradient.numpy_gradient = True  # every model evaluated as `evaluate` plans today
+        os.environ[AUTOGRAD_ENV] = ""
+        scenes = {}
+        for name in ways:
+            res = {}
+            for set_name, (objects, objects_dir) in exp.test_sets.items():
+                f = work / name / f"eval_{set_name}.json"
+                res[set_name] = exp.evaluate(objects, objects_dir, config.poses_of(set_name), str(work / name / "final.pt"), f)
+                for sc in json.loads(f.read_text())["scenes"]:
+                    scenes.setdefault(name, {})[(0, f"{set_name}/{sc['object']}", int(sc["pose"]))] = bool(sc["success"])
+            runs[name]["evaluation"] = {"success": round(float(np.mean(list(scenes[name].values()))), 4), "sets": res}
+            print(name, runs[name]["evaluation"]["success"], flush=True)
+        for name in ways[1:]:
+            runs[name]["evaluation"]["minus_" + first] = paired_difference(scenes[name], scenes[first])
+    write(args.out, {"experiment": str(root.resolve()), "recipe": config.recipe, "seed": k, "rounds": acfg.rounds,
                      "queries_per_round": acfg.queries_per_round, "workers": args.workers, "runs": runs,
-                     "same": _same(work / "in_turn", work / "both_cores"),
-                     "speedup": round(runs["in_turn"]["wall_time_s"] / runs["both_cores"]["wall_time_s"], 3),
                      "run_folders": str(work)})
 
 

@@ -3,7 +3,8 @@ on perceived simulated scenes (object features + MAP inference, as ``activegrasp
 ``evaluate`` call it), with torch's default thread count in this process, as a user has it. Also the
 objective reached by the batched multi-start planner against single-start plans restarted for the
 same wall time, and the same plans with a 5-member ensemble (predictive mean and lower confidence
-bound) against one network, on one thread.
+bound) against one network, on one thread, each with the optimiser's loop in NumPy (the default) and with
+autograd's gradient (as before), in one run.
 
     python benchmarks/bench_plan.py [--model M.pt --ensemble-model E.pt] [--objects test] [--poses 5] [--out benchmarks/results/bench_plan.json]
 """
@@ -66,17 +67,24 @@ def main() -> None:
     # one network against a 5-member ensemble: the same scenes and seeds, one thread, features precomputed
     ens, _ = load_model(bench_model(args.ensemble_model, ensemble=5) if args.ensemble_model is None else args.ensemble_model)
     kinds = {"k1_map": (model, 0.0), f"k{ens.n_members}_mean": (ens, 0.0), f"k{ens.n_members}_lcb1": (ens, 1.0)}
-    kind_times = {}
+    kind_times, gradients = {}, {}
     for name, (m, kappa) in kinds.items():
         planner = ModelPlanner(m, MapConfig(n_starts=args.starts, max_iter=args.max_iter, pessimism=kappa))
         feats = [planner.object_features(obs).clone() for obs in observations]
         planner.map.plan(feats[0], observations[0].size, seed=10_000)
-        ts = []
-        for k, (obs, f) in enumerate(zip(observations, feats, strict=True)):
-            t0 = time.perf_counter()
-            planner.map.plan(f, obs.size, seed=k)
-            ts.append(time.perf_counter() - t0)
-        kind_times[name] = round(float(np.median(ts)), 4)
+        by_gradient = {}
+        for numpy_gradient in (True, False):  # the optimiser's loop in NumPy, and as it was: autograd
+            planner.map.objective.numpy_gradient = numpy_gradient
+            ts, n_eval = [], []
+            for k, (obs, f) in enumerate(zip(observations, feats, strict=True)):
+                t0 = time.perf_counter()
+                r = planner.map.plan(f, obs.size, seed=k)
+                ts.append(time.perf_counter() - t0)
+                n_eval.append(r.n_evaluations)
+            by_gradient["numpy" if numpy_gradient else "autograd"] = {
+                "median_s": round(float(np.median(ts)), 4), "evaluations_median": float(np.median(n_eval))}
+        kind_times[name] = by_gradient["numpy"]["median_s"]
+        gradients[name] = {**by_gradient, "autograd_over_numpy": round(by_gradient["autograd"]["median_s"] / kind_times[name], 2)}
     res = {
         "threads": {"torch_default_threads": n_default},
         "path": "ModelPlanner.plan_one (object features + MAP), default torch threads in the caller",
@@ -92,6 +100,7 @@ def main() -> None:
         "target_median_one_thread_s": 0.05,
         "map_median_one_thread_by_model_s": kind_times,
         "ensemble_over_one_network_ratio": {k: round(v / kind_times["k1_map"], 2) for k, v in kind_times.items()},
+        "map_one_thread_by_gradient": gradients,
         "target_ensemble": "K = 5 under 2x K = 1 and under 0.08 s on one core",
     }
     write(args.out, res)

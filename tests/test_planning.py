@@ -73,6 +73,18 @@ def test_objective_gradient_matches_finite_differences(random_model):
         assert objective_gradient_error(objective, obj, x) < 1e-4
 
 
+def test_plans_with_the_numpy_gradient_follow_autograds(random_model):
+    """The same starts, a few iterations: the optimiser takes the same steps with either gradient."""
+    m, obj = random_model
+    cfg = MapConfig(n_starts=4, max_iter=5)
+    fast = MapPlanner(m, cfg).plan(obj, SIZE, seed=0)
+    slow = MapPlanner(m, cfg)
+    slow.objective.numpy_gradient = False
+    ref = slow.plan(obj, SIZE, seed=0)
+    assert fast.n_evaluations == ref.n_evaluations
+    np.testing.assert_allclose(fast.q, ref.q, atol=1e-6)
+
+
 def test_the_planner_always_plans_with_the_current_weights(random_model):
     """Regression: the planner kept a float64 copy made once, so it planned with old weights after an
     update."""

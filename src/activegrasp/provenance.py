@@ -84,6 +84,8 @@ def machine() -> dict:
         out["blas"] = ", ".join(sorted(set(blas))) or None
     except Exception:  # noqa: BLE001 - a record of the machine never stops a run
         pass
+    if os.environ.get("ACTIVEGRASP_AUTOGRAD_PLANNING"):  # planning.numpy_objective.AUTOGRAD_ENV: the optimiser on autograd
+        out["planning_gradient"] = "autograd"
     torch = sys.modules.get("torch")
     if torch is not None:
         out["torch_cpu_capability"] = torch.backends.cpu.get_cpu_capability()

@@ -19,19 +19,24 @@ import torch
 
 from activegrasp.active.arms import Query, result_query
 from activegrasp.planning.map_inference import Float64Heads, ObjectiveValue, one_thread
+from activegrasp.planning.numpy_objective import NumpyGradient, bald
 
 
-class BaldObjective:
+class BaldObjective(NumpyGradient):
     def __init__(self, model, beta: float = 0.1, ref_quantile: float = 0.1, ref_samples: int = 64) -> None:
         self.heads = Float64Heads(model)
         self.beta, self.ref_quantile, self.ref_samples = beta, ref_quantile, ref_samples
 
+    def _reference(self, m, h, obj: torch.Tensor) -> torch.Tensor:
+        """The support threshold: the ``ref_quantile`` of the log prior over ``ref_samples`` seeded prior samples."""
+        with torch.no_grad():
+            gen = torch.Generator().manual_seed(0)
+            return torch.quantile(h.log_prior(m.sample_prior(obj, self.ref_samples, gen)[0]), self.ref_quantile)
+
     def bind(self, obj: torch.Tensor):
         m = self.heads.get()
         h = m.at_object(obj)
-        with torch.no_grad():
-            gen = torch.Generator().manual_seed(0)
-            ref = torch.quantile(h.log_prior(m.sample_prior(obj, self.ref_samples, gen)[0]), self.ref_quantile)
+        ref = self._reference(m, h, obj)
         beta = self.beta
 
         def value(q: torch.Tensor) -> ObjectiveValue:
@@ -41,6 +46,17 @@ class BaldObjective:
                                                     "log_prior": lpr, "support_penalty": pen})
 
         return value
+
+    def numpy_terms(self, heads, obj: torch.Tensor):
+        m = self.heads.get()
+        ref, beta = float(self._reference(m, m.at_object(obj), obj)), self.beta
+
+        def terms(logits: np.ndarray, log_prior: np.ndarray):
+            b, d_logits = bald(logits)
+            below = log_prior < ref
+            return b + beta * np.minimum(log_prior - ref, 0.0), d_logits, np.where(below, beta, 0.0)
+
+        return terms
 
 
 class Bald:

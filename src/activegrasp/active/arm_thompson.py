@@ -12,12 +12,14 @@ import time
 
 import numpy as np
 import torch
+from scipy.special import expit, log_expit
 
 from activegrasp.active.arms import Query, result_query
 from activegrasp.planning.map_inference import Float64Heads, ObjectiveValue
+from activegrasp.planning.numpy_objective import NumpyGradient
 
 
-class MemberObjective:
+class MemberObjective(NumpyGradient):
     """log p_k(success | q, z) + w log p(q | z) of member ``k``; terms include the ensemble's mean."""
 
     def __init__(self, model, prior_weight: float = 0.5) -> None:
@@ -35,6 +37,16 @@ class MemberObjective:
             return ObjectiveValue(lk + w * lpr, {"log_p_member": lk, "log_p_success": h.log_p_success(q), "log_prior": lpr})
 
         return value
+
+    def numpy_terms(self, heads, obj: torch.Tensor):
+        k, w = self.member, self.prior_weight
+
+        def terms(logits: np.ndarray, log_prior: np.ndarray):
+            d_logits = np.zeros_like(logits)
+            d_logits[k] = expit(-logits[k])
+            return log_expit(logits[k]) + w * log_prior, d_logits, np.full_like(log_prior, w)
+
+        return terms
 
 
 class Thompson:

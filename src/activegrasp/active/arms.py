@@ -28,6 +28,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 import torch
+from scipy.special import expit
 
 from activegrasp.active import registry
 from activegrasp.errors import ParameterError
@@ -40,6 +41,7 @@ from activegrasp.planning.map_inference import (
     ObjectiveValue,
     one_thread,
 )
+from activegrasp.planning.numpy_objective import NumpyGradient, log_mean_p
 
 ARMS = registry.PAPER_ARMS
 
@@ -116,7 +118,7 @@ def result_query(arm: str, r: MapResult, reward: float, time_s: float) -> Query:
                  r.terms["log_prior"].copy())
 
 
-class UncertaintyObjective:
+class UncertaintyObjective(NumpyGradient):
     """f(q) + g(q): f = 0.5 sigmoid(log p(q | z)), g = min(p, 1 - p); terms ``f``, ``g``,
     ``log_p_success``, ``log_prior``."""
 
@@ -134,6 +136,15 @@ class UncertaintyObjective:
             return ObjectiveValue(f + g, {"f": f, "g": g, "log_p_success": lps, "log_prior": lpr})
 
         return value
+
+    def numpy_terms(self, heads, obj: torch.Tensor):
+        def terms(logits: np.ndarray, log_prior: np.ndarray):
+            lps, d_lps = log_mean_p(logits)
+            p, sig = np.exp(lps), expit(log_prior)
+            g_p = np.sign((1.0 - p) - p) * p  # d min(p, 1 - p) / d log p (torch.minimum's: half each way at a tie)
+            return 0.5 * sig + np.minimum(p, 1.0 - p), g_p * d_lps, 0.5 * sig * (1.0 - sig)
+
+        return terms
 
     def __call__(self, q: torch.Tensor, obj: torch.Tensor) -> ObjectiveValue:
         return self.bind(obj)(q)

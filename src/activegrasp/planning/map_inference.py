@@ -7,7 +7,8 @@ with SciPy's bounded L-BFGS-B and exact gradients from PyTorch (float64). The ob
 learner's arms bring their own. An objective maps (B, 14) configurations to an
 :class:`ObjectiveValue`: the (B,) value and its named (B,) terms. Several starts are optimised
 together: the objective is a sum of independent per-start terms, so one L-BFGS-B run over the
-stacked (n_starts x 14) vector is one batched network call per iteration. Starts are ranked by their
+stacked (n_starts x 14) vector is one batched network call per iteration (in NumPy for an
+objective that gives one, :mod:`activegrasp.planning.numpy_objective`: a plan is dozens of calls on tiny batches). Starts are ranked by their
 final value; a start that did not improve keeps its initial value, so no start ends worse than it
 began.
 
@@ -30,6 +31,7 @@ from scipy.optimize import minimize
 from activegrasp.geometry.grasp import CONFIG_DIM, config_bounds
 from activegrasp.models.grasp_model import GraspModel
 from activegrasp.planning.config import MapConfig  # noqa: F401  (re-exported: its home before planning.config)
+from activegrasp.planning.numpy_objective import NumpyGradient, lcb, log_mean_p
 from activegrasp.threads import blas_single_thread
 
 
@@ -87,7 +89,7 @@ class Float64Heads:
         return self._copy
 
 
-class MapObjective:
+class MapObjective(NumpyGradient):
     """The MAP objective ``s(q) + prior_weight * log p(q | z)``, with s the log of the ensemble's
     predictive mean p(success | q, z) (``pessimism`` 0; for one network, the paper's objective) or
     of its lower confidence bound sigmoid(mean_k l_k - pessimism * std_k l_k) over the members'
@@ -127,6 +129,16 @@ class MapObjective:
     def __call__(self, q: torch.Tensor, obj: torch.Tensor) -> ObjectiveValue:
         return self.bind(obj)(q)
 
+    def numpy_terms(self, heads, obj: torch.Tensor):
+        """The same objective of the logits and the log prior in NumPy, with its gradients (:class:`NumpyGradient`)."""
+        w, kappa = self.prior_weight, self.pessimism
+
+        def terms(logits: np.ndarray, log_prior: np.ndarray):
+            s, ds = lcb(logits, kappa) if kappa > 0 and logits.shape[0] > 1 else log_mean_p(logits)
+            return s + w * log_prior, ds, np.full_like(log_prior, w)
+
+        return terms
+
 
 @dataclass
 class MapResult:
@@ -159,6 +171,9 @@ def optimise(objective: Objective, obj: torch.Tensor, bounds: tuple[np.ndarray, 
     def f(x: np.ndarray) -> tuple[float, np.ndarray]:
         nonlocal n_eval
         n_eval += 1
+        if fast is not None:  # value and gradient without torch's per-operation dispatch
+            v, g = fast(x.reshape(n, CONFIG_DIM))
+            return -float(v.sum()), -g.reshape(-1)
         q = torch.from_numpy(x.reshape(n, CONFIG_DIM)).requires_grad_(True)
         total = -at(q).value.sum()
         (g,) = torch.autograd.grad(total, q)
@@ -170,6 +185,7 @@ def optimise(objective: Objective, obj: torch.Tensor, bounds: tuple[np.ndarray, 
 
     with one_thread():
         at = objective.bind(obj64) if hasattr(objective, "bind") else (lambda q: objective(q, obj64))
+        fast = objective.bind_numpy(obj64) if hasattr(objective, "bind_numpy") else None
         start_val = evaluate(starts).value.numpy()
         res = minimize(f, starts.reshape(-1), jac=True, method="L-BFGS-B",
                        bounds=list(zip(np.tile(lo, n), np.tile(hi, n), strict=True)),

@@ -88,7 +88,8 @@ def table(results: Path) -> str:
         m = d.get("machine", {})
         if m:  # (records before provenance.machine: cpu a string, cpu_count, versions at the top)
             cpu = m.get("cpu", "?")
-            cpu = cpu.get("model", "?") if isinstance(cpu, dict) else cpu
+            if isinstance(cpu, dict):  # the family/model tells two CPUs of one name apart (their last bits differ)
+                cpu = cpu.get("model", "?") + (f" ({cpu['family_model']})" if cpu.get("family_model") else "")
             v = {**m, **(m.get("versions") or {})}
             lines.append(f"- `{script}`: {cpu}, {m.get('cpu_count', m.get('logical_cpus', '?'))} cores"
                          f"{', GPU ' + m['gpu'] if m.get('gpu') else ', no GPU'}, MuJoCo {v.get('mujoco', '?')}, "

@@ -11,10 +11,11 @@ finished), seed K's active run made in one process in each of ``--ways``:
 
 Their wall times and parts, whether rows, logs and final weights are the same as the first way's, and with
 ``--evaluate`` each way's final model on the experiment's test sets (its scenes) with the paired difference
-over objects against the first way's.
+over objects against the first way's. With ``--control``, the no-query control (updates alone, each needing the
+last, so nothing to plan or observe beside them) at one torch thread and at ``--workers`` threads.
 
     python benchmarks/active_two_cores.py --experiment runs/seed-0 [--seed K] [--rounds N] [--workers 2]
-        [--ways in_turn,both_cores_numpy] [--evaluate] [--out benchmarks/results/active_two_cores.json]
+        [--ways in_turn,both_cores_numpy] [--evaluate] [--control] [--out benchmarks/results/active_two_cores.json]
 """
 
 from __future__ import annotations
@@ -32,7 +33,7 @@ import numpy as np
 import torch
 
 from _common import write
-from activegrasp.active import SimOracle, run_active
+from activegrasp.active import SimOracle, run_active, run_control
 from activegrasp.experiment.config import ExperimentConfig
 from activegrasp.experiment.runner import _Experiment
 from activegrasp.metrics import paired_difference
@@ -61,6 +62,7 @@ def main() -> None:
     ap.add_argument("--rounds", type=int, default=None, help="default: the experiment's")
     ap.add_argument("--ways", default=",".join(WAYS), help=f"which, in order, comma-separated (default all: {', '.join(WAYS)})")
     ap.add_argument("--evaluate", action="store_true", help="evaluate each way's final model on the experiment's test sets")
+    ap.add_argument("--control", action="store_true", help="also time the no-query control at 1 and --workers torch threads")
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--out", default="benchmarks/results/active_two_cores.json")
     args = ap.parse_args()
@@ -109,9 +111,24 @@ def main() -> None:
             print(name, runs[name]["evaluation"]["success"], flush=True)
         for name in ways[1:]:
             runs[name]["evaluation"]["minus_" + first] = paired_difference(scenes[name], scenes[first])
-    write(args.out, {"experiment": str(root.resolve()), "recipe": config.recipe, "seed": k, "rounds": acfg.rounds,
-                     "queries_per_round": acfg.queries_per_round, "workers": args.workers, "runs": runs,
-                     "run_folders": str(work)})
+    record = {"experiment": str(root.resolve()), "recipe": config.recipe, "seed": k, "rounds": acfg.rounds,
+              "queries_per_round": acfg.queries_per_round, "workers": args.workers, "runs": runs, "run_folders": str(work)}
+    write(args.out, record)  # the ways' figures first: the control's come after
+    controls = {}
+    if args.control:
+        threads = torch.get_num_threads()
+        for n in dict.fromkeys((1, args.workers)):
+            torch.set_num_threads(n)
+            t0 = time.perf_counter()
+            c = run_control(acfg, initial, sets, work / f"control_t{n}", quiet=True)
+            controls[f"threads_{n}"] = {"wall_time_s": round(time.perf_counter() - t0, 1), "time_parts_s": c.get("time_parts_s")}
+            print(f"control threads={n}", controls[f"threads_{n}"], flush=True)
+        torch.set_num_threads(threads)
+        if len(controls) == 2:
+            a, b = controls["threads_1"], controls[f"threads_{args.workers}"]
+            b["speedup_over_threads_1"] = round(a["wall_time_s"] / b["wall_time_s"], 3)
+    if controls:
+        write(args.out, {**record, "control": controls})
 
 
 if __name__ == "__main__":

@@ -14,6 +14,7 @@ from activegrasp.active import ActiveConfig, registry, run_active, run_control
 from activegrasp.active.arms import Query
 from activegrasp.active.loop import _candidate_order
 from activegrasp.active.recipes import recipe
+from activegrasp.errors import ParameterError
 from activegrasp.models import load_model
 from activegrasp.planning.map_inference import MapConfig
 from test_active import COLLIDE_X, FakeOracle, _same_run
@@ -146,9 +147,9 @@ def test_near_duplicates_go_last():
     cands[3] += 3.0
     q = Query("max_success", cands[0], 0.0, 0.0, 0.0, 0.0, 0.0, cands, np.zeros(4), np.zeros(4), np.zeros(4))
     earlier = [np.zeros(14)]  # an earlier query of the round on this object sat at the first candidate
-    assert _candidate_order(q, earlier, M(), recipe("ensemble")) == [2, 3, 0, 1]
+    assert _candidate_order(q, earlier, M(), recipe("ensemble"), 0) == [2, 3, 0, 1]
     assert np.allclose(earlier[-1], cands[2])
-    assert _candidate_order(q, [], M(), recipe("paper")) == [0]
+    assert _candidate_order(q, [], M(), recipe("paper"), 0) == [0]
 
 
 def test_delayed_rewards_resume_mid_round_to_the_same_run(tiny_model, tiny_dataset, tmp_path):
@@ -330,3 +331,51 @@ def test_a_run_whose_full_updates_start_fresh_learns_from_its_queries(tiny_model
     assert not torch.equal(a["classifier.obj1.weight"], b["classifier.obj1.weight"])
     assert torch.equal(a["q_mean"], b["q_mean"])
     assert [u["update"] for u in _updates(fresh)] == ["round", "full", "round", "full"]
+
+
+def test_softrank_draws_the_alternatives_in_proportion_to_rank():
+    """The order is a permutation fixed by its seed; its first pick follows rank^-beta (beta 1 over 8: the best
+    first 37 % of the time, the eighth 5 %); a large beta keeps the arm's ranking."""
+    from activegrasp.active.loop import softrank_order
+
+    orders = [softrank_order(8, 1.0, s) for s in range(20000)]
+    assert all(sorted(o) == list(range(8)) for o in orders[:100])
+    assert softrank_order(8, 1.0, 7) == softrank_order(8, 1.0, 7) and softrank_order(8, 1.0, 7) != softrank_order(8, 1.0, 8)
+    first = np.bincount([o[0] for o in orders], minlength=8) / len(orders)
+    want = 1.0 / np.arange(1, 9) / (1.0 / np.arange(1, 9)).sum()
+    np.testing.assert_allclose(first, want, atol=0.012)  # 20,000 draws: the binomial sd is at most 0.0035
+    second = np.bincount([o[1] for o in orders if o[0] == 0], minlength=8)[1:]  # after the best: rank^-1 among the rest
+    np.testing.assert_allclose(second / second.sum(), want[1:] / want[1:].sum(), atol=0.025)
+    assert all(softrank_order(8, 60.0, s) == list(range(8)) for s in range(50))
+
+
+def test_softrank_orders_the_alternatives_before_the_diversity_rule():
+    class M:
+        q_mean, q_std = torch.zeros(14), torch.ones(14)
+
+    cands = np.arange(8)[:, None] * np.ones((8, 14))  # far apart
+    q = Query("max_uncertainty", cands[0], 0.0, 0.0, 0.0, 0.0, 0.0, cands, np.zeros(8), np.zeros(8), np.zeros(8))
+    soft = recipe("ensemble", {"softrank": 1.0})
+    orders = {tuple(_candidate_order(q, [], M(), soft, s)) for s in range(40)}
+    assert len(orders) > 20 and all(sorted(o) == list(range(8)) for o in orders)
+    assert _candidate_order(q, [], M(), soft, 3) == _candidate_order(q, [], M(), soft, 3)
+    assert all(_candidate_order(q, [], M(), recipe("ensemble"), s) == list(range(8)) for s in range(5))  # off: the ranking
+    for s in range(10):  # an earlier query sat at the drawn first pick: it goes last, the draw kept otherwise
+        drawn = _candidate_order(q, [], M(), soft, s)
+        assert _candidate_order(q, [cands[drawn[0]].copy()], M(), soft, s) == [*drawn[1:], drawn[0]]
+    on_policy = recipe("teach", {"softrank": 1.0})  # the on-policy arm keeps the planner's order
+    q.arm = "max_success"
+    assert _candidate_order(q, [], M(), on_policy, 5) == list(range(8))
+    for bad in (-1.0, float("nan")):
+        with pytest.raises(ParameterError, match="softrank"):
+            recipe("ensemble", {"softrank": bad})
+
+
+def test_a_softrank_run_labels_other_alternatives(tiny_model, tiny_dataset, tmp_path):
+    """The same run with softrank labels other grasps than the arm's best free one, from the same scenes."""
+    plain, soft = tmp_path / "plain", tmp_path / "soft"
+    run_active(_cfg(rounds=2), tiny_model[0], [str(tiny_dataset)], plain, FakeOracle(), quiet=True)
+    run_active(_cfg(rounds=2, recipe_changes={"softrank": 1.0}), tiny_model[0], [str(tiny_dataset)], soft, FakeOracle(), quiet=True)
+    a, b = _rows(plain), _rows(soft)
+    assert len(a["config"]) == len(b["config"])
+    assert not np.allclose(a["config"][:4], b["config"][:4])  # round 1: same model, same scenes, other picks

@@ -105,10 +105,10 @@ def test_on_policy_arms_keep_the_planners_order():
     cands = np.zeros((4, 14))
     cands[:2] = 1.0  # the two best next to the earlier query: the diversity order would send them last
     q = Query("max_success", cands[0], 0.0, 0.0, 0.0, 0.0, 0.0, cands, np.zeros(4), np.zeros(4), np.zeros(4))
-    assert _candidate_order(q, [np.ones(14)], M(), recipe("teach")) == [0, 1, 2, 3]
-    assert _candidate_order(q, [np.ones(14)], M(), recipe("ensemble")) == [2, 3, 0, 1]
+    assert _candidate_order(q, [np.ones(14)], M(), recipe("teach"), 0) == [0, 1, 2, 3]
+    assert _candidate_order(q, [np.ones(14)], M(), recipe("ensemble"), 0) == [2, 3, 0, 1]
     q.arm = "max_uncertainty"
-    assert _candidate_order(q, [np.ones(14)], M(), recipe("teach")) == [2, 3, 0, 1]
+    assert _candidate_order(q, [np.ones(14)], M(), recipe("teach"), 0) == [2, 3, 0, 1]
 
 
 def test_recipe_changes_are_checked():

@@ -49,6 +49,7 @@ REPLAN_STRIDE = 7919  # a re-plan's planner seed: the query's + attempt x this (
 
 
 FALLBACK_STREAM = 104729  # the fallback's prior samples: the query's planner seed + this
+SOFTRANK_STREAM = 130363  # the softrank order's draws: the query's (or re-plan's) planner seed + this
 
 
 def run_active(config: ActiveConfig, model_path: str | Path, data_paths: list[str], out: str | Path, oracle: Oracle,
@@ -99,7 +100,8 @@ def _active_round(config: ActiveConfig, run: ActiveJournal, oracle: Oracle, ahea
             item.query = q
     planned = []
     for x in picked:
-        order = _candidate_order(x.query, earlier.setdefault(x.t // config.object_every, []), run.model, run.rec)
+        order = _candidate_order(x.query, earlier.setdefault(x.t // config.object_every, []), run.model, run.rec,
+                                 x.job.streams.planner + SOFTRANK_STREAM)
         planned.append((x.t, x.job, x.srow, x.obs, x.query, order, x.scores, x.counts))
     outcomes, tries = _label_round(oracle, planned, arms, features, earlier, run)  # the simulated robot labels
     if r + 1 < config.rounds:  # the next round's scenes, seen by the workers while the driver learns
@@ -169,7 +171,8 @@ def _label_round(oracle: Oracle, planned: list, arms: QueryArms, features, earli
             with run.times("planning"):
                 again = arms.query(query.arm, features(obs), obs.size, (job.streams.planner + attempt * REPLAN_STRIDE) % (2**31))
             again.time_s += query.time_s
-            order = _candidate_order(again, earlier.setdefault(t // config.object_every, []), run.model, rec)
+            order = _candidate_order(again, earlier.setdefault(t // config.object_every, []), run.model, rec,
+                                     job.streams.planner + attempt * REPLAN_STRIDE + SOFTRANK_STREAM)
             planned[i] = (t, job, srow, obs, again, order, scores, counts)
         relabel(redo)
     redo = none_free()
@@ -185,14 +188,17 @@ def _label_round(oracle: Oracle, planned: list, arms: QueryArms, features, earli
     return outcomes, {"replanned": n_replanned, "fallback": n_fallback}
 
 
-def _candidate_order(query, earlier: list, model: GraspModel, rec) -> list[int]:
-    """The alternatives the oracle tries, in order: the arm's ranking, those nearer than the recipe's
-    ``min_distance`` to an earlier query on this object in the round moved last; the first one is
-    remembered for the queries after it (paper recipe: the arm's best alone)."""
+def _candidate_order(query, earlier: list, model: GraspModel, rec, seed: int) -> list[int]:
+    """The alternatives the oracle tries, in order: the arm's ranking (with the recipe's ``softrank``, an order
+    drawn from it, :func:`softrank_order`), those nearer than the recipe's ``min_distance`` to an earlier query
+    on this object in the round moved last; the first one is remembered for the queries after it (paper
+    recipe: the arm's best alone)."""
     if query.candidates is None or rec.n_candidates <= 1:
         earlier.append(_standardised(query.q, model))
         return [0]
     idx = list(range(min(rec.n_candidates, len(query.candidates))))
+    if rec.softrank > 0 and query.arm not in rec.on_policy:
+        idx = softrank_order(len(idx), rec.softrank, seed % (2**63))
     if rec.min_distance > 0 and earlier and query.arm not in rec.on_policy:
         z = _standardised(query.candidates[idx], model)
         d = np.sqrt(((z[:, None, :] - np.asarray(earlier)[None]) ** 2).mean(-1)).min(1)
@@ -200,6 +206,15 @@ def _candidate_order(query, earlier: list, model: GraspModel, rec) -> list[int]:
               [i for i, di in zip(idx, d, strict=True) if di < rec.min_distance]
     earlier.append(_standardised(query.candidates[idx[0]], model))
     return idx
+
+
+def softrank_order(n: int, beta: float, seed: int) -> list[int]:
+    """A random order of ``n`` ranked alternatives (best first), drawn without replacement with each pick's
+    probability proportional to its rank^-``beta`` among those left: stochastic acquisition's softrank (Kirsch et
+    al., TMLR 2023), by the Gumbel-top-k trick (Kool et al., ICML 2019). Scale-free, so it takes every arm's
+    ranking as it is: at beta 1 the arm's best of 8 comes first 37 % of the time."""
+    keys = -beta * np.log(np.arange(1, n + 1)) + np.random.default_rng(seed).gumbel(size=n)
+    return [int(i) for i in np.argsort(-keys, kind="stable")]
 
 
 def _label(oracle: Oracle, planned: list, rec) -> list[tuple[int, object]]:

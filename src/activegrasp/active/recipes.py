@@ -44,6 +44,7 @@ the same on the heuristic training split plus all queries; the paper's three arm
 from __future__ import annotations
 
 import dataclasses
+import math
 from dataclasses import dataclass
 
 from activegrasp.errors import ParameterError
@@ -71,6 +72,7 @@ class ActiveRecipe:
     on_policy: tuple[str, ...] = ()  # arms whose alternatives keep the planner's order
     common_draws: bool = False  # bootstrap resamples of the heuristic grasps independent of the queries
     fallback_samples: int = 0  # after the re-plans: this many prior samples, the first free one labelled (0: off)
+    softrank: float = 0.0  # > 0: the alternatives tried in an order drawn with P ~ rank^-softrank (0: the arm's ranking)
     full_start: str = "warm"  # full updates start from the current heads ("warm"), them shrunk and perturbed ("shrink"), or new heads ("fresh")
 
     def __post_init__(self) -> None:
@@ -82,6 +84,8 @@ class ActiveRecipe:
             raise ParameterError("full_start", f"must be one of {', '.join(FULL_STARTS)}, got {self.full_start!r}")
         if self.full_start != "warm" and self.full_schedule == "constant":
             raise ParameterError("full_start", f"{self.full_start!r} needs a full schedule of its own (step or finetune), not constant")
+        if not (math.isfinite(self.softrank) and self.softrank >= 0):
+            raise ParameterError("softrank", f"must be a finite number >= 0, got {self.softrank!r}")
         if not 0.0 <= self.query_share < 1.0:
             raise ParameterError("query_share", f"must be in [0, 1), got {self.query_share}")
         for k in ("max_query_weight",):
@@ -107,7 +111,7 @@ RECIPES = {
 DEFAULT = "ensemble"
 CHANGEABLE = ("round_epochs", "round_lr", "replay", "full_schedule", "full_epochs", "full_lr", "patience", "query_share",
               "max_query_weight", "replans", "learn_infeasible", "on_policy", "common_draws", "min_distance", "n_candidates",
-              "fallback_samples", "full_start")
+              "fallback_samples", "full_start", "softrank")
 """The fields an ablation may change (``ActiveConfig.recipe_changes``): one change of the recipe at a time."""
 
 

@@ -33,6 +33,8 @@ VARIANTS = {v.name: v for v in (
     Variant("bald", "BALD alone (the ensemble's mutual information)", strategy="bald"),
     Variant("round-robin", "the arms in turn (the authors' code's default)", strategy="round-robin"),
     Variant("uncertainty+success", "max uncertainty, every fourth query the planner's own grasp", strategy="uncertainty+success"),
+    Variant("softrank", "each query's alternatives tried in an order drawn with P ~ rank^-1 (stochastic acquisition's "
+            "softrank, Kirsch et al. 2023), not best first", changes={"softrank": 1.0}),
     Variant("shrink-perturb", "full updates start from the heads shrunk and perturbed (Ash & Adams 2020)",
             changes={"full_start": "shrink"}),
     Variant("fresh-heads", "full updates start from new heads (a fixed budget of the recipe's full epochs)",

@@ -130,3 +130,21 @@ def test_a_variant_far_under_the_default_after_two_seeds_stops(tmp_path, monkeyp
     monkeypatch.setattr(screen_summary, "online_minus_default", lambda out, name, seeds: -0.06)
     (tmp_path / "stages.json").write_text(json.dumps({"s2/bald/active": {}}))
     assert screen._stopped(tmp_path, "bald", 2) is None
+
+
+def test_a_judged_variant_queries_every_training_object_but_the_judges(seed_parts):
+    from activegrasp.experiment.runner import _Experiment
+    from activegrasp.experiment.screen import Part, _query_objects
+    from activegrasp.experiment.screen_variants import VARIANTS
+    from activegrasp.models import load_model
+    from activegrasp.runtime import Runtime
+
+    part = Part(seed_parts / "seed-0")
+    exp = _Experiment(part.config(), part.root, Runtime(1).resolved())
+    initial = exp.layout.model("initial", 0)
+    held = set(load_model(initial)[1]["config"]["heldout_objects_resolved"])
+    objects = _query_objects(exp, initial, VARIANTS["judged"])["objects"]
+    assert held and set(objects) == set(exp.train_objects) - held
+    assert _query_objects(exp, initial, VARIANTS["uncertainty"]) == {}
+    acfg = exp.active_config(0, recipe_changes={"judge_scenes": 16}, objects=objects)
+    assert acfg.objects == objects and acfg.recipe_settings.judge_scenes == 16

@@ -17,6 +17,7 @@ import torch
 from activegrasp.active import registry
 from activegrasp.active.bandit import Bandit
 from activegrasp.active.config import ActiveConfig
+from activegrasp.active.judge import Judge
 from activegrasp.active.run_folder import RunFolder, RunFolderError
 from activegrasp.active.updates import (
     _Features,
@@ -119,6 +120,9 @@ class ActiveJournal:
                 self.paid = t + 1
         rewrite_jsonl(run.file("bandit.jsonl"), log_lines)
         rewrite_jsonl(run.file("updates.jsonl"), [x for x in _read_jsonl(run.file("updates.jsonl")) if x["round"] < k])
+        self.judge = None  # the planner's grasps on held-out objects, that the full updates are judged by
+        if self.rec.judge_scenes:
+            self.judge = Judge(run.file("judge.jsonl"), config, list(self.info["config"].get("heldout_objects_resolved") or ()), k)
         self.scene_obj = {}  # active scene row -> object input, for the updates
         if n_done:
             kept = np.flatnonzero(rows["fault"] != "worker_died")
@@ -199,7 +203,9 @@ class ActiveJournal:
         with self.times("training"):
             entry = _update_round(self.model, r, full, self.config, self.prior_data, self.device, self.probe,
                                   _grasps(rows, self.scene_obj, new, heur_obj), _grasps(rows, self.scene_obj, old, heur_obj),
-                                  self.heur, self.heldout)
+                                  self.heur, self.heldout, self.judge.data() if self.judge is not None else None)
+        if full and self.judge is not None:
+            entry.update(self.judge.round_facts(r))
         entry.update({"replanned": replanned, "fallback": fallback,
                       "no_free_grasp": int((rows["feasible"][r * M : n_done] == 0).sum())})
         append_jsonl(self.run.file("updates.jsonl"), entry)
@@ -267,6 +273,11 @@ def _start_run(config: ActiveConfig, model_path, data_paths: list[str], out, dev
     if need and init_model.n_members < 2 and not marks.get("control"):
         raise ParameterError("arms", f"{', '.join(need)} need an ensemble model and {model_path} is one network; train it with "
                                      "--ensemble K (K >= 2), or leave those arms out (--arms, or --recipe paper)")
+    held = set(info.get("config", {}).get("heldout_objects_resolved") or ())
+    if config.recipe_settings.judge_scenes and not marks.get("control") and held & set(config.objects):
+        both = sorted(held & set(config.objects))
+        raise ParameterError("objects", f"holds {len(both)} of the initial model's held-out objects ({', '.join(both[:3])}"
+                                        f"{', ...' if len(both) > 3 else ''}), on which judge_scenes judges: query the others")
     identity = {**marks, "config": json.loads(json.dumps(dataclasses.asdict(config))),
                 "initial_model_weights": model_hash(init_model),  # the weights, not the file's timings
                 "heuristic_data_sha256": [file_sha256(Path(p)) for p in data_paths]}

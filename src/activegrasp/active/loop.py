@@ -104,11 +104,14 @@ def _active_round(config: ActiveConfig, run: ActiveJournal, oracle: Oracle, ahea
                                  x.job.streams.planner + SOFTRANK_STREAM)
         planned.append((x.t, x.job, x.srow, x.obs, x.query, order, x.scores, x.counts))
     outcomes, tries = _label_round(oracle, planned, arms, features, earlier, run)  # the simulated robot labels
+    full = (r + 1) % config.full_update_every == 0
+    if full and run.judge is not None:  # the planner's grasps on held-out objects, before the full update they judge
+        run.judge.judge(r, oracle, arms, features, run.times, run.rec.n_candidates)
     if r + 1 < config.rounds:  # the next round's scenes, seen by the workers while the driver learns
         M = config.queries_per_round
         ahead.start([config.job(t) for t in range((r + 1) * M, (r + 2) * M)])
     run.record_round(r, todo, lost, planned, outcomes, features)
-    run.update(r, full=(r + 1) % config.full_update_every == 0, **tries)  # the heads; every K-th on all data
+    run.update(r, full=full, **tries)  # the heads; every K-th on all data
     if not quiet:
         print(f"round {r + 1}/{config.rounds}: {run.bandit.summary()}", file=sys.stderr, flush=True)
 

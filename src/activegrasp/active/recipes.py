@@ -72,6 +72,8 @@ class ActiveRecipe:
     on_policy: tuple[str, ...] = ()  # arms whose alternatives keep the planner's order
     common_draws: bool = False  # bootstrap resamples of the heuristic grasps independent of the queries
     fallback_samples: int = 0  # after the re-plans: this many prior samples, the first free one labelled (0: off)
+    judge_scenes: int = 0  # > 0: before each full update, the planner's grasps in this many held-out scenes labelled; the
+    # full update keeps its classifier's best epoch on them (activegrasp.active.judge)
     softrank: float = 0.0  # > 0: the alternatives tried in an order drawn with P ~ rank^-softrank (0: the arm's ranking)
     full_start: str = "warm"  # full updates start from the current heads ("warm"), them shrunk and perturbed ("shrink"), or new heads ("fresh")
 
@@ -86,12 +88,14 @@ class ActiveRecipe:
             raise ParameterError("full_start", f"{self.full_start!r} needs a full schedule of its own (step or finetune), not constant")
         if not (math.isfinite(self.softrank) and self.softrank >= 0):
             raise ParameterError("softrank", f"must be a finite number >= 0, got {self.softrank!r}")
+        if self.judge_scenes and self.full_schedule == "constant":
+            raise ParameterError("judge_scenes", "judges full updates with epochs to choose from (step or finetune), not constant")
         if not 0.0 <= self.query_share < 1.0:
             raise ParameterError("query_share", f"must be in [0, 1), got {self.query_share}")
         for k in ("max_query_weight",):
             if not isinstance(getattr(self, k), int) or getattr(self, k) < 1:
                 raise ParameterError(k, f"must be a positive integer, got {getattr(self, k)!r}")
-        for k in ("replans", "fallback_samples"):
+        for k in ("replans", "fallback_samples", "judge_scenes"):
             if not isinstance(getattr(self, k), int) or getattr(self, k) < 0:
                 raise ParameterError(k, f"must be a non-negative integer, got {getattr(self, k)!r}")
 
@@ -111,7 +115,7 @@ RECIPES = {
 DEFAULT = "ensemble"
 CHANGEABLE = ("round_epochs", "round_lr", "replay", "full_schedule", "full_epochs", "full_lr", "patience", "query_share",
               "max_query_weight", "replans", "learn_infeasible", "on_policy", "common_draws", "min_distance", "n_candidates",
-              "fallback_samples", "full_start", "softrank")
+              "fallback_samples", "full_start", "softrank", "judge_scenes")
 """The fields an ablation may change (``ActiveConfig.recipe_changes``): one change of the recipe at a time."""
 
 

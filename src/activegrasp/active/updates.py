@@ -126,16 +126,19 @@ def _heldout_loss(model: GraspModel, heldout: tuple, device) -> float | None:
 
 
 def _update_round(model: GraspModel, r: int, full: bool, config: ActiveConfig, prior_data: str, device, probe: tuple,
-                  new: tuple, old: tuple, heur: tuple, heldout: tuple | None = None) -> dict:
+                  new: tuple, old: tuple, heur: tuple, heldout: tuple | None = None, judge: tuple | None = None) -> dict:
     """Round ``r``'s update of the heads, by the recipe; ``new`` / ``old`` are this round's and the
     earlier rounds' labels, ``heur`` the initial model's heuristic training split and ``heldout`` its
-    held-out split (each (q, y, obj)). Returns the update's log line: what it trained on, how much it
-    moved the predictions on the round's labels and on the fixed probe set (mean |delta p|), and the
-    held-out log-loss before and after."""
+    held-out split, ``judge`` the planner's labelled grasps on held-out objects (:mod:`activegrasp.active.judge`:
+    a full update keeps the classifier of its best epoch on them; each (q, y, obj)). Returns the update's log
+    line: what it trained on, how much it moved the predictions on the round's labels and on the fixed probe
+    set (mean |delta p|), and the held-out (and judge) log-loss before and after."""
     rec = config.recipe_settings
     heldout = heldout if heldout is not None else (heur[0][:0], heur[1][:0], heur[2][:0])
+    judged = bool(full and judge is not None and len(judge[0]))
     before_new, before_probe = _predict(model, new[0], new[2], device), _predict(model, probe[0], probe[1], device)
     heldout_before = _heldout_loss(model, heldout, device)
+    judge_before = _heldout_loss(model, judge, device) if judged else None
     weight, curve = 1, []
     if rec.full_schedule == "constant":  # the paper's: E epochs at the constant rate
         q, y, obj = _cat(heur, old, new) if full else new
@@ -152,11 +155,15 @@ def _update_round(model: GraspModel, r: int, full: bool, config: ActiveConfig, p
             if finetune and not len(heldout[0]):
                 raise ParameterError("model", "holds no held-out objects; the finetune full updates watch them (train the "
                                               "initial model with a held-out fraction > 0)")
+            patience = rec.patience if finetune else (rec.full_epochs if judged else 0)  # judged: the best of every epoch
             upd = HeadUpdateConfig(epochs=rec.full_epochs, lr=rec.full_lr, prior_lr=rec.full_lr, batch_size=128,
                                    prior_batch_size=64, schedule="constant" if finetune else "step", bootstrap=True,
-                                   common=len(heur[0]) if rec.common_draws else 0, patience=rec.patience if finetune else 0,
+                                   common=len(heur[0]) if rec.common_draws else 0, patience=patience,
                                    seed=child_seed(config.seed, KEY_UPDATE, r) % (2**63))
             held = _head_data(*_reorder(heldout), prior_data, device) if finetune else None
+            if judged:  # the classifier judged on the planner's grasps; the prior on none of them
+                held = _head_data(*_reorder(judge), "success", device)
+                held.prior = torch.zeros_like(held.prior)
             restart_heads(model, rec.full_start, child_seed(config.seed, KEY_RESTART, r) % (2**63))
         else:
             pool = _cat(heur, old)
@@ -176,6 +183,7 @@ def _update_round(model: GraspModel, r: int, full: bool, config: ActiveConfig, p
             "epochs_run": sum(1 for row in curve if "clf_train_loss" in row), "clf_kept_epoch": kept["clf"],
             "prior_kept_epoch": kept["prior"], "heldout_loss_before": heldout_before,
             "heldout_loss_after": _heldout_loss(model, heldout, device),
+            **({"judge_loss_before": judge_before, "judge_loss_after": _heldout_loss(model, judge, device)} if judged else {}),
             "new_abs_dp_mean": float(np.abs(after_new - before_new).mean()) if len(y_new) else None,
             "new_abs_error_before": float(np.abs(y_new - before_new).mean()) if len(y_new) else None,
             "new_abs_error_after": float(np.abs(y_new - after_new).mean()) if len(y_new) else None,

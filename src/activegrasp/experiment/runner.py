@@ -235,7 +235,7 @@ class _Experiment:
 
         changes.setdefault("objects_dir", self.train_dir)
         changes.setdefault("recipe", self.config.recipe)
-        return ActiveConfig(objects=self.train_objects, rounds=self.sz.rounds, queries_per_round=self.sz.queries_per_round,
+        return ActiveConfig(objects=changes.pop("objects", self.train_objects), rounds=self.sz.rounds, queries_per_round=self.sz.queries_per_round,
                             full_update_every=self.sz.full_update_every, seed=self.seed_of(k), map=self.map_config, **changes)
 
     # ---- the stages

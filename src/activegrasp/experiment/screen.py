@@ -188,6 +188,16 @@ def online_rounds(exp) -> list[int]:
     return exp.quarters()[:2]
 
 
+def _query_objects(exp, initial: Path, v: Variant) -> dict:
+    """A judged variant queries the training objects but the initial model's held-out ones, which its judge plans on."""
+    if not v.changes.get("judge_scenes"):
+        return {}
+    from activegrasp.models import load_model
+
+    held = set(load_model(initial)[1]["config"].get("heldout_objects_resolved") or ())
+    return {"objects": tuple(o for o in exp.train_objects if o not in held)}
+
+
 def _variant(exp, k: int, v: Variant, out: Path, stages: _Stages, rt, say) -> None:
     from activegrasp.active import SimOracle, run_active, run_control
     from activegrasp.training import train_model
@@ -200,7 +210,7 @@ def _variant(exp, k: int, v: Variant, out: Path, stages: _Stages, rt, say) -> No
         active = L.run_dir("active", k)
     else:
         active = d / "active"
-        acfg = exp.active_config(k, strategy=v.strategy, recipe_changes=dict(v.changes))
+        acfg = exp.active_config(k, strategy=v.strategy, recipe_changes=dict(v.changes), **_query_objects(exp, initial, v))
 
         def run() -> dict:
             with SimOracle(acfg.setup, observations=str(observations), **rt.sim) as oracle:

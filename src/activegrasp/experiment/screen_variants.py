@@ -10,7 +10,8 @@ from activegrasp.errors import InputError
 UPDATE_FIELDS = frozenset({"round_epochs", "round_lr", "replay", "full_schedule", "full_epochs", "full_lr", "patience",
                            "query_share", "max_query_weight", "common_draws", "full_start"})
 """Recipe fields that change how the model learns (not which queries it asks): a variant that changes one has a
-no-query control of its own."""
+no-query control of its own. (``judge_scenes`` changes the full updates too, but the control has no oracle to judge
+with: a judged variant's control is the default's.)"""
 STOP_BELOW = 0.05
 DEFAULT = "default"
 
@@ -35,6 +36,8 @@ VARIANTS = {v.name: v for v in (
     Variant("uncertainty+success", "max uncertainty, every fourth query the planner's own grasp", strategy="uncertainty+success"),
     Variant("softrank", "each query's alternatives tried in an order drawn with P ~ rank^-1 (stochastic acquisition's "
             "softrank, Kirsch et al. 2023), not best first", changes={"softrank": 1.0}),
+    Variant("judged", "full updates keep their best epoch on the planner's own grasps in 16 held-out scenes, labelled before "
+            "each (judge.py); the queries leave those objects out", changes={"judge_scenes": 16}),
     Variant("shrink-perturb", "full updates start from the heads shrunk and perturbed (Ash & Adams 2020)",
             changes={"full_start": "shrink"}),
     Variant("fresh-heads", "full updates start from new heads (a fixed budget of the recipe's full epochs)",

@@ -148,3 +148,24 @@ def test_a_judged_variant_queries_every_training_object_but_the_judges(seed_part
     assert _query_objects(exp, initial, VARIANTS["uncertainty"]) == {}
     acfg = exp.active_config(0, recipe_changes={"judge_scenes": 16}, objects=objects)
     assert acfg.objects == objects and acfg.recipe_settings.judge_scenes == 16
+
+
+def test_a_judged_runs_curve_is_in_the_table(screen, tmp_path):
+    """The judge's per-round success (updates.jsonl of a judged run) reaches summary.json and summary.md."""
+    from activegrasp.experiment.screen_summary import write_summary
+
+    out = tmp_path / "s"
+    shutil.copytree(screen[0], out)
+    f = out / "s0" / "uncertainty+success" / "active" / "updates.jsonl"
+    lines = [json.loads(x) for x in f.read_text().splitlines()]
+    full = [x for x in lines if x["update"] == "full"]
+    assert full
+    for i, x in enumerate(full):
+        x.update({"judge_success": 0.25 * (i % 2), "clf_kept_epoch": -1 if i == 0 else 3})
+    f.write_text("".join(json.dumps(x) + "\n" for x in lines))
+    res = write_summary(out)
+    facts = res["variants"]["uncertainty+success"]["per_seed"]["0"]["queries"]
+    assert facts["judge_success"] == [0.25 * (i % 2) for i in range(len(full))]
+    assert "judge_success" not in res["variants"]["uncertainty+success"]["per_seed"]["1"]["queries"]
+    assert "- uncertainty+success, seed 0:" in (out / "summary.md").read_text()
+    assert f"1 of {len(full)} full updates kept their start" in (out / "summary.md").read_text()

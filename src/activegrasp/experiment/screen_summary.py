@@ -14,6 +14,7 @@ import numpy as np
 from activegrasp.errors import InputError
 from activegrasp.experiment.layout import Layout
 from activegrasp.experiment.reading import read_json
+from activegrasp.jsonl import read_jsonl
 from activegrasp.outputs import write_text_atomic
 
 ALPHA = 0.05
@@ -163,6 +164,11 @@ def _run_facts(out: Path, stages: dict, seed: _Seed, name: str) -> dict:
     wall += sum(float(v.get("wall_time_s", 0.0)) for key, v in stages.items() if key.startswith(f"s{k}/{name}/"))
     facts = {"infeasible_share": rec.get("infeasible_share"), "query_success_rate": rec.get("query_success_rate"),
              "pulls": {a: v.get("pulls") for a, v in (rec.get("arms") or {}).items()}, "wall_time_s": round(wall, 1)}
+    judged = [x for x in (read_jsonl(run / "updates.jsonl") if (run / "updates.jsonl").is_file() else [])
+              if x.get("judge_success") is not None]
+    if judged:  # the planner's success on the judge's held-out scenes, per judged round
+        facts["judge_success"] = [round(float(x["judge_success"]), 4) for x in judged]
+        facts["judge_kept_epoch"] = [x.get("clf_kept_epoch") for x in judged]
     recorded = stages.get(f"s{k}/{name}/fresh", {})
     if "query_entropy" in recorded:
         facts.update({x: recorded[x] for x in ("query_entropy", "query_entropy_skipped") if x in recorded})
@@ -294,6 +300,16 @@ def _markdown(res: dict) -> str:
                  _pp(d.get("online - default")), _pp(d.get("fresh - default fresh")), gap,
                  f"{100 * float(np.mean(nofree)):.1f} %" if nofree else "-", f"{float(np.mean(ent)):.1f}" if ent else "-", f"{wall:.0f}"]
         lines.append("| " + " | ".join(cells) + " |")
+    judge = [(name, k, f["queries"]) for name, row in res["variants"].items() for k, f in (row.get("per_seed") or {}).items()
+             if f["queries"].get("judge_success")]
+    if judge:
+        lines += ["", "Judged runs: the planner's success on the judge's held-out scenes, mean of the first and the last quarter "
+                      "of the judged rounds; full updates that kept the weights they started from:"]
+        for name, k, f in judge:
+            js, q = f["judge_success"], max(1, len(f["judge_success"]) // 4)
+            kept = sum(1 for e in f["judge_kept_epoch"] if e == -1)
+            lines.append(f"- {name}, seed {k}: {100 * np.mean(js[:q]):.0f} % -> {100 * np.mean(js[-q:]):.0f} % over {len(js)} "
+                         f"judged rounds; {kept} of {len(js)} full updates kept their start")
     lines += ["", "Initial model per seed (pooled success): " + ", ".join(
         f"seed {k}: {100 * v['initial']['success_rate']:.1f} %" for k, v in
         next((r["per_seed"] for r in res["variants"].values() if r.get("per_seed")), {}).items() if v.get("initial")), ""]

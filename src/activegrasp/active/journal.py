@@ -18,6 +18,8 @@ from activegrasp.active import registry
 from activegrasp.active.bandit import Bandit
 from activegrasp.active.config import ActiveConfig
 from activegrasp.active.judge import Judge
+from activegrasp.active.judge_gain import label_gains, rank_rewards
+from activegrasp.active.recipes import DELAYED
 from activegrasp.active.run_folder import RunFolder, RunFolderError
 from activegrasp.active.updates import (
     _Features,
@@ -74,7 +76,7 @@ class ActiveJournal:
     def __init__(self, config: ActiveConfig, model_path, data_paths: list[str], out, device: torch.device) -> None:
         self.config, self.device = config, device
         self.rec = config.recipe_settings
-        self.delayed = self.rec.reward == "surprise"
+        self.delayed = self.rec.reward in DELAYED
         (self.init_model, self.info, self.identity, self.run, self.feats, self.heur,
          self.heldout) = _start_run(config, model_path, data_paths, out, device)
         self.prior_data = self.info["config"].get("prior_data", "success")
@@ -155,6 +157,8 @@ class ActiveJournal:
         config, store, M = self.config, self.store, self.config.queries_per_round
         mhash = model_hash(self.model)
         by_query = {item[0]: (item, out_) for item, out_ in zip(planned, outcomes, strict=True)}
+        seen = {t: features(by_query[t][0][3]) for t in todo if t not in lost}  # each scene's object input, once
+        paid = self._gain_rewards(r, todo, lost, by_query, seen) if self.rec.reward == "judge-gain" else {}
         with open(self.run.file("bandit.jsonl"), "a") as log:
             for t in todo:
                 if t in lost:
@@ -168,7 +172,9 @@ class ActiveJournal:
                     out_ = TrialOutcome(label=False, feasible=False, fault="worker_died", grasp_type="")
                 chosen = query.choose(order[index] if index >= 0 else order[0])
                 reward = query.reward
-                if self.delayed:  # the label's surprise under the model that planned it; no label, no reward
+                if t in paid:
+                    reward = paid[t]
+                elif self.delayed:  # the label's surprise under the model that planned it; no label, no reward
                     reward = abs(float(out_.label) - chosen.p_success) if out_.feasible and index >= 0 else 0.0
                 p = _preshape(obs, chosen)
                 if not out_.grasp_type:
@@ -180,7 +186,7 @@ class ActiveJournal:
                 row["scene_row"] = store.n_scenes
                 store.append_scene(srow, [row])
                 if out_.fault != "worker_died":
-                    self.scene_obj[t] = features(obs)
+                    self.scene_obj[t] = seen[t]
                 log.write(json.dumps(_log_line(t, {**active, "object": job.object_name}, scores, counts, config.strategy,
                                                row["label"], row["feasible"])) + "\n")
                 log.flush()
@@ -189,6 +195,30 @@ class ActiveJournal:
         if self.delayed and self.paid < n_done:  # (a round stored in full before a kill was paid in the replay)
             _pay(self.bandit, self.rows["arm"][max(self.paid, r * M) : n_done], self.rows["reward"][max(self.paid, r * M) : n_done])
             self.paid = n_done
+
+    def _gain_rewards(self, r: int, todo: list[int], lost: dict, by_query: dict, seen: dict) -> dict[int, float]:
+        """Round ``r``'s rewards by each label's gain on the judge set (its surprise before there is one), ranked among
+        the round's labels, those a resumed round stored before its kill included (:mod:`activegrasp.active.judge_gain`)."""
+        M, rows = self.config.queries_per_round, self.rows
+        cands = []  # (t, labelled, q, y, object input, surprise)
+        for t in range(r * M, self.n_done):  # stored before a kill: ranked with the rest, already paid
+            ok = bool(rows["feasible"][t] == 1 and rows["fault"][t] != "worker_died" and rows["arm"][t] != "")
+            y = int(rows["label"][t])
+            cands.append((t, ok, rows["config"][t], y, self.scene_obj.get(t), abs(y - float(rows["p_success"][t])) if ok else 0.0))
+        for t in (t for t in todo if t not in lost):
+            (_, _, _, _, query, order, _, _), (index, out_) = by_query[t]
+            ok = not isinstance(out_, WorkerDied) and bool(out_.feasible) and index >= 0
+            chosen = query.choose(order[index] if index >= 0 else order[0])
+            y = int(out_.label) if ok else 0
+            cands.append((t, ok, chosen.q, y, seen[t], abs(y - chosen.p_success) if ok else 0.0))
+        labelled = np.array([c[1] for c in cands], dtype=bool)
+        score = np.array([c[5] for c in cands], dtype=np.float64)
+        judge = self.judge.data()
+        if len(judge[1]) and labelled.any():
+            use = [c for c in cands if c[1]]
+            score[labelled] = label_gains(self.model, judge, (np.array([c[2] for c in use], dtype=np.float64),
+                                                              np.array([c[3] for c in use]), torch.cat([c[4] for c in use])))
+        return {c[0]: float(v) for c, v in zip(cands, rank_rewards(score, labelled), strict=True) if c[0] >= self.n_done}
 
     def update(self, r: int, full: bool, replanned: int = 0, fallback: int = 0) -> None:
         """Round ``r``'s update of the heads (this round's labels; ``full``: the heuristic training split and every

@@ -53,7 +53,8 @@ from activegrasp.errors import ParameterError
 @dataclass(frozen=True)
 class ActiveRecipe:
     name: str
-    reward: str  # "arm": each arm's own reward at planning time; "surprise": |label - p| after labelling
+    reward: str  # "arm": each arm's own reward at planning time; "surprise": |label - p| after labelling; "judge-gain": the
+    # label's first-order gain on the judge set, ranked in its round (activegrasp.active.judge_gain)
     collision_check: bool  # queries re-planned through their alternatives until collision-free
     n_candidates: int  # alternatives sent to the oracle per query
     min_distance: float  # standardised RMS distance to the round's earlier queries on the object (0: off)
@@ -88,6 +89,10 @@ class ActiveRecipe:
             raise ParameterError("full_start", f"{self.full_start!r} needs a full schedule of its own (step or finetune), not constant")
         if not (math.isfinite(self.softrank) and self.softrank >= 0):
             raise ParameterError("softrank", f"must be a finite number >= 0, got {self.softrank!r}")
+        if self.reward not in REWARDS:
+            raise ParameterError("reward", f"must be one of {', '.join(REWARDS)}, got {self.reward!r}")
+        if self.reward == "judge-gain" and not self.judge_scenes:
+            raise ParameterError("reward", "judge-gain pays each label its gain on the judge set: set judge_scenes > 0")
         if self.judge_scenes and self.full_schedule == "constant":
             raise ParameterError("judge_scenes", "judges full updates with epochs to choose from (step or finetune), not constant")
         if not 0.0 <= self.query_share < 1.0:
@@ -101,6 +106,9 @@ class ActiveRecipe:
 
 
 FULL_SCHEDULES = ("constant", "step", "finetune")
+REWARDS = ("arm", "surprise", "judge-gain")
+DELAYED = ("surprise", "judge-gain")
+"""The rewards paid once the round's labels are in (the round's queries are then planned side by side)."""
 FULL_STARTS = ("warm", "shrink", "fresh")
 SHRINK, PERTURB = 0.5, 0.01
 """``shrink``: every head weight w becomes SHRINK w + PERTURB e, e ~ N(0, 1) seeded by the update (Ash & Adams, NeurIPS
@@ -115,7 +123,7 @@ RECIPES = {
 DEFAULT = "ensemble"
 CHANGEABLE = ("round_epochs", "round_lr", "replay", "full_schedule", "full_epochs", "full_lr", "patience", "query_share",
               "max_query_weight", "replans", "learn_infeasible", "on_policy", "common_draws", "min_distance", "n_candidates",
-              "fallback_samples", "full_start", "softrank", "judge_scenes")
+              "fallback_samples", "full_start", "softrank", "judge_scenes", "reward")
 """The fields an ablation may change (``ActiveConfig.recipe_changes``): one change of the recipe at a time."""
 
 

@@ -62,9 +62,14 @@ def test_every_flag_a_page_names_belongs_to_some_command(page):
     known = set().union(*flags.values()) | {"--help"}
     named = {f for code in _code(page.read_text()) for f in re.findall(r"(?<![\w-])(--[a-z][a-z0-9-]*)", code)}
     non_cli = {"--extra-index-url", "--index-url", "--no-sandbox", "--headless", "--screenshot", "--window-size",
-               "--disable-gpu", "--head", "--address", "--port", "--num-cpus", "--durations", "--merge",
-               "--ensemble-model", "--experiment"}  # other programs' (pip, chromium, ray, pytest) and the benchmarks'
-    assert not sorted(named - known - non_cli), f"{page.name}: {sorted(named - known - non_cli)}"
+               "--disable-gpu", "--head", "--address", "--port", "--num-cpus", "--durations"}  # pip's, chromium's, ray's, pytest's
+    assert not sorted(named - known - non_cli - _benchmark_flags()), f"{page.name}: {sorted(named - known - non_cli)}"
+
+
+def _benchmark_flags() -> set[str]:
+    """The flags the scripts in benchmarks/ declare (``add_argument("--x"``)."""
+    return {f for p in (ROOT / "benchmarks").glob("*.py")
+            for f in re.findall(r"add_argument\(\s*\"(--[a-z][a-z0-9-]*)\"", p.read_text())}
 
 
 def test_the_checker_catches_a_wrong_flag():

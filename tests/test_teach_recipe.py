@@ -114,7 +114,7 @@ def test_on_policy_arms_keep_the_planners_order():
 def test_recipe_changes_are_checked():
     assert recipe("teach", {"replans": 0}).replans == 0 and recipe("teach").replans == 2
     with pytest.raises(ParameterError, match="changeable"):
-        recipe("teach", {"reward": "arm"})
+        recipe("teach", {"collision_check": False})
     with pytest.raises(ParameterError, match="patience"):
         recipe("teach", {"patience": 0})
 

@@ -110,3 +110,26 @@ def test_judge_gain_needs_a_judge_set():
         recipe("ensemble", {"reward": "judge-gain"})
     with pytest.raises(ParameterError, match="reward"):
         recipe("ensemble", {"reward": "luck", "judge_scenes": 2})
+
+
+def test_a_watching_judge_leaves_the_full_update_as_it_is_and_logs_its_loss(tiny_model, tiny_dataset):
+    """``judge_selects`` off: the full update is the unjudged one weight for weight; the judge's loss before and after it
+    is logged. On: the judge (every label flipped) picks another classifier."""
+    from activegrasp.active.updates import _Features, _probe, _splits, _update_round
+    from activegrasp.training.data import load_grasp_data
+
+    def full_update(changes, judge):
+        model, info = load_model(tiny_model[0])
+        heur, held = _splits(load_grasp_data([str(tiny_dataset)]), info, _Features(model))
+        cfg = _cfg(recipe_changes=changes)
+        empty = (heur[0][:0], heur[1][:0], heur[2][:0])
+        entry = _update_round(model, 1, True, cfg, "success", torch.device("cpu"), _probe(cfg, heur[0], heur[2]), empty, empty,
+                              heur, held, (heur[0], 1 - heur[1], heur[2]) if judge else None)
+        return model.state_dict(), entry
+
+    plain, e0 = full_update({}, False)
+    watched, e1 = full_update({"judge_scenes": 3, "judge_selects": False}, True)
+    selected, e2 = full_update({"judge_scenes": 3}, True)
+    assert all(torch.equal(plain[k], watched[k]) for k in plain)
+    assert "judge_loss_before" not in e0 and e1["judge_loss_after"] > e1["judge_loss_before"]  # fitting the labels: worse
+    assert e2["judge_loss_after"] == e2["judge_loss_before"] and not all(torch.equal(plain[k], selected[k]) for k in plain)

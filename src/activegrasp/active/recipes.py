@@ -75,6 +75,8 @@ class ActiveRecipe:
     fallback_samples: int = 0  # after the re-plans: this many prior samples, the first free one labelled (0: off)
     judge_scenes: int = 0  # > 0: before each full update, the planner's grasps in this many held-out scenes labelled; the
     # full update keeps its classifier's best epoch on them (activegrasp.active.judge)
+    judge_selects: bool = True  # with judge_scenes: the full updates' model selection on the judge set (False: the set is only
+    # watched, and paid from with reward judge-gain)
     softrank: float = 0.0  # > 0: the alternatives tried in an order drawn with P ~ rank^-softrank (0: the arm's ranking)
     full_start: str = "warm"  # full updates start from the current heads ("warm"), them shrunk and perturbed ("shrink"), or new heads ("fresh")
 
@@ -123,7 +125,7 @@ RECIPES = {
 DEFAULT = "ensemble"
 CHANGEABLE = ("round_epochs", "round_lr", "replay", "full_schedule", "full_epochs", "full_lr", "patience", "query_share",
               "max_query_weight", "replans", "learn_infeasible", "on_policy", "common_draws", "min_distance", "n_candidates",
-              "fallback_samples", "full_start", "softrank", "judge_scenes", "reward")
+              "fallback_samples", "full_start", "softrank", "judge_scenes", "judge_selects", "reward")
 """The fields an ablation may change (``ActiveConfig.recipe_changes``): one change of the recipe at a time."""
 
 

@@ -135,10 +135,11 @@ def _update_round(model: GraspModel, r: int, full: bool, config: ActiveConfig, p
     set (mean |delta p|), and the held-out (and judge) log-loss before and after."""
     rec = config.recipe_settings
     heldout = heldout if heldout is not None else (heur[0][:0], heur[1][:0], heur[2][:0])
-    judged = bool(full and judge is not None and len(judge[0]))
+    watched = bool(full and judge is not None and len(judge[0]))  # the judge's loss logged before and after
+    judged = watched and rec.judge_selects  # ... and the update's epoch chosen on it
     before_new, before_probe = _predict(model, new[0], new[2], device), _predict(model, probe[0], probe[1], device)
     heldout_before = _heldout_loss(model, heldout, device)
-    judge_before = _heldout_loss(model, judge, device) if judged else None
+    judge_before = _heldout_loss(model, judge, device) if watched else None
     weight, curve = 1, []
     if rec.full_schedule == "constant":  # the paper's: E epochs at the constant rate
         q, y, obj = _cat(heur, old, new) if full else new
@@ -183,7 +184,7 @@ def _update_round(model: GraspModel, r: int, full: bool, config: ActiveConfig, p
             "epochs_run": sum(1 for row in curve if "clf_train_loss" in row), "clf_kept_epoch": kept["clf"],
             "prior_kept_epoch": kept["prior"], "heldout_loss_before": heldout_before,
             "heldout_loss_after": _heldout_loss(model, heldout, device),
-            **({"judge_loss_before": judge_before, "judge_loss_after": _heldout_loss(model, judge, device)} if judged else {}),
+            **({"judge_loss_before": judge_before, "judge_loss_after": _heldout_loss(model, judge, device)} if watched else {}),
             "new_abs_dp_mean": float(np.abs(after_new - before_new).mean()) if len(y_new) else None,
             "new_abs_error_before": float(np.abs(y_new - before_new).mean()) if len(y_new) else None,
             "new_abs_error_after": float(np.abs(y_new - after_new).mean()) if len(y_new) else None,

@@ -38,9 +38,10 @@ VARIANTS = {v.name: v for v in (
             "softrank, Kirsch et al. 2023), not best first", changes={"softrank": 1.0}),
     Variant("judged", "full updates keep their best epoch on the planner's own grasps in 16 held-out scenes, labelled before "
             "each (judge.py); the queries leave those objects out", changes={"judge_scenes": 16}),
-    Variant("judge-reward", "the judged variant with the bandit paid by each label's first-order gain on the judge's "
-            "held-out planner grasps, ranked in its round (judge_gain.py), not by its surprise",
-            changes={"judge_scenes": 16, "reward": "judge-gain"}),
+    Variant("judge-reward", "the bandit paid by each label's first-order gain on the planner's own grasps in 16 held-out "
+            "scenes labelled every full round (judge_gain.py), ranked in its round, not by its surprise; the updates the "
+            "default's (the judge set watched, not selected on); the queries leave those objects out",
+            changes={"judge_scenes": 16, "judge_selects": False, "reward": "judge-gain"}),
     Variant("shrink-perturb", "full updates start from the heads shrunk and perturbed (Ash & Adams 2020)",
             changes={"full_start": "shrink"}),
     Variant("fresh-heads", "full updates start from new heads (a fixed budget of the recipe's full epochs)",

@@ -150,7 +150,7 @@ def query_entropy(queries: Path) -> dict:
 
 def _run_facts(out: Path, stages: dict, seed: _Seed, name: str) -> dict:
     """The variant's queries on this seed: without a free grasp, their success, their entropy; the wall time."""
-    from activegrasp.experiment.screen_variants import DEFAULT, run_dir
+    from activegrasp.experiment.screen_variants import DEFAULT, VARIANTS, run_dir
 
     k = seed.k
     if name == DEFAULT:
@@ -168,7 +168,8 @@ def _run_facts(out: Path, stages: dict, seed: _Seed, name: str) -> dict:
               if x.get("judge_success") is not None]
     if judged:  # the planner's success on the judge's held-out scenes, per judged round
         facts["judge_success"] = [round(float(x["judge_success"]), 4) for x in judged]
-        facts["judge_kept_epoch"] = [x.get("clf_kept_epoch") for x in judged]
+        if VARIANTS[name].changes.get("judge_selects", True):  # else the judge only watched: nothing was kept by it
+            facts["judge_kept_epoch"] = [x.get("clf_kept_epoch") for x in judged]
     recorded = stages.get(f"s{k}/{name}/fresh", {})
     if "query_entropy" in recorded:
         facts.update({x: recorded[x] for x in ("query_entropy", "query_entropy_skipped") if x in recorded})
@@ -304,12 +305,16 @@ def _markdown(res: dict) -> str:
              if f["queries"].get("judge_success")]
     if judge:
         lines += ["", "Judged runs: the planner's success on the judge's held-out scenes, mean of the first and the last quarter "
-                      "of the judged rounds; full updates that kept the weights they started from:"]
+                      "of the judged rounds; where the judge selected, the full updates that kept the weights they started from:"]
         for name, k, f in judge:
             js, q = f["judge_success"], max(1, len(f["judge_success"]) // 4)
-            kept = sum(1 for e in f["judge_kept_epoch"] if e == -1)
+            kept = "the updates not selected on it"
+            if "judge_kept_epoch" in f:
+                later = [e + 1 for e in f["judge_kept_epoch"] if e is not None and e >= 0]
+                kept = (f"{len(js) - len(later)} of {len(js)} full updates kept their start"
+                        + (f", the others their epoch {np.median(later):g} (median)" if later else ""))
             lines.append(f"- {name}, seed {k}: {100 * np.mean(js[:q]):.0f} % -> {100 * np.mean(js[-q:]):.0f} % over {len(js)} "
-                         f"judged rounds; {kept} of {len(js)} full updates kept their start")
+                         f"judged rounds; {kept}")
     lines += ["", "Initial model per seed (pooled success): " + ", ".join(
         f"seed {k}: {100 * v['initial']['success_rate']:.1f} %" for k, v in
         next((r["per_seed"] for r in res["variants"].values() if r.get("per_seed")), {}).items() if v.get("initial")), ""]

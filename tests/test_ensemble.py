@@ -154,3 +154,46 @@ def test_best_of_n_ranks_optimised_starts_and_prior_samples_by_one_objective():
     assert np.array_equal(only.q, again.q)
     with pytest.raises(Exception, match="nothing to plan"):
         MapConfig(n_starts=0, n_candidates=0)
+
+
+def test_random_priors_are_fixed_networks_added_to_the_members(tiny_dataset, tiny_model, tmp_path):
+    """Randomized prior functions: drawn apart (the trained weights start as without them), never trained, saved,
+    loaded, split into members and kept by a restart of the heads; a model without them holds nothing of them."""
+    from activegrasp.active.updates import restart_heads
+    from activegrasp.training import TrainConfig, train_model
+
+    torch.manual_seed(3)
+    plain = GraspModel(3)
+    torch.manual_seed(3)
+    rp = GraspModel(3, random_prior_scale=2.0, random_prior_seed=11)
+    assert not any("random_prior" in k for k in plain.state_dict())
+    assert {n for n, _ in rp.named_parameters()} == {n for n, _ in plain.named_parameters()}  # the priors are buffers
+    assert all(torch.equal(p, dict(plain.named_parameters())[n]) for n, p in rp.named_parameters())
+    assert rp.random_prior_scale == 2.0 and plain.random_prior_scale == 0.0
+    q, obj = torch.randn(6, 14), torch.randn(1, 103)
+    with torch.no_grad():
+        diff = rp.member_logits(q, obj) - plain.member_logits(q, obj)
+        assert torch.allclose(diff, 2.0 * rp.classifier.random_prior(q, obj.expand(6, -1)), atol=1e-5)
+        assert (diff[0] - diff[1]).abs().mean() > 0.05  # each member its own prior network
+
+    fitted = train_model([str(tiny_dataset)], tmp_path / "rp.pt", TrainConfig(epochs=3, heldout_objects=("jar_00",),
+                                                                                 random_prior_scale=1.0, ensemble=3),
+                         encoder=str(tiny_model[0]), quiet=True)
+    model, info = load_model(fitted["model"])
+    assert model.random_prior_scale == 1.0 and info["config"]["random_prior_scale"] == 1.0
+    fresh = GraspModel(3, 1.0, random_prior_seed=model_seed(info))
+    prior_state = {k: v for k, v in model.state_dict().items() if "random_prior" in k}
+    assert all(torch.equal(v, fresh.state_dict()[k]) for k, v in prior_state.items())  # untouched by 3 epochs of training
+    with torch.no_grad():
+        logits = model.member_logits(q, obj)
+        assert torch.allclose(model.member(1).member_logits(q, obj)[0], logits[1], atol=1e-6)
+    restart_heads(model, "fresh", 5)
+    restart_heads(model, "shrink", 5)
+    assert all(torch.equal(v, model.state_dict()[k]) for k, v in prior_state.items())
+
+
+def model_seed(info: dict) -> int:
+    from activegrasp.rng import child_seed
+    from activegrasp.training.train import KEY_RANDOM_PRIOR
+
+    return child_seed(info["config"]["seed"], KEY_RANDOM_PRIOR) % (2**63)

@@ -11,9 +11,9 @@ from activegrasp.models import GraspModel
 from activegrasp.planning.map_inference import MapObjective
 
 
-def _model(members: int) -> GraspModel:
+def _model(members: int, random_prior: float = 0.0) -> GraspModel:
     torch.manual_seed(2)
-    m = GraspModel(members).eval()
+    m = GraspModel(members, random_prior, random_prior_seed=5).eval()
     m.set_normalisation(torch.randn(100, 14) * 0.3 + 0.1, torch.rand(10, 3) * 0.2 + 0.05)
     with torch.no_grad():  # LayerNorm gains and biases off their initial 1 and 0, the members apart
         for p in [*m.classifier.parameters(), *m.prior.parameters()]:
@@ -36,10 +36,10 @@ OBJECTIVES = {
 }
 
 
-@pytest.mark.parametrize("members", [1, 5])
+@pytest.mark.parametrize("members, random_prior", [(1, 0.0), (5, 0.0), (5, 1.5)])
 @pytest.mark.parametrize("name", list(OBJECTIVES))
-def test_the_numpy_objective_is_the_torch_one(name, members):
-    m = _model(members)
+def test_the_numpy_objective_is_the_torch_one(name, members, random_prior):
+    m = _model(members, random_prior)
     objective = OBJECTIVES[name](m)
     obj = torch.randn(1, 103, dtype=torch.float64)
     q = (m.q_mean + torch.randn(64, 14) * m.q_std).double().requires_grad_(True)

@@ -169,3 +169,35 @@ def test_a_judged_runs_curve_is_in_the_table(screen, tmp_path):
     assert "judge_success" not in res["variants"]["uncertainty+success"]["per_seed"]["1"]["queries"]
     assert "- uncertainty+success, seed 0:" in (out / "summary.md").read_text()
     assert f"1 of {len(full)} full updates kept their start" in (out / "summary.md").read_text()
+
+
+def test_a_variant_with_training_changes_starts_from_an_initial_model_of_its_own(screen, seed_parts, tmp_path):
+    """random-prior: the part's initial model refitted with random prior networks (the part's encoder, data and
+    settings), its active run and control from it, its initial model evaluated and compared with the part's."""
+    import torch
+
+    from activegrasp.experiment.screen_variants import RANDOM_PRIOR_SCALE
+    from activegrasp.models import load_model
+
+    out = tmp_path / "s"
+    shutil.copytree(screen[0], out)
+    r = last_json(run_cli("screen", str(seed_parts / "seed-0"), str(seed_parts / "reused"), "--variants", "random-prior",
+                          "--seeds", "0", "--out", str(out), "--workers", "2", "--quiet", "--json"))
+    stages = json.loads((out / "stages.json").read_text())
+    for name in ("initial", "active", "control", "fresh", "eval/novel/initial", "eval/builtin/control"):
+        assert f"s0/random-prior/{name}" in stages, name
+    assert not any(k.startswith("s1/random-prior/") for k in stages)
+    own, info = load_model(out / "s0" / "random-prior" / "initial.pt")
+    part, part_info = load_model(seed_parts / "seed-0" / "models" / "initial_s0.pt")
+    assert own.random_prior_scale == RANDOM_PRIOR_SCALE and part.random_prior_scale == 0.0
+    assert info["encoder"] == part_info["encoder"]  # refitted on the part's frozen encoder
+    for run in ("active", "control"):  # both carry the prior networks through their updates, unchanged
+        final, _ = load_model(out / "s0" / "random-prior" / run / "final.pt")
+        assert final.random_prior_scale == RANDOM_PRIOR_SCALE
+        assert all(torch.equal(v, own.state_dict()[k]) for k, v in final.state_dict().items() if "random_prior" in k)
+    row = r["summary"]["variants"]["random-prior"]
+    assert row["seeds"] == [0]
+    d = row["differences"]
+    assert d["initial - part initial"]["n_seeds"] == 1 and d["control - initial"] != \
+        r["summary"]["variants"]["default"]["differences"]["control - initial"]
+    assert "Variants from an initial model of their own" in (out / "summary.md").read_text()

@@ -210,8 +210,8 @@ def restart_heads(model: GraspModel, start: str, seed: int) -> None:
             with torch.random.fork_rng(devices=[]):
                 torch.manual_seed(int(torch.randint(2**62, (1,), generator=gen)))
                 new = {"classifier": EnsembleClassifier(model.n_members), "prior": MDNPrior()}
-            for name, head in new.items():
-                getattr(model, name).load_state_dict(head.state_dict())
+            for name, head in new.items():  # the classifier's random prior networks, if any, stay: they are never trained
+                getattr(model, name).load_state_dict({**getattr(model, name).state_dict(), **head.state_dict()})
         else:
             raise ParameterError("full_start", f"must be warm, shrink or fresh, got {start!r}")
 

@@ -62,8 +62,8 @@ class WorkerPlanner:
 
     def plan(self, heads: Heads, request: PlanRequest) -> Query:
         if heads.key != self._key:
-            model = GraspModel(heads.n_members).eval()
             state = torch.load(io.BytesIO(heads.blob), weights_only=True)
+            model = GraspModel.for_state(heads.n_members, state).eval()
             missing, unexpected = model.load_state_dict(state, strict=False)
             if unexpected or any(not k.startswith(ENCODER_PREFIX) for k in missing):
                 raise ValueError(f"heads do not fit the model: missing {missing[:3]}, unexpected {unexpected[:3]}")

@@ -27,6 +27,9 @@ def add_arguments(p) -> None:
                    help="success classifiers on the shared encoder and prior, each on its own bootstrap resample "
                         "(default 5; 1: the paper's one network)")
     p.add_argument("--no-bootstrap", action="store_true", help="every ensemble member fits all the training grasps")
+    p.add_argument("--random-prior-scale", type=_args.nonneg_float, default=0.0, metavar="BETA",
+                   help="each member's logit plus BETA times a fixed random network's (randomized prior functions, "
+                        "Osband et al. 2018; default 0: none)")
     p.add_argument("--exclude-infeasible", action="store_true", help="leave colliding preshapes out of training")
     _args.device(p)
     _args.common(p)
@@ -40,7 +43,7 @@ def run(args) -> dict:
         prior_lr=args.prior_lr, ae_epochs=args.ae_epochs, ae_lr=args.ae_lr, heldout_fraction=args.heldout_fraction,
         heldout_objects=tuple(s for s in args.heldout_objects.split(",") if s), class_weight=args.class_weight,
         prior_data=args.prior_data, include_infeasible=not args.exclude_infeasible, ensemble=args.ensemble,
-        bootstrap=not args.no_bootstrap, seed=args.seed, device=args.device,
+        bootstrap=not args.no_bootstrap, random_prior_scale=args.random_prior_scale, seed=args.seed, device=args.device,
     )
     return train_model(args.data, args.out, config, encoder=args.encoder, quiet=args.quiet)
 

@@ -206,6 +206,18 @@ def _variant(exp, k: int, v: Variant, out: Path, stages: _Stages, rt, say) -> No
     initial = L.model("initial", k)
     initial_sets = [str(L.heuristic_set(i)) for i in range(exp.sz.initial_sets)]
     observations = out / "observations"
+    if v.own_initial:  # the part's initial model refitted with the variant's training changes (its encoder kept)
+        part_initial, initial = initial, d / "initial.pt"
+
+        def refit() -> dict:
+            from activegrasp.experiment.runner import _train_summary
+
+            d.mkdir(parents=True, exist_ok=True)
+            cfg = dataclasses.replace(exp.train_config(k), **v.train_changes)
+            return _train_summary(train_model(initial_sets, initial, cfg, encoder=str(part_initial), quiet=True,
+                                              encoder_store=out / f"s{k}" / "encoders"))
+
+        stages.run(f"s{k}/{v.name}/initial", refit, say)
     if v.name == DEFAULT:
         active = L.run_dir("active", k)
     else:
@@ -231,7 +243,7 @@ def _variant(exp, k: int, v: Variant, out: Path, stages: _Stages, rt, say) -> No
         return {**rec, **query_entropy(active / "active.h5")}  # recorded: the table needs no dataset
 
     stages.run(f"s{k}/{v.name}/fresh", fresh, say)
-    models = {"fresh": d / "fresh.pt"}
+    models = {"fresh": d / "fresh.pt", **({"initial": initial} if v.own_initial else {})}
     if v.name != DEFAULT:
         M = exp.sz.queries_per_round
         models.update({f"online_n{r * M}": active / "checkpoints" / f"round_{r:04d}.pt" for r in online_rounds(exp)})

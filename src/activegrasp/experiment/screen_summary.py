@@ -200,7 +200,8 @@ def summarise(out: str | Path, parts: dict[int, Path] | None = None) -> dict:
     default_online = {s.k: s.default.get("online") for s in seeds}
     default_fresh = {s.k: s.default.get("fresh") for s in seeds}
     for name, v in VARIANTS.items():
-        models = ("online", "fresh", *(f"online_n{n}" for n in counts), *(("control",) if v.own_control else ()))
+        models = ("online", "fresh", *(f"online_n{n}" for n in counts), *(("control",) if v.own_control else ()),
+                  *(("initial",) if v.own_initial else ()))
         per = {s.k: s.variant(name, models) for s in seeds}
         ran = [s for s in seeds if per[s.k].get("online") is not None]
         stopped = sorted(int(key.split("/")[0][1:]) for key in stages if key.endswith(f"/{name}/stopped"))
@@ -223,6 +224,9 @@ def summarise(out: str | Path, parts: dict[int, Path] | None = None) -> dict:
         pool["control"] = _pool(ran, own_or_default_control)
         for m in ("initial", "passive", *(f"passive_n{n}" for n in counts)):
             pool[m] = _pool(ran, base(m))
+        own_initial = model("initial") if v.own_initial else base("initial")  # the variant's initial model
+        if v.own_initial:
+            pool["part initial"], pool["initial"] = pool["initial"], _pool(ran, own_initial)
         d_online, d_fresh = _pool(ran, lambda s: default_online[s.k]), _pool(ran, lambda s: default_fresh[s.k])
         final = counts[-1] if counts else None
         diffs = {f"online - passive_n{n}": _diff(pool.get(f"online_n{n}") if n != final else pool["online"], pool.get(f"passive_n{n}"))
@@ -236,11 +240,12 @@ def summarise(out: str | Path, parts: dict[int, Path] | None = None) -> dict:
             "fresh - online": _diff(pool["fresh"], pool["online"]),
             "online - default": None if name == DEFAULT else _diff(pool["online"], d_online),
             "fresh - default fresh": None if name == DEFAULT else _diff(pool["fresh"], d_fresh),
+            **({"initial - part initial": _diff(pool["initial"], pool["part initial"])} if v.own_initial else {}),
         })
         row["success"] = {m: _rate(pool.get(m)) for m in ("online", "fresh", "control", "initial", "passive")}
         row["differences"] = diffs
-        row["calibration"] = {"online": _calibration(ran, model("online")), "initial": _calibration(ran, base("initial"))}
-        row["per_seed"] = {str(s.k): {"initial": _rate(s.base["initial"][0] if s.base.get("initial") else None),
+        row["calibration"] = {"online": _calibration(ran, model("online")), "initial": _calibration(ran, own_initial)}
+        row["per_seed"] = {str(s.k): {"initial": _rate((own_initial(s) or (None,))[0]),
                                       f"online - passive_n{final}": _diff(per[s.k]["online"][0], (s.base.get(f"passive_n{final}") or ({},))[0]),
                                       f"fresh - passive_n{final}": _diff((per[s.k].get("fresh") or ({},))[0],
                                                                          (s.base.get(f"passive_n{final}") or ({},))[0]),
@@ -315,6 +320,11 @@ def _markdown(res: dict) -> str:
                         + (f", the others their epoch {np.median(later):g} (median)" if later else ""))
             lines.append(f"- {name}, seed {k}: {100 * np.mean(js[:q]):.0f} % -> {100 * np.mean(js[-q:]):.0f} % over {len(js)} "
                          f"judged rounds; {kept}")
+    own = [(name, row) for name, row in res["variants"].items() if (row.get("differences") or {}).get("initial - part initial")]
+    if own:
+        lines += ["", "Variants from an initial model of their own (their control - initial is against it): " + "; ".join(
+            f"{name}: initial {100 * row['success']['initial']['success_rate']:.1f} %, "
+            f"{_pp(row['differences']['initial - part initial'])} over the part's" for name, row in own)]
     lines += ["", "Initial model per seed (pooled success): " + ", ".join(
         f"seed {k}: {100 * v['initial']['success_rate']:.1f} %" for k, v in
         next((r["per_seed"] for r in res["variants"].values() if r.get("per_seed")), {}).items() if v.get("initial")), ""]

@@ -13,6 +13,9 @@ UPDATE_FIELDS = frozenset({"round_epochs", "round_lr", "replay", "full_schedule"
 no-query control of its own. (``judge_scenes`` changes the full updates too, but the control has no oracle to judge
 with: a judged variant's control is the default's.)"""
 STOP_BELOW = 0.05
+RANDOM_PRIOR_SCALE = 1.0
+"""beta of the ``random-prior`` variant: untrained, a random prior network's logits differ by about one between
+members (ours, not tuned: Osband et al. choose it by validation)."""
 DEFAULT = "default"
 
 
@@ -22,10 +25,16 @@ class Variant:
     description: str
     strategy: str = "ucb"
     changes: dict = field(default_factory=dict)  # recipe fields changed (recipes.CHANGEABLE)
+    train_changes: dict = field(default_factory=dict)  # TrainConfig fields changed: the variant's own initial model
+
+    @property
+    def own_initial(self) -> bool:
+        """The variant starts from an initial model of its own: the part's, refitted with ``train_changes``."""
+        return bool(self.train_changes)
 
     @property
     def own_control(self) -> bool:
-        return bool(set(self.changes) & UPDATE_FIELDS)
+        return bool(set(self.changes) & UPDATE_FIELDS) or self.own_initial
 
 
 VARIANTS = {v.name: v for v in (
@@ -46,6 +55,9 @@ VARIANTS = {v.name: v for v in (
             changes={"full_start": "shrink"}),
     Variant("fresh-heads", "full updates start from new heads (a fixed budget of the recipe's full epochs)",
             changes={"full_start": "fresh"}),
+    Variant("random-prior", f"every member a randomized prior function (Osband et al. 2018): its logit plus "
+            f"{RANDOM_PRIOR_SCALE:g} times a fixed random network's, from an initial model refitted so (the part's "
+            "encoder, data and settings)", train_changes={"random_prior_scale": RANDOM_PRIOR_SCALE}),
 )}
 
 

@@ -53,6 +53,7 @@ from activegrasp.models.networks import (
     VoxelEncoder,
     ensemble_state_from_single,
 )
+from activegrasp.models.networks import random_prior_scale as state_random_prior_scale
 from activegrasp.outputs import atomic_path
 
 MODEL_FORMAT = "activegrasp.model"
@@ -114,10 +115,10 @@ def lcb_log_p_success(logits: torch.Tensor, kappa: float) -> torch.Tensor:
 
 
 class GraspModel(nn.Module):
-    def __init__(self, n_members: int = 1) -> None:
+    def __init__(self, n_members: int = 1, random_prior_scale: float = 0.0, random_prior_seed: int = 0) -> None:
         super().__init__()
         self.encoder = VoxelEncoder()
-        self.classifier = EnsembleClassifier(n_members)
+        self.classifier = EnsembleClassifier(n_members, random_prior_scale, random_prior_seed)
         self.prior = MDNPrior()
         self.register_buffer("q_mean", torch.zeros(CONFIG_DIM))
         self.register_buffer("q_std", torch.ones(CONFIG_DIM))
@@ -143,12 +144,24 @@ class GraspModel(nn.Module):
         return self.classifier.k
 
     @property
+    def random_prior_scale(self) -> float:
+        """beta of the members' randomized prior functions (0: none; :class:`EnsembleClassifier`)."""
+        c = self.classifier
+        return 0.0 if c.random_prior is None else float(c.random_prior_scale)
+
+    @classmethod
+    def for_state(cls, n_members: int, state: dict[str, torch.Tensor]) -> GraspModel:
+        """An untrained model of the shape ``state`` (a model's state dict) was saved from, to load it into."""
+        return cls(n_members, state_random_prior_scale(state))
+
+    @property
     def kind(self) -> str:
         return "network" if self.n_members == 1 else "ensemble"
 
     def head_tensors(self) -> list[torch.Tensor]:
         """Every tensor planning depends on (heads and standardisation, not the frozen encoder)."""
-        return [*self.classifier.parameters(), *self.prior.parameters(), self.q_mean, self.q_std, self.size_mean, self.size_std]
+        return [*self.classifier.parameters(), *self.classifier.buffers(), *self.prior.parameters(), self.q_mean, self.q_std,
+                self.size_mean, self.size_std]
 
     def heads_copy(self) -> GraspModel:
         """A deep copy without the encoder (what planning needs), on the CPU in float64, frozen."""
@@ -166,8 +179,8 @@ class GraspModel(nn.Module):
         """Member ``k`` as a one-network model (same encoder, prior and standardisation)."""
         if not 0 <= k < self.n_members:
             raise ParameterError("member", f"must be in 0..{self.n_members - 1}, got {k}")
-        one = GraspModel(1).to(self.q_mean.device)
-        sd = {n: (v[k : k + 1] if n.startswith("classifier.") else v) for n, v in self.state_dict().items()}
+        one = GraspModel(1, self.random_prior_scale).to(self.q_mean.device)
+        sd = {n: (v[k : k + 1] if n.startswith("classifier.") and v.dim() else v) for n, v in self.state_dict().items()}
         one.load_state_dict(sd)
         return one.train(self.training)
 
@@ -429,7 +442,7 @@ def load_model(path: str | os.PathLike, device: str | torch.device = "cpu") -> t
     """(model in eval mode on ``device``, info with ``config``, ``datasets``, ``metrics``)."""
     device = resolve_device(device)
     blob = read_checkpoint(path)
-    model = GraspModel(blob["n_members"])
+    model = GraspModel.for_state(blob["n_members"], blob["state_dict"])
     try:
         model.load_state_dict(blob["state_dict"])
     except (RuntimeError, KeyError) as exc:

@@ -8,7 +8,8 @@
 * :class:`SuccessClassifier`: object branch concat(code, size) -> 128 -> 64; config branch 14 -> 14 -> 8;
   fusion 72 -> 64 -> 32 -> 1 (no bias). Every FC has no bias, then LayerNorm, then ReLU; Xavier init.
 * :class:`EnsembleClassifier`: K members of that architecture with their weights stacked, so that
-  all K run as one batched call (a planner's objective costs about one network's call, not K).
+  all K run as one batched call (a planner's objective costs about one network's call, not K);
+  optionally each member with a randomized prior function (a fixed random network of its own, added).
 * :class:`MDNPrior`: concat(code, size) -> 128 -> 32 (bias, LayerNorm, ReLU); 2 diagonal Gaussian
   components over the 14-D configuration: means, log standard deviations, mixture logits.
 """
@@ -23,6 +24,8 @@ from torch import nn
 CODE_DIM = 100
 CONFIG_DIM = 14
 SIZE_DIM = 3
+EMBED_DIM = 64
+"""The width of the classifier's object branch (what :meth:`EnsembleClassifier.embed` gives per network)."""
 
 
 def _conv(cin: int, cout: int, stride: int, same: bool) -> nn.Sequential:
@@ -128,13 +131,21 @@ class EnsembleClassifier(nn.Module):
     member axis; member ``k`` is initialised as ``SuccessClassifier()`` would be by the k-th draw of
     torch's random stream, so an ensemble of one starts as the single network did.
 
+    ``random_prior_scale`` beta > 0: randomized prior functions (Osband, Aslanides and Cassirer, NeurIPS 2018).
+    Member k's logit is its trained network's plus beta times that of a fixed network of the same architecture,
+    drawn at random from ``random_prior_seed`` (``random_prior``: buffers, never trained, saved with the
+    weights), so where the data do not pin the members down they disagree by their priors, not only by
+    their bootstrap resamples. beta 0 (the default): no prior networks, and nothing of them in the state.
+
     Written here rather than with ``torch.func.vmap`` over ``functional_call`` because a planner makes
     thousands of calls on batches of 16: plain batched matmuls cost about one network's call."""
 
-    def __init__(self, n_members: int = 1) -> None:
+    def __init__(self, n_members: int = 1, random_prior_scale: float = 0.0, random_prior_seed: int = 0) -> None:
         super().__init__()
         if n_members < 1:
             raise ValueError(f"an ensemble has at least one member, got {n_members}")
+        if not (math.isfinite(random_prior_scale) and random_prior_scale >= 0):
+            raise ValueError(f"the random prior's scale is a finite number >= 0, got {random_prior_scale}")
         self.k = n_members
         for name, _, cin, cout in _BRANCHES:
             setattr(self, name, _StackedFC(n_members, cin, cout))
@@ -142,14 +153,28 @@ class EnsembleClassifier(nn.Module):
         # member k draws its weights as the k-th SuccessClassifier() would: an ensemble of one starts
         # exactly as the single network did under the same seed
         self.load_state_dict(ensemble_state_from_single([SuccessClassifier().state_dict() for _ in range(n_members)]))
+        self.register_module("random_prior", None)
+        if random_prior_scale > 0:
+            with torch.random.fork_rng(devices=[]):  # drawn apart: the members and everything after them draw as without
+                torch.manual_seed(random_prior_seed)
+                self.random_prior = _frozen(EnsembleClassifier(n_members))
+            self.register_buffer("random_prior_scale", torch.tensor(float(random_prior_scale)))
 
     def embed(self, obj: torch.Tensor) -> torch.Tensor:
-        """(B, F) or (K, B, F) object input -> (K, B, 64) object branch of every member."""
+        """(B, F) or (K, B, F) object input -> (K, B, 64) object branch of every member ((K, B, 128) with random
+        priors: the prior networks' branch after the trained one's)."""
         x = obj.expand(self.k, *obj.shape) if obj.dim() == 2 else obj
-        return self.obj2(self.obj1(x))
+        emb = self.obj2(self.obj1(x))
+        return emb if self.random_prior is None else torch.cat([emb, self.random_prior.embed(obj)], dim=-1)
 
     def from_embedding(self, emb: torch.Tensor, q: torch.Tensor) -> torch.Tensor:
-        """(K, B or 1, 64) object branch and (B, 14) or (K, B, 14) normalised q -> (K, B) logits."""
+        """(K, B or 1, 64 or 128) object branch and (B, 14) or (K, B, 14) normalised q -> (K, B) logits."""
+        if self.random_prior is not None:
+            own, rp = emb[..., :EMBED_DIM], emb[..., EMBED_DIM:]
+            return self._logits(own, q) + self.random_prior_scale * self.random_prior.from_embedding(rp, q)
+        return self._logits(emb, q)
+
+    def _logits(self, emb: torch.Tensor, q: torch.Tensor) -> torch.Tensor:
         x = q.expand(self.k, *q.shape) if q.dim() == 2 else q
         c = self.cfg2(self.cfg1(x))
         h = torch.cat([emb.expand(-1, c.shape[1], -1), c], dim=-1)
@@ -158,6 +183,22 @@ class EnsembleClassifier(nn.Module):
     def forward(self, q: torch.Tensor, obj: torch.Tensor) -> torch.Tensor:
         """(B, 14) or (K, B, 14) normalised q, (B, F) or (K, B, F) object input -> (K, B) member logits."""
         return self.from_embedding(self.embed(obj), q)
+
+
+def _frozen(module: nn.Module) -> nn.Module:
+    """``module`` with every parameter made a buffer of the same name: saved and moved with it, never trained,
+    never in ``parameters()`` (so no optimiser, shrink or gradient reaches it)."""
+    for m in module.modules():
+        for name, p in list(m.named_parameters(recurse=False)):
+            delattr(m, name)
+            m.register_buffer(name, p.detach())
+    return module
+
+
+def random_prior_scale(state: dict[str, torch.Tensor], prefix: str = "classifier.") -> float:
+    """The random prior's scale a classifier's state holds (0: none)."""
+    s = state.get(f"{prefix}random_prior_scale")
+    return 0.0 if s is None else float(s)
 
 
 def ensemble_state_from_single(states: list[dict[str, torch.Tensor]]) -> dict[str, torch.Tensor]:

@@ -56,44 +56,74 @@ class _Layer:
         return da @ self.wt
 
 
-class NumpyHeads:
-    """Both heads of one model's float64 copy at one (1, F) object input, in NumPy: :meth:`forward` gives the (K, B)
-    member logits and the (B,) log prior of (B, 14) configurations, :meth:`backward` the (B, 14) gradient of any
-    function of them from its gradients in the logits and the log prior."""
+class _Classifier:
+    """One stacked classifier's configuration branch and fusion at a fixed (K, 1, 64) object embedding, in NumPy:
+    (K, B, 14) standardised configurations -> (K, B) logits, and back."""
 
-    def __init__(self, heads, obj: torch.Tensor) -> None:
-        from activegrasp.models.grasp_model import ObjectHeads
-
-        h = ObjectHeads(heads, obj.to(torch.float64))
-        c = heads.classifier
-        self.q_mean, self.q_std = _np(heads.q_mean), _np(heads.q_std)
-        emb = _np(h.embedding)  # (K, 1, 64): the object branch of every member
+    def __init__(self, c, emb: np.ndarray) -> None:
         n = emb.shape[-1]
         w = _np(c.fuse1.weight)  # (K, 64 + 8, 64): its object rows multiply a constant, once
         self.layers = (_Layer.of(c.cfg1), _Layer.of(c.cfg2),
                        _Layer(w[:, n:, :], _np(c.fuse1.ln_weight), _np(c.fuse1.ln_bias), add=emb @ w[:, :n, :]),
                        _Layer.of(c.fuse2))
         self.out = _np(c.out)  # (K, 32, 1)
+
+    def forward(self, x: np.ndarray) -> tuple[np.ndarray, list]:
+        caches = []
+        for layer in self.layers:
+            x, cache = layer.forward(x)
+            caches.append(cache)
+        return (x @ self.out)[..., 0], caches
+
+    def backward(self, d_logits: np.ndarray, caches: list) -> np.ndarray:
+        """The (K, B, 14) gradient in the standardised configurations from the (K, B) one in the logits."""
+        g = d_logits[..., None] * np.swapaxes(self.out, -1, -2)
+        for layer, c in zip(reversed(self.layers), reversed(caches), strict=True):
+            g = layer.backward(g, c)
+        return g
+
+
+class NumpyHeads:
+    """Both heads of one model's float64 copy at one (1, F) object input, in NumPy: :meth:`forward` gives the (K, B)
+    member logits and the (B,) log prior of (B, 14) configurations, :meth:`backward` the (B, 14) gradient of any
+    function of them from its gradients in the logits and the log prior. Members with randomized prior functions
+    add beta times their prior network's logits (:class:`activegrasp.models.networks.EnsembleClassifier`)."""
+
+    def __init__(self, heads, obj: torch.Tensor) -> None:
+        from activegrasp.models.grasp_model import ObjectHeads
+        from activegrasp.models.networks import EMBED_DIM
+
+        h = ObjectHeads(heads, obj.to(torch.float64))
+        c = heads.classifier
+        self.q_mean, self.q_std = _np(heads.q_mean), _np(heads.q_std)
+        emb = _np(h.embedding)  # (K, 1, 64): the object branch of every member (then the prior networks', if any)
+        self.own = _Classifier(c, emb[..., :EMBED_DIM])
+        self.random_prior = None if c.random_prior is None else \
+            (float(c.random_prior_scale), _Classifier(c.random_prior, emb[..., EMBED_DIM:]))
         self.mean, self.inv_std, self.const = _np(h.mean), _np(h.inv_std), _np(h.const)  # (1, C, 14) x 2, (1, C)
-        self.k = self.out.shape[0]
+        self.k = self.own.out.shape[0]
 
     def forward(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray, tuple]:
         """(B, 14) configurations -> (K, B) logits, (B,) log p(q | z), and what :meth:`backward` needs."""
         u = (q - self.q_mean) / self.q_std  # (B, 14)
-        x, caches = np.broadcast_to(u, (self.k, *u.shape)), []
-        for layer in self.layers:
-            x, cache = layer.forward(x)
-            caches.append(cache)
+        x = np.broadcast_to(u, (self.k, *u.shape))
+        logits, caches = self.own.forward(x)
+        rp_caches = None
+        if self.random_prior is not None:
+            beta, net = self.random_prior
+            rp_logits, rp_caches = net.forward(x)
+            logits = logits + beta * rp_logits
         z = (u[:, None, :] - self.mean) * self.inv_std  # (B, C, 14)
         e = self.const - 0.5 * (z * z).sum(-1)  # (B, C)
-        return (x @ self.out)[..., 0], logsumexp(e, axis=-1), (caches, z, e)
+        return logits, logsumexp(e, axis=-1), (caches, rp_caches, z, e)
 
     def backward(self, cache: tuple, d_logits: np.ndarray, d_log_prior: np.ndarray) -> np.ndarray:
         """The (B, 14) gradient in q from the (K, B) gradient in the logits and the (B,) one in the log prior."""
-        caches, z, e = cache
-        g = d_logits[..., None] * np.swapaxes(self.out, -1, -2)
-        for layer, c in zip(reversed(self.layers), reversed(caches), strict=True):
-            g = layer.backward(g, c)
+        caches, rp_caches, z, e = cache
+        g = self.own.backward(d_logits, caches)
+        if self.random_prior is not None:
+            beta, net = self.random_prior
+            g = g + net.backward(beta * d_logits, rp_caches)
         du = g.sum(0) - d_log_prior[:, None] * (softmax(e, axis=-1)[..., None] * z * self.inv_std).sum(1)
         return du / self.q_std
 

@@ -39,11 +39,13 @@ from activegrasp.models.grasp_model import (
     save_model,
 )
 from activegrasp.outputs import atomic_path, check_output, write_text_atomic
+from activegrasp.rng import child_seed
 from activegrasp.training.autoencoder import train_autoencoder
 from activegrasp.training.data import GraspData, load_grasp_data
 from activegrasp.training.heads import HeadData, HeadUpdateConfig, head_metrics, update_heads
 
 CLASS_WEIGHTS = ("none", "balanced")
+KEY_RANDOM_PRIOR = 0x4A9D
 MAX_MEMBERS = 64
 PRIOR_DATA = ("all", "success")
 
@@ -69,6 +71,9 @@ class TrainConfig:
     bootstrap: bool = True
     """each member of an ensemble fits its own bootstrap resample of the training grasps (else all of
     them, members differing by their initialisation and batch order; measured against each other in the README)."""
+    random_prior_scale: float = 0.0
+    """beta > 0: every member a randomized prior function (its logit plus beta times a fixed random network's,
+    Osband et al., NeurIPS 2018; :class:`activegrasp.models.networks.EnsembleClassifier`); 0: none."""
     seed: int = 0
     device: str = "cpu"
     planner: dict | None = None
@@ -88,6 +93,8 @@ class TrainConfig:
                 raise ParameterError(k, f"must be a positive integer, got {getattr(self, k)}")
         if not isinstance(self.ensemble, int) or not 1 <= self.ensemble <= MAX_MEMBERS:
             raise ParameterError("ensemble", f"must be an integer in 1..{MAX_MEMBERS}, got {self.ensemble!r}")
+        if not (math.isfinite(self.random_prior_scale) and self.random_prior_scale >= 0):
+            raise ParameterError("random_prior_scale", f"must be a finite number >= 0, got {self.random_prior_scale}")
         if self.ae_epochs < 0:
             raise ParameterError("ae_epochs", f"must be an integer >= 0, got {self.ae_epochs}")
         for k in ("lr", "prior_lr", "ae_lr"):
@@ -182,7 +189,7 @@ def train_model(data_paths: list[str], out: str | Path, config: TrainConfig, enc
     train_scenes = np.flatnonzero(np.isin(data.scene_object, train_objs))
 
     # ---- encoder: reuse or pre-train as a shape-completion autoencoder, then freeze
-    model = GraspModel(config.ensemble).to(device)
+    model = GraspModel(config.ensemble, config.random_prior_scale, child_seed(config.seed, KEY_RANDOM_PRIOR) % (2**63)).to(device)
     ae_curve: list[dict] = []
     t_ae = time.perf_counter()
     if encoder:

@@ -333,7 +333,7 @@ def _markdown(res: dict) -> str:
 
 def part_records(paths) -> dict[int, Path]:
     """Seed -> folder, for the records of seed parts: a part's own folder (``seed-K``) or a merged records folder (every
-    seed it holds)."""
+    seed it holds); a seed that several hold is read from the first of them."""
     found: dict[int, Path] = {}
     for p in map(Path, paths):
         meta = read_json(p / "experiment.json", hint="give a seed part's folder or a merged records folder")

@@ -40,6 +40,8 @@ def test_a_variant_is_screened_on_every_seed_against_the_parts_passive_models(sc
         for name in ("active", "fresh", "eval/novel/online", "eval/builtin/fresh", "eval/novel/online_n6"):
             assert f"s{k}/uncertainty+success/{name}" in stages, name
         assert f"s{k}/uncertainty+success/control" not in stages  # the updates are the default's: so is the control
+        for name in ("default/fresh_n6", "default/fresh_n12", "uncertainty+success/fresh_n12", "default/eval/novel/fresh_n6"):
+            assert f"s{k}/{name}" in stages, name
         assert all(v["code"]["src_tree"] and v["machine"] for key, v in stages.items() if key.startswith(f"s{k}/"))
     arms = stages["s0/uncertainty+success/active"]["arms"]
     n = sum(a["pulls"] for a in arms.values())
@@ -47,7 +49,8 @@ def test_a_variant_is_screened_on_every_seed_against_the_parts_passive_models(sc
     row = rows["uncertainty+success"]
     counts = r["summary"]["label_counts"]
     assert counts == [6, 12, 18]
-    for name in ("online - passive_n6", "online - passive_n18", "fresh - passive_n18", "online - control", "control - initial",
+    for name in ("online - passive_n6", "online - passive_n18", "fresh - passive_n6", "fresh - passive_n12", "fresh - passive_n18",
+                 "online - control", "control - initial",
                  "online - default", "fresh - default fresh"):
         d = row["differences"][name]
         assert d["n_seeds"] == 2 and d["n_objects"] > 2 and d["ci95"][0] <= d["difference"] <= d["ci95"][1], name
@@ -58,6 +61,12 @@ def test_a_variant_is_screened_on_every_seed_against_the_parts_passive_models(sc
     assert 0 <= cal["online"]["predicted"] <= 1 and cal["online"]["gap"] == pytest.approx(cal["online"]["predicted"] - cal["online"]["achieved"])
     md = (out / "summary.md").read_text()
     assert "| uncertainty+success | 0,1 |" in md and "| bald | not run |" in md
+    # the fit after n queries: what the run had asked by then, in query order
+    from activegrasp.training import load_grasp_data
+
+    first = load_grasp_data([str(out / "s1" / "uncertainty+success" / "queries_n6.h5")])
+    run = load_grasp_data([str(out / "s1" / "uncertainty+success" / "active" / "active.h5")])
+    assert len(first.labels) == 6 and (first.configs == run.configs[:6]).all() and (first.labels == run.labels[:6]).all()
 
 
 def test_the_screen_run_again_redoes_nothing(screen, seed_parts, tmp_path):

@@ -558,27 +558,49 @@ def _subset_dataset(sources: list[Path], n_grasps: int, seed: int, out: Path) ->
     least ``n_grasps`` grasps (the passive side of the label-efficiency curve)."""
     import numpy as np
 
-    from activegrasp.data.store import GraspStore, open_for_reading, read_table
+    tables = _scene_tables(sources)
+    pool = [(i, s) for i, (sc, _) in enumerate(tables) for s in range(len(sc["object"]))]
+    picks, total = [], 0
+    for k in np.random.default_rng(seed).permutation(len(pool)):
+        if total >= n_grasps:
+            break
+        picks.append(pool[k])
+        total += int(tables[pool[k][0]][0]["grasp_count"][pool[k][1]])
+    _write_scenes(tables, picks, {"subset_of": [str(p) for p in sources], "n_grasps_at_least": n_grasps, "seed": seed}, out)
+
+
+def first_queries(source: Path, n: int, out: Path) -> None:
+    """Write the first ``n`` queries of an active run's ``active.h5`` (one scene each, in query order) as a dataset:
+    what the run had labelled after ``n`` queries."""
+    tables = _scene_tables([source])
+    if not 0 < n <= len(tables[0][0]["object"]):
+        raise InputError(f"{source} holds {len(tables[0][0]['object'])} queries; {n} asked for")
+    _write_scenes(tables, [(0, s) for s in range(n)], {"first_queries_of": str(source), "n_queries": n}, out)
+
+
+def _scene_tables(sources: list[Path]) -> list[tuple[dict, dict]]:
+    from activegrasp.data.store import open_for_reading, read_table
 
     tables = []
     for p in sources:
         with open_for_reading(p) as f:
             tables.append((read_table(f, "scenes"), read_table(f, "grasps")))
-    pool = [(i, s) for i, (sc, _) in enumerate(tables) for s in range(len(sc["object"]))]
-    order = np.random.default_rng(seed).permutation(len(pool))
-    config = {"subset_of": [str(p) for p in sources], "n_grasps_at_least": n_grasps, "seed": seed}
+    return tables
+
+
+def _write_scenes(tables: list[tuple[dict, dict]], picks: list[tuple[int, int]], config: dict, out: Path) -> None:
+    """The scenes ``picks`` ((source, scene) in order) with their grasps, as one dataset at ``out``, committed once at
+    the end (a killed run left none of its scenes; a finished one is left as it is)."""
+    from activegrasp.data.store import GraspStore
+
     with GraspStore.open(out, config) as store:
-        scenes, grasps, total = [], [], store.n_grasps
-        for k in order[store.n_scenes:]:  # one commit at the end; a killed run left none of its scenes
-            if total >= n_grasps:
-                break
-            i, s = pool[k]
+        scenes, grasps = [], []
+        for i, s in picks[store.n_scenes:]:
             sc, g = tables[i]
             start, count = int(sc["grasp_start"][s]), int(sc["grasp_count"][s])
             row = store.n_scenes + len(scenes)
             grasps.append([{c: g[c][j] for c in g} | {"scene_row": row} for j in range(start, start + count)])
             scenes.append({c: sc[c][s] for c in sc})
-            total += count
         store.append_scenes(scenes, grasps)
 
 

@@ -244,8 +244,19 @@ def _variant(exp, k: int, v: Variant, out: Path, stages: _Stages, rt, say) -> No
 
     stages.run(f"s{k}/{v.name}/fresh", fresh, say)
     models = {"fresh": d / "fresh.pt", **({"initial": initial} if v.own_initial else {})}
+    M = exp.sz.queries_per_round
+    for n in (r * M for r in online_rounds(exp)):  # the same fit of what the run had asked after n queries
+        def fresh_n(n=n) -> dict:
+            from activegrasp.experiment.runner import _train_summary, first_queries
+
+            first = d / f"queries_n{n}.h5"
+            first_queries(active / "active.h5", n, first)
+            return _train_summary(train_model([*initial_sets, str(first)], d / f"fresh_n{n}.pt", exp.train_config(k),
+                                              encoder=str(initial), quiet=True, encoder_store=out / f"s{k}" / "encoders"))
+
+        stages.run(f"s{k}/{v.name}/fresh_n{n}", fresh_n, say)
+        models[f"fresh_n{n}"] = d / f"fresh_n{n}.pt"
     if v.name != DEFAULT:
-        M = exp.sz.queries_per_round
         models.update({f"online_n{r * M}": active / "checkpoints" / f"round_{r:04d}.pt" for r in online_rounds(exp)})
         models["online"] = active / "final.pt"
         if v.own_control:

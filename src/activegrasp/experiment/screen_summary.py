@@ -69,6 +69,7 @@ class _Seed:
         default = {"online": lambda s: L.eval_file(s, "active", k), "control": lambda s: L.eval_file(s, "control", k),
                    "fresh": lambda s: eval_file(out, k, DEFAULT, s, "fresh")}
         default.update({f"online_n{n}": (lambda s, n=n: L.label_file("active", k, n, s)) for n in self.label_counts})
+        default.update({f"fresh_n{n}": (lambda s, n=n: eval_file(out, k, DEFAULT, s, f"fresh_n{n}")) for n in self.label_counts})
         self.base = {m: self._read(f) for m, f in base.items()}
         self.default = {m: self._read(f) for m, f in default.items()}
         self.out = out
@@ -200,8 +201,8 @@ def summarise(out: str | Path, parts: dict[int, Path] | None = None) -> dict:
     default_online = {s.k: s.default.get("online") for s in seeds}
     default_fresh = {s.k: s.default.get("fresh") for s in seeds}
     for name, v in VARIANTS.items():
-        models = ("online", "fresh", *(f"online_n{n}" for n in counts), *(("control",) if v.own_control else ()),
-                  *(("initial",) if v.own_initial else ()))
+        models = ("online", "fresh", *(f"online_n{n}" for n in counts), *(f"fresh_n{n}" for n in counts),
+                  *(("control",) if v.own_control else ()), *(("initial",) if v.own_initial else ()))
         per = {s.k: s.variant(name, models) for s in seeds}
         ran = [s for s in seeds if per[s.k].get("online") is not None]
         stopped = sorted(int(key.split("/")[0][1:]) for key in stages if key.endswith(f"/{name}/stopped"))
@@ -231,6 +232,10 @@ def summarise(out: str | Path, parts: dict[int, Path] | None = None) -> dict:
         final = counts[-1] if counts else None
         diffs = {f"online - passive_n{n}": _diff(pool.get(f"online_n{n}") if n != final else pool["online"], pool.get(f"passive_n{n}"))
                  for n in counts}
+        for n in counts[:-1]:  # fresh fits after n queries, over the seeds that have them (added to the screen after its seed 0)
+            have = [s for s in ran if per[s.k].get(f"fresh_n{n}") is not None]
+            diffs[f"fresh - passive_n{n}"] = _diff(_pool(have, model(f"fresh_n{n}")), _pool(have, base(f"passive_n{n}"))) \
+                if have else None
         diffs.update({
             f"fresh - passive_n{final}": _diff(pool["fresh"], pool.get(f"passive_n{final}")),
             "online - passive (twice the data)": _diff(pool["online"], pool["passive"]),
@@ -276,12 +281,16 @@ def _pp(d: dict | None) -> str:
     return f"{mark}{100 * d['difference']:+.1f}{mark} [{100 * d['ci95'][0]:+.1f}, {100 * d['ci95'][1]:+.1f}]"
 
 
+def _seeds_pp(d: dict | None, n_seeds: int) -> str:
+    """A difference, saying over how many seeds when fewer than the row's."""
+    return _pp(d) + (f" ({d['n_seeds']} seed{'s' if d['n_seeds'] > 1 else ''})" if d and d.get("n_seeds", n_seeds) < n_seeds else "")
+
+
 def _markdown(res: dict) -> str:
     counts = res["label_counts"]
-    final = counts[-1] if counts else None
     shown = sorted(set(counts[:2] + counts[-1:]))  # 512, 1,024 and 2,048 at paper scale
     head = ["variant", "seeds", "online", *(f"online - passive n{n}" for n in shown),
-            f"fresh - passive n{final}", "online - control", "control - initial", "online - default", "fresh - default fresh",
+            *(f"fresh - passive n{n}" for n in shown), "online - control", "control - initial", "online - default", "fresh - default fresh",
             "calibration gap (initial)", "no free grasp", "query entropy", "wall [min]"]
     lines = ["# The screen", "",
              "Each variant is the recipe with one change on; pooled over the test sets and the seeds it ran on. Differences in "
@@ -302,7 +311,7 @@ def _markdown(res: dict) -> str:
                else "-")
         cells = [name, ",".join(map(str, row["seeds"])), f"{100 * row['success']['online']['success_rate']:.1f}",
                  *(_pp(d.get(f"online - passive_n{n}")) for n in shown),
-                 _pp(d.get(f"fresh - passive_n{final}")), _pp(d.get("online - control")), _pp(d.get("control - initial")),
+                 *(_seeds_pp(d.get(f"fresh - passive_n{n}"), len(row["seeds"])) for n in shown), _pp(d.get("online - control")), _pp(d.get("control - initial")),
                  _pp(d.get("online - default")), _pp(d.get("fresh - default fresh")), gap,
                  f"{100 * float(np.mean(nofree)):.1f} %" if nofree else "-", f"{float(np.mean(ent)):.1f}" if ent else "-", f"{wall:.0f}"]
         lines.append("| " + " | ".join(cells) + " |")

@@ -379,3 +379,67 @@ def test_a_softrank_run_labels_other_alternatives(tiny_model, tiny_dataset, tmp_
     a, b = _rows(plain), _rows(soft)
     assert len(a["config"]) == len(b["config"])
     assert not np.allclose(a["config"][:4], b["config"][:4])  # round 1: same model, same scenes, other picks
+
+
+def test_a_models_training_settings_are_read_back_from_its_checkpoint(tiny_model):
+    """``config_of``: the TrainConfig a checkpoint was fitted with (the planner as resolved at fitting), with changes."""
+    import dataclasses
+
+    from activegrasp.training import TrainConfig, config_of
+
+    _, info = load_model(tiny_model[0])
+    got = config_of(info["config"])
+    assert dataclasses.replace(got, planner=None) == TrainConfig(epochs=4, ae_epochs=1, heldout_objects=("jar_00",))
+    assert got.planner == info["config"]["planner"]
+    assert config_of(info["config"], seed=7).seed == 7
+    old = {k: v for k, v in info["config"].items() if k != "random_prior_scale"}  # a checkpoint older than the setting
+    assert config_of(old).random_prior_scale == 0.0
+
+
+def test_a_fresh_final_fit_is_the_initial_fit_on_the_initial_data_plus_the_queries(tiny_model, tiny_dataset, ensemble_run,
+                                                                                    tmp_path):
+    """``final_fit`` fresh: the same rounds and queries as the online run (the rounds still steer), and a final model
+    fitted from scratch as the initial model was (its settings, seed, held-out objects, encoder) on its data plus the
+    queries; redone the same when lost; the control is the initial model itself, with no rounds."""
+    from activegrasp.models.grasp_model import model_encoder_digest
+
+    online, _ = ensemble_run
+    out = tmp_path / "fresh"
+    cfg = _cfg(recipe_changes={"final_fit": "fresh"})
+    run_active(cfg, tiny_model[0], [str(tiny_dataset)], out, FakeOracle(), quiet=True)
+    for name in ("bandit.jsonl", "updates.jsonl"):
+        assert (out / name).read_text() == (online / name).read_text(), name
+    assert all(np.array_equal(a, b) for a, b in zip(_rows(out).values(), _rows(online).values(), strict=True))
+    last, _ = load_model(out / "checkpoints" / "round_0004.pt")
+    final, info = load_model(out / "final.pt")
+    initial, init_info = load_model(tiny_model[0])
+    assert [d["path"] for d in info["datasets"]] == [str(tiny_dataset), str(out / "active.h5")]
+    assert info["config"]["heldout_objects_resolved"] == init_info["config"]["heldout_objects_resolved"]
+    assert info["config"]["seed"] == init_info["config"]["seed"] and info["config"]["epochs"] == init_info["config"]["epochs"]
+    assert model_encoder_digest(final) == model_encoder_digest(initial)
+    assert info["metrics"]["train.n"] > init_info["metrics"]["train.n"]  # the queries on its training objects
+    assert not torch.equal(final.state_dict()["classifier.obj1.weight"], last.state_dict()["classifier.obj1.weight"])
+    before = final.state_dict()
+    for f in out.glob("final.*"):  # as a run killed while fitting it leaves the folder
+        f.unlink()
+    run_active(cfg, tiny_model[0], [str(tiny_dataset)], out, FakeOracle(), quiet=True)
+    again, _ = load_model(out / "final.pt")
+    assert all(torch.equal(v, again.state_dict()[k]) for k, v in before.items())
+
+    run_control(cfg, tiny_model[0], [str(tiny_dataset)], tmp_path / "ctl", quiet=True)
+    ctl, _ = load_model(tmp_path / "ctl" / "final.pt")
+    assert all(torch.equal(v, ctl.state_dict()[k]) for k, v in initial.state_dict().items())
+    assert _updates(tmp_path / "ctl") == [] and not list((tmp_path / "ctl" / "checkpoints").glob("*.pt"))
+    with pytest.raises(ParameterError, match="final_fit"):
+        recipe("ensemble", {"final_fit": "refit"})
+
+
+def test_a_run_that_names_no_strategy_plays_its_recipes(monkeypatch):
+    import dataclasses
+
+    from activegrasp.active import recipes
+
+    assert {ActiveConfig(objects=("a",), recipe=name).strategy for name in recipes.RECIPES} == {"ucb"}
+    monkeypatch.setitem(recipes.RECIPES, "ensemble", dataclasses.replace(recipes.RECIPES["ensemble"], strategy="uncertainty+success"))
+    assert ActiveConfig(objects=("a",), recipe="ensemble").strategy == "uncertainty+success"
+    assert ActiveConfig(objects=("a",), recipe="ensemble", strategy="round-robin").strategy == "round-robin"

@@ -50,8 +50,9 @@ def test_lcb_is_below_the_mean_logit_and_kappa_zero_is_the_predictive_mean():
     assert (lcb2 < lcb1).all() and (lcb1 < torch.nn.functional.logsigmoid(logits.mean(0))).all()
 
 
-@pytest.mark.parametrize(("k", "kappa"), [(1, 0.0), (3, 1.5), pytest.param(1, 1.5, marks=pytest.mark.slow),
-                                          pytest.param(3, 0.0, marks=pytest.mark.slow)])  # two by default, all four in test-all
+@pytest.mark.parametrize(("k", "kappa"), [pytest.param(1, 0.0, marks=pytest.mark.slow), (3, 1.5),
+                                          pytest.param(1, 1.5, marks=pytest.mark.slow),
+                                          pytest.param(3, 0.0, marks=pytest.mark.slow)])  # the ensemble's LCB by default, all four in test-all
 def test_every_objective_gradient_matches_finite_differences(k, kappa):
     from activegrasp.active.arms import UncertaintyObjective
 

@@ -5,6 +5,8 @@ import json
 import re
 import shutil
 
+import pytest
+
 from conftest import last_json
 from conftest import run_cli as run
 
@@ -100,6 +102,7 @@ def test_a_finished_experiment_is_not_redone_and_other_settings_are_refused(tiny
     assert p.returncode == 2 and "did not write" in p.stderr and (mine / "thesis.tex").read_text() == "precious"
 
 
+@pytest.mark.slow  # 30 s, to keep the default run under 10 minutes; seed parts (test_parts.py) add seeds by default
 def test_more_seeds_add_their_stages_to_a_finished_experiment(tiny_experiment, tmp_path):
     """On a copy of the finished experiment: a second learning seed is added."""
     src, r, _ = tiny_experiment
@@ -278,3 +281,45 @@ def test_the_summary_box_files_each_difference_by_its_verdict():
     assert "active − passive: +8.1 points [+2.0, +14.0], p = 0.004" in survive and "control" not in survive
     assert "active − control: -1.2 points" in not_survive and "passive" not in not_survive
     assert "pooled over every test set, 2 learning seed(s) of the experiment's 2" in box
+
+
+def test_a_recipe_whose_final_fit_is_fresh_fits_its_label_efficiency_points(finished_tiny_experiment, tmp_path, monkeypatch):
+    """With ``final_fit`` fresh the active points of the label-efficiency curve are fresh fits of the initial data plus
+    the run's first n queries (fitted as the passive models are, on the initial model's encoder), not round checkpoints."""
+    import dataclasses
+
+    import torch
+
+    from activegrasp.active import recipes
+    from activegrasp.experiment.config import ExperimentConfig
+    from activegrasp.experiment.runner import _Experiment
+    from activegrasp.models import load_model
+    from activegrasp.models.grasp_model import model_encoder_digest
+    from activegrasp.runtime import Runtime
+
+    folder = tmp_path / "tiny"
+    shutil.copytree(finished_tiny_experiment, folder)
+    stages = json.loads((folder / "stages.json").read_text())
+    active_points = [k for k in stages if k.startswith("label_") and "active_s0_n" in k]
+    assert active_points
+    (folder / "stages.json").write_text(json.dumps({k: v for k, v in stages.items() if k not in active_points}))
+    monkeypatch.setitem(recipes.RECIPES, "ensemble", dataclasses.replace(recipes.RECIPES["ensemble"], final_fit="fresh"))
+    rt = Runtime(quiet=True).resolved()
+    exp = _Experiment(ExperimentConfig(scale="tiny"), folder, rt)
+    with rt.session():
+        exp.sets = exp.heuristic_data()  # as run() does (finished: nothing collected)
+        exp.initial_sets = [str(p) for p in exp.sets[: exp.sz.initial_sets]]
+        exp.label_efficiency(0)
+    done = json.loads((folder / "stages.json").read_text())
+    assert all(k in done for k in active_points)
+    L, M = exp.layout, exp.sz.queries_per_round
+    initial, _ = load_model(L.model("initial", 0))
+    for r in exp.quarters():
+        n = r * M
+        model, info = load_model(L.label_model(0, n, "active"))
+        assert [d["path"] for d in info["datasets"]] == [*exp.initial_sets, str(L.label_queries(0, n))]
+        assert info["datasets"][-1]["n_grasps"] == n
+        assert model_encoder_digest(model) == model_encoder_digest(initial)
+        ckpt, _ = load_model(L.run_dir("active", 0) / "checkpoints" / f"round_{r:04d}.pt")
+        assert not torch.equal(model.state_dict()["classifier.obj1.weight"], ckpt.state_dict()["classifier.obj1.weight"])
+        assert L.label_file("active", 0, n).is_file()

@@ -180,6 +180,7 @@ def test_a_judged_runs_curve_is_in_the_table(screen, tmp_path):
     assert f"1 of {len(full)} full updates kept their start" in (out / "summary.md").read_text()
 
 
+@pytest.mark.slow  # 34 s of the default run's 685 (over its 10 minutes); random priors' own tests are in test_ensemble.py
 def test_a_variant_with_training_changes_starts_from_an_initial_model_of_its_own(screen, seed_parts, tmp_path):
     """random-prior: the part's initial model refitted with random prior networks (the part's encoder, data and
     settings), its active run and control from it, its initial model evaluated and compared with the part's."""

@@ -32,7 +32,7 @@ class ActiveConfig:
     epochs: int = 5
     lr: float = 1e-5
     batch_size: int = 16
-    strategy: str = "ucb"
+    strategy: str | None = None  # None: the recipe's (ucb for every recipe so far)
     ucb_c: float = math.sqrt(2)
     object_every: int = 5
     seed: int = 0
@@ -45,6 +45,8 @@ class ActiveConfig:
 
     def __post_init__(self) -> None:
         rec = get_recipe(self.recipe, self.recipe_changes)
+        if self.strategy is None:
+            object.__setattr__(self, "strategy", rec.strategy)
         if self.arm_names is None:
             object.__setattr__(self, "arm_names", registry.names() if rec.all_arms else registry.PAPER_ARMS)
         object.__setattr__(self, "arm_names", tuple(self.arm_names))

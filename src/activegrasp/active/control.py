@@ -36,7 +36,8 @@ def run_control(config: ActiveConfig, model_path: str | Path, data_paths: list[s
     model's training split (drawn without replacement, seeded) in place of the round's queries; every
     ``full_update_every``-th round sees the training split alone. Same epochs, rates, batch sizes and
     update seeds as ``run_active``, so active - control is what the queries add. Resumes at the last
-    round checkpoint; no simulation."""
+    round checkpoint; no simulation. With the recipe's ``final_fit`` fresh the run's final model is a fit from
+    scratch on the initial data plus the queries, so the control's is the initial model itself: no rounds."""
     t_start = time.perf_counter()
     run = ControlJournal(config, model_path, data_paths, out, resolve_device(device))
     for r in run.rounds_left():
@@ -58,6 +59,7 @@ class ControlJournal:
          self.heldout) = _start_run(config, model_path, data_paths, out, device, control=True)
         self.prior_data = self.info["config"].get("prior_data", "success")
         self.k = self.run.completed_checkpoints()
+        self.n_rounds = config.rounds if config.recipe_settings.final_fit == "online" else 0  # fresh: the initial model
         self.model = load_model(self.run.checkpoint(self.k), device)[0] if self.k else self.init_model
         self.empty = tuple(x[:0] for x in self.heur)
         self.probe = _probe(config, self.heur[0], self.heur[2])
@@ -65,7 +67,7 @@ class ControlJournal:
         rewrite_jsonl(self.run.file("updates.jsonl"), [x for x in _read_jsonl(self.run.file("updates.jsonl")) if x["round"] < self.k])
 
     def rounds_left(self) -> range:
-        return range(self.k, self.config.rounds)
+        return range(self.k, self.n_rounds)
 
     def heuristic_in_place_of_queries(self, r: int) -> tuple:
         """``queries_per_round`` grasps of the training split, drawn without replacement (seeded by the round)."""
@@ -86,10 +88,11 @@ class ControlJournal:
         return entry
 
     def finish(self, t_start: float) -> dict:
-        config, run = self.config, self.run
-        if self.k < config.rounds or not run.file("final.pt").is_file():
+        run = self.run
+        if self.k < self.n_rounds or not run.file("final.pt").is_file():
             save_model(run.file("final.pt"), self.model, {**self.info["config"], "control": self.identity["config"]},
-                       self.info["datasets"], {"rounds": config.rounds, "n_active": 0}, encoder_store=self.store_dir)
-        return {"out": str(run.path), "final_model": str(run.file("final.pt")), "rounds": config.rounds,
+                       self.info["datasets"], {"rounds": self.n_rounds, "n_active": 0},
+                       encoder_store=self.store_dir)
+        return {"out": str(run.path), "final_model": str(run.file("final.pt")), "rounds": self.n_rounds,
                 "n_training_split_grasps": int(len(self.heur[1])), "wall_time_s": time.perf_counter() - t_start,
                 "time_parts_s": self.times.as_dict()}

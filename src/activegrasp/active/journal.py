@@ -75,6 +75,7 @@ class ActiveJournal:
 
     def __init__(self, config: ActiveConfig, model_path, data_paths: list[str], out, device: torch.device) -> None:
         self.config, self.device = config, device
+        self.model_path, self.data_paths = Path(model_path), [str(p) for p in data_paths]
         self.rec = config.recipe_settings
         self.delayed = self.rec.reward in DELAYED
         (self.init_model, self.info, self.identity, self.run, self.feats, self.heur,
@@ -249,9 +250,7 @@ class ActiveJournal:
         config, run = self.config, self.run
         rows = _stored_rows(run.file("active.h5"))
         if self.k < config.rounds or not run.file("final.pt").is_file():
-            save_model(run.file("final.pt"), self.model, {**self.info["config"], "active": self.identity["config"]},
-                       self.info["datasets"], {"rounds": config.rounds, "n_active": config.rounds * config.queries_per_round},
-                       encoder_store=self.store_dir)
+            self._save_final()
         summary = summarise_run(rows, config, model=self.init_model)
         run.write_json("arms.json", summary["arms"])
         run.write_json("rounds.json", summary["per_round"])
@@ -259,6 +258,23 @@ class ActiveJournal:
         summary.update({"out": str(run.path), "final_model": str(run.file("final.pt")), "wall_time_s": time.perf_counter() - t_start,
                         "time_parts_s": self.times.as_dict()})
         return summary
+
+    def _save_final(self) -> None:
+        """``final.pt``: the last round's heads, or (``final_fit`` fresh) a model fitted from scratch as the initial
+        model was, on its data plus the run's labels (written atomically: a killed fit is redone)."""
+        config, run = self.config, self.run
+        if self.rec.final_fit == "online":
+            save_model(run.file("final.pt"), self.model, {**self.info["config"], "active": self.identity["config"]},
+                       self.info["datasets"], {"rounds": config.rounds, "n_active": config.rounds * config.queries_per_round},
+                       encoder_store=self.store_dir)
+            return
+        from activegrasp.training import config_of, train_model
+
+        held = tuple(self.info["config"].get("heldout_objects_resolved") or ())  # the initial model's split, whatever was queried
+        tc = config_of(self.info["config"], device=str(self.device), **({"heldout_objects": held} if held else {}))
+        with self.times("training"):
+            train_model([*self.data_paths, str(run.file("active.h5"))], run.file("final.pt"), tc,
+                        encoder=str(self.model_path), quiet=True, encoder_store=self.store_dir)
 
 
 def encoder_store(run: RunFolder, model: GraspModel) -> Path:

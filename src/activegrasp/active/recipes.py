@@ -39,6 +39,11 @@ the same on the heuristic training split plus all queries; the paper's three arm
 * **Common random numbers.** Each member's bootstrap resample of the heuristic grasps is drawn from
   a stream of its own, the same with and without queries, so the active run and its no-query control
   fit the same resamples of the heuristic data.
+
+``final_fit = "fresh"`` (a change of any recipe, issue 31): the run's final model is fitted from scratch exactly as
+the initial model was (its settings, encoder, seed and held-out objects) on the initial data plus the run's labels,
+as the passive models are on theirs, so that active - passive at equal labels measures the queries alone; the
+rounds' updates still steer the queries. Its no-query control is then the initial model itself.
 """
 
 from __future__ import annotations
@@ -79,6 +84,9 @@ class ActiveRecipe:
     # watched, and paid from with reward judge-gain)
     softrank: float = 0.0  # > 0: the alternatives tried in an order drawn with P ~ rank^-softrank (0: the arm's ranking)
     full_start: str = "warm"  # full updates start from the current heads ("warm"), them shrunk and perturbed ("shrink"), or new heads ("fresh")
+    strategy: str = "ucb"  # the query strategy of a run that names none (activegrasp.active.registry.strategies)
+    final_fit: str = "online"  # the run's final model: the last round's heads ("online"), or a model fitted from scratch as the
+    # initial model was, on its data plus the run's labels ("fresh"; the rounds' heads still steer the queries)
 
     def __post_init__(self) -> None:
         if self.full_schedule not in FULL_SCHEDULES:
@@ -89,6 +97,8 @@ class ActiveRecipe:
             raise ParameterError("full_start", f"must be one of {', '.join(FULL_STARTS)}, got {self.full_start!r}")
         if self.full_start != "warm" and self.full_schedule == "constant":
             raise ParameterError("full_start", f"{self.full_start!r} needs a full schedule of its own (step or finetune), not constant")
+        if self.final_fit not in FINAL_FITS:
+            raise ParameterError("final_fit", f"must be one of {', '.join(FINAL_FITS)}, got {self.final_fit!r}")
         if not (math.isfinite(self.softrank) and self.softrank >= 0):
             raise ParameterError("softrank", f"must be a finite number >= 0, got {self.softrank!r}")
         if self.reward not in REWARDS:
@@ -112,6 +122,7 @@ REWARDS = ("arm", "surprise", "judge-gain")
 DELAYED = ("surprise", "judge-gain")
 """The rewards paid once the round's labels are in (the round's queries are then planned side by side)."""
 FULL_STARTS = ("warm", "shrink", "fresh")
+FINAL_FITS = ("online", "fresh")
 SHRINK, PERTURB = 0.5, 0.01
 """``shrink``: every head weight w becomes SHRINK w + PERTURB e, e ~ N(0, 1) seeded by the update (Ash & Adams, NeurIPS
 2020, propose shrink-and-perturb against warm starting; these two values are ours)."""
@@ -125,7 +136,7 @@ RECIPES = {
 DEFAULT = "ensemble"
 CHANGEABLE = ("round_epochs", "round_lr", "replay", "full_schedule", "full_epochs", "full_lr", "patience", "query_share",
               "max_query_weight", "replans", "learn_infeasible", "on_policy", "common_draws", "min_distance", "n_candidates",
-              "fallback_samples", "full_start", "softrank", "judge_scenes", "judge_selects", "reward")
+              "fallback_samples", "full_start", "softrank", "judge_scenes", "judge_selects", "reward", "final_fit")
 """The fields an ablation may change (``ActiveConfig.recipe_changes``): one change of the recipe at a time."""
 
 

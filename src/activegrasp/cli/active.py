@@ -30,10 +30,14 @@ def add_arguments(p) -> None:
                         "teach (ensemble with full updates that fine-tune under early stopping on the initial model's "
                         "held-out objects, queries that keep their weight, re-planned when none is free) or "
                         "paper (the paper's method exactly; --epochs, --lr and --batch-size are its update's)")
+    p.add_argument("--final-fit", default=None, choices=["online", "fresh"],
+                   help="the final model: the last round's heads (online, every recipe's default) or fitted from scratch as "
+                        "--model was (its settings, seed, encoder, held-out objects) on --data plus the run's labels (fresh: "
+                        "what the queries are worth as data, against passive models fitted the same way)")
     p.add_argument("--arms", default=None, help="comma-separated arms (default: the recipe's); registered: "
                                                 + ", ".join(registry.names()))
-    p.add_argument("--strategy", default="ucb", choices=list(registry.strategies()),
-                   help="ucb (default), round-robin, random, or one arm alone")
+    p.add_argument("--strategy", default=None, choices=list(registry.strategies()),
+                   help="ucb, round-robin, random, one arm alone or a mixture (default: the recipe's; ucb for every recipe so far)")
     p.add_argument("--ucb-c", type=_args.nonneg_float, default=math.sqrt(2), help="UCB exploration constant (default sqrt 2)")
     p.add_argument("--squash-base", type=_args.positive_float, default=None, help="reward squash 1/(1+base^-x) (default: ArmConfig)")
     p.add_argument("--success-offset", type=_args.finite_float, default=0.35)
@@ -62,7 +66,8 @@ def run(args) -> dict:
     config = ActiveConfig(objects=_args.selected_objects(args), rounds=args.rounds, queries_per_round=args.queries_per_round,
                           full_update_every=args.full_update_every, epochs=args.epochs, lr=args.lr, batch_size=args.batch_size,
                           strategy=args.strategy, ucb_c=args.ucb_c, object_every=args.object_every, seed=args.seed,
-                          objects_dir=objects_dir, arms=arms, map=_args.map_config(args, args.model), recipe=args.recipe, arm_names=arm_names)
+                          objects_dir=objects_dir, arms=arms, map=_args.map_config(args, args.model), recipe=args.recipe, arm_names=arm_names,
+                          recipe_changes={"final_fit": args.final_fit} if args.final_fit else {})
     with SimOracle(config.setup, workers=args.workers, cache_dir=args.cache_dir, backend=_args.backend(args)) as oracle:
         return run_active(config, args.model, args.data, args.out, oracle, quiet=args.quiet, device=args.device)
 

@@ -124,8 +124,12 @@ class Layout:
     def label_extra_data(self, k: int, n_extra: int) -> Path:
         return self.label_dir() / f"extra_s{k}_n{n_extra}.h5"
 
-    def label_model(self, k: int, n_extra: int) -> Path:
-        return self.label_dir() / f"passive_s{k}_n{n_extra}.pt"
+    def label_model(self, k: int, n_extra: int, method: str = "passive") -> Path:
+        return self.label_dir() / f"{method}_s{k}_n{n_extra}.pt"
+
+    def label_queries(self, k: int, n_queries: int) -> Path:
+        """The active run's first ``n_queries`` queries (a recipe whose final fit is fresh fits them so)."""
+        return self.label_dir() / f"queries_s{k}_n{n_queries}.h5"
 
     @staticmethod
     def label_stage(method: str, k: int, n_extra: int, test_set: str = SECONDARY_SET) -> str:

@@ -362,8 +362,9 @@ class _Experiment:
 
     def label_efficiency(self, k: int) -> None:
         """Test success against the number of training grasps, on every test set: seed ``k``'s active round
-        checkpoints, and passive models given the same numbers of extra heuristic grasps (seed ``k``'s encoder
-        and seed), each trained once (in the secondary set's stage) and evaluated on every set."""
+        checkpoints (a recipe whose final fit is fresh: the initial data plus the run's first queries fitted as the
+        passive models are), and passive models given the same numbers of extra heuristic grasps (seed ``k``'s
+        encoder and seed), each trained once (in the secondary set's stage) and evaluated on every set."""
         from activegrasp.rng import child_seed
         from activegrasp.training import train_model
 
@@ -371,15 +372,24 @@ class _Experiment:
         L.label_dir().mkdir(exist_ok=True)
         M = self.sz.queries_per_round
         sets = [SECONDARY_SET, *(s for s in self.test_sets if s != SECONDARY_SET)]
-        for r in self.quarters():
-            ckpt = str(L.run_dir("active", k) / "checkpoints" / f"round_{r:04d}.pt")
-            for set_name in sets:
-                objects, objects_dir = self.test_sets[set_name]
-                self.stage(L.label_stage("active", k, r * M, set_name), lambda ckpt=ckpt, r=r, set_name=set_name, objects=objects,
-                           objects_dir=objects_dir: self.evaluate(objects, objects_dir, self.config.poses_of(set_name), ckpt,
-                                                                  L.label_file("active", k, r * M, set_name)),
-                           kind="label", method="active", seed_index=k, test_set=set_name, extra_grasps=r * M)
         tc = self.train_config(k)
+        fresh = self.active_config(k).recipe_settings.final_fit == "fresh"
+        for r in self.quarters():
+            n = r * M
+            ckpt = L.label_model(k, n, "active") if fresh else L.run_dir("active", k) / "checkpoints" / f"round_{r:04d}.pt"
+
+            def active_n(ckpt=ckpt, n=n, set_name=SECONDARY_SET) -> dict:
+                if fresh and set_name == SECONDARY_SET:  # fitted here, as passive_n's model is
+                    first_queries(L.run_dir("active", k) / "active.h5", n, L.label_queries(k, n))
+                    train_model([*self.initial_sets, str(L.label_queries(k, n))], ckpt, tc, encoder=str(L.model("initial", k)),
+                                quiet=True, encoder_store=L.encoders)
+                objects, objects_dir = self.test_sets[set_name]
+                return self.evaluate(objects, objects_dir, self.config.poses_of(set_name), str(ckpt),
+                                     L.label_file("active", k, n, set_name))
+
+            for set_name in sets:
+                self.stage(L.label_stage("active", k, n, set_name), functools.partial(active_n, set_name=set_name),
+                           kind="label", method="active", seed_index=k, test_set=set_name, extra_grasps=n)
         for r in [*self.quarters(), self.sz.rounds]:
             n_extra = r * M
             model = L.label_model(k, n_extra)

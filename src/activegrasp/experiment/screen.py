@@ -206,23 +206,25 @@ def _variant(exp, k: int, v: Variant, out: Path, stages: _Stages, rt, say) -> No
     initial = L.model("initial", k)
     initial_sets = [str(L.heuristic_set(i)) for i in range(exp.sz.initial_sets)]
     observations = out / "observations"
+
+    def fit(data: list[str], path: Path, encoder: Path, cfg=None) -> dict:
+        """A model fitted as the part's models are (its training settings unless ``cfg``) on ``encoder``'s encoder."""
+        from activegrasp.experiment.runner import _train_summary
+
+        d.mkdir(parents=True, exist_ok=True)
+        return _train_summary(train_model(data, path, cfg or exp.train_config(k), encoder=str(encoder), quiet=True,
+                                          encoder_store=out / f"s{k}" / "encoders"))
+
     if v.own_initial:  # the part's initial model refitted with the variant's training changes (its encoder kept)
         part_initial, initial = initial, d / "initial.pt"
-
-        def refit() -> dict:
-            from activegrasp.experiment.runner import _train_summary
-
-            d.mkdir(parents=True, exist_ok=True)
-            cfg = dataclasses.replace(exp.train_config(k), **v.train_changes)
-            return _train_summary(train_model(initial_sets, initial, cfg, encoder=str(part_initial), quiet=True,
-                                              encoder_store=out / f"s{k}" / "encoders"))
-
-        stages.run(f"s{k}/{v.name}/initial", refit, say)
+        cfg = dataclasses.replace(exp.train_config(k), **v.train_changes)
+        stages.run(f"s{k}/{v.name}/initial", lambda: fit(initial_sets, initial, part_initial, cfg), say)
     if v.name == DEFAULT:
         active = L.run_dir("active", k)
     else:
         active = d / "active"
-        acfg = exp.active_config(k, strategy=v.strategy, recipe_changes=dict(v.changes), **_query_objects(exp, initial, v))
+        acfg = exp.active_config(k, **({"strategy": v.strategy} if v.strategy else {}), recipe_changes=dict(v.changes),
+                                 **_query_objects(exp, initial, v))
 
         def run() -> dict:
             with SimOracle(acfg.setup, observations=str(observations), **rt.sim) as oracle:
@@ -234,12 +236,9 @@ def _variant(exp, k: int, v: Variant, out: Path, stages: _Stages, rt, say) -> No
                                                                      device=rt.device), say)
 
     def fresh() -> dict:  # the initial data and the queries, fitted as the passive models are
-        from activegrasp.experiment.runner import _train_summary
         from activegrasp.experiment.screen_summary import query_entropy
 
-        d.mkdir(parents=True, exist_ok=True)
-        rec = _train_summary(train_model([*initial_sets, str(active / "active.h5")], d / "fresh.pt", exp.train_config(k),
-                                         encoder=str(initial), quiet=True, encoder_store=out / f"s{k}" / "encoders"))
+        rec = fit([*initial_sets, str(active / "active.h5")], d / "fresh.pt", initial)
         return {**rec, **query_entropy(active / "active.h5")}  # recorded: the table needs no dataset
 
     stages.run(f"s{k}/{v.name}/fresh", fresh, say)
@@ -247,12 +246,11 @@ def _variant(exp, k: int, v: Variant, out: Path, stages: _Stages, rt, say) -> No
     M = exp.sz.queries_per_round
     for n in (r * M for r in online_rounds(exp)):  # the same fit of what the run had asked after n queries
         def fresh_n(n=n) -> dict:
-            from activegrasp.experiment.runner import _train_summary, first_queries
+            from activegrasp.experiment.runner import first_queries
 
             first = d / f"queries_n{n}.h5"
             first_queries(active / "active.h5", n, first)
-            return _train_summary(train_model([*initial_sets, str(first)], d / f"fresh_n{n}.pt", exp.train_config(k),
-                                              encoder=str(initial), quiet=True, encoder_store=out / f"s{k}" / "encoders"))
+            return fit([*initial_sets, str(first)], d / f"fresh_n{n}.pt", initial)
 
         stages.run(f"s{k}/{v.name}/fresh_n{n}", fresh_n, say)
         models[f"fresh_n{n}"] = d / f"fresh_n{n}.pt"

@@ -11,6 +11,7 @@ from pathlib import Path
 
 import numpy as np
 
+from activegrasp.active.recipes import recipe as active_recipe
 from activegrasp.errors import InputError
 from activegrasp.experiment.layout import Layout
 from activegrasp.experiment.reading import read_json
@@ -200,13 +201,14 @@ def summarise(out: str | Path, parts: dict[int, Path] | None = None) -> dict:
            "label_counts": counts, "variants": {}}
     default_online = {s.k: s.default.get("online") for s in seeds}
     default_fresh = {s.k: s.default.get("fresh") for s in seeds}
+    recipe_strategy = active_recipe((meta.get("experiment") or {}).get("recipe") or "ensemble").strategy
     for name, v in VARIANTS.items():
         models = ("online", "fresh", *(f"online_n{n}" for n in counts), *(f"fresh_n{n}" for n in counts),
                   *(("control",) if v.own_control else ()), *(("initial",) if v.own_initial else ()))
         per = {s.k: s.variant(name, models) for s in seeds}
         ran = [s for s in seeds if per[s.k].get("online") is not None]
         stopped = sorted(int(key.split("/")[0][1:]) for key in stages if key.endswith(f"/{name}/stopped"))
-        row: dict = {"description": v.description, "strategy": v.strategy, "changes": v.changes, "seeds": [s.k for s in ran],
+        row: dict = {"description": v.description, "strategy": v.strategy or recipe_strategy, "changes": v.changes, "seeds": [s.k for s in ran],
                      "stopped_on_seeds": stopped}
         if not ran:
             res["variants"][name] = row
@@ -243,13 +245,15 @@ def summarise(out: str | Path, parts: dict[int, Path] | None = None) -> dict:
             "control - initial": _diff(pool["control"], pool["initial"]),
             "online - initial": _diff(pool["online"], pool["initial"]),
             "fresh - online": _diff(pool["fresh"], pool["online"]),
+            "fresh - initial": _diff(pool["fresh"], pool["initial"]),  # a fresh final fit's active - control
             "online - default": None if name == DEFAULT else _diff(pool["online"], d_online),
             "fresh - default fresh": None if name == DEFAULT else _diff(pool["fresh"], d_fresh),
             **({"initial - part initial": _diff(pool["initial"], pool["part initial"])} if v.own_initial else {}),
         })
         row["success"] = {m: _rate(pool.get(m)) for m in ("online", "fresh", "control", "initial", "passive")}
         row["differences"] = diffs
-        row["calibration"] = {"online": _calibration(ran, model("online")), "initial": _calibration(ran, own_initial)}
+        row["calibration"] = {"online": _calibration(ran, model("online")), "fresh": _calibration(ran, model("fresh")),
+                              "initial": _calibration(ran, own_initial)}
         row["per_seed"] = {str(s.k): {"initial": _rate((own_initial(s) or (None,))[0]),
                                       f"online - passive_n{final}": _diff(per[s.k]["online"][0], (s.base.get(f"passive_n{final}") or ({},))[0]),
                                       f"fresh - passive_n{final}": _diff((per[s.k].get("fresh") or ({},))[0],
@@ -291,7 +295,7 @@ def _markdown(res: dict) -> str:
     shown = sorted(set(counts[:2] + counts[-1:]))  # 512, 1,024 and 2,048 at paper scale
     head = ["variant", "seeds", "online", *(f"online - passive n{n}" for n in shown),
             *(f"fresh - passive n{n}" for n in shown), "online - control", "control - initial", "online - default", "fresh - default fresh",
-            "calibration gap (initial)", "no free grasp", "query entropy", "wall [min]"]
+            "calibration gap online / fresh (initial)", "no free grasp", "query entropy", "wall [min]"]
     lines = ["# The screen", "",
              "Each variant is the recipe with one change on; pooled over the test sets and the seeds it ran on. Differences in "
              "points with the 95 % interval over objects x seeds; **bold**: survives (interval excludes 0 and sign-flip p < 0.05). "
@@ -307,8 +311,8 @@ def _markdown(res: dict) -> str:
         nofree = [f["queries"]["infeasible_share"] for f in facts if f["queries"].get("infeasible_share") is not None]
         ent = [f["queries"]["query_entropy"] for f in facts if f["queries"].get("query_entropy") is not None]
         wall = sum(f["queries"]["wall_time_s"] for f in facts) / 60
-        gap = (f"{100 * cal['online']['gap']:+.0f} ({100 * cal['initial']['gap']:+.0f})" if cal.get("online") and cal.get("initial")
-               else "-")
+        gap = " / ".join("-" if not cal.get(m) else f"{100 * cal[m]['gap']:+.0f}" for m in ("online", "fresh"))
+        gap += f" ({100 * cal['initial']['gap']:+.0f})" if cal.get("initial") else ""
         cells = [name, ",".join(map(str, row["seeds"])), f"{100 * row['success']['online']['success_rate']:.1f}",
                  *(_pp(d.get(f"online - passive_n{n}")) for n in shown),
                  *(_seeds_pp(d.get(f"fresh - passive_n{n}"), len(row["seeds"])) for n in shown), _pp(d.get("online - control")), _pp(d.get("control - initial")),

@@ -16,6 +16,9 @@ STOP_BELOW = 0.05
 RANDOM_PRIOR_SCALE = 1.0
 """beta of the ``random-prior`` variant: untrained, a random prior network's logits differ by about one between
 members (ours, not tuned: Osband et al. choose it by validation)."""
+FALLBACK_SAMPLES = 128
+"""Prior samples of the ``fallback`` variant (ours: enough that a tray's, 6 % of whose heuristic grasps are free, holds
+a free one; scoring them is one batched forward pass, checking them the oracle's collision test alone)."""
 DEFAULT = "default"
 
 
@@ -23,7 +26,7 @@ DEFAULT = "default"
 class Variant:
     name: str
     description: str
-    strategy: str = "ucb"
+    strategy: str | None = None  # None: the recipe's
     changes: dict = field(default_factory=dict)  # recipe fields changed (recipes.CHANGEABLE)
     train_changes: dict = field(default_factory=dict)  # TrainConfig fields changed: the variant's own initial model
 
@@ -55,9 +58,19 @@ VARIANTS = {v.name: v for v in (
             changes={"full_start": "shrink"}),
     Variant("fresh-heads", "full updates start from new heads (a fixed budget of the recipe's full epochs)",
             changes={"full_start": "fresh"}),
+    Variant("fallback", f"a query whose alternatives all collide labelled on the first free of {FALLBACK_SAMPLES} prior "
+            "samples ranked by the planner's objective, not dropped (most such queries are on flat objects: plates, "
+            "trays, discs, 6-29 % of whose heuristic grasps are free)", changes={"fallback_samples": FALLBACK_SAMPLES}),
     Variant("random-prior", f"every member a randomized prior function (Osband et al. 2018): its logit plus "
             f"{RANDOM_PRIOR_SCALE:g} times a fixed random network's, from an initial model refitted so (the part's "
             "encoder, data and settings)", train_changes={"random_prior_scale": RANDOM_PRIOR_SCALE}),
+    # combinations of what led after seed 1: uncertainty+success's queries as data, fallback's labels on every query
+    # (under 1 % without a free grasp), random-prior's online model
+    Variant("uncertainty+success+fallback", "uncertainty+success and fallback together", strategy="uncertainty+success",
+            changes={"fallback_samples": FALLBACK_SAMPLES}),
+    Variant("uncertainty+success+fallback+random-prior", "uncertainty+success, fallback and random-prior together",
+            strategy="uncertainty+success", changes={"fallback_samples": FALLBACK_SAMPLES},
+            train_changes={"random_prior_scale": RANDOM_PRIOR_SCALE}),
 )}
 
 

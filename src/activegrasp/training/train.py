@@ -108,6 +108,20 @@ class TrainConfig:
             raise ParameterError("prior_data", f"must be one of {', '.join(PRIOR_DATA)}, got {self.prior_data!r}")
 
 
+RESOLVED_KEYS = ("heldout_objects_resolved", "train_objects", "encoder_from")
+"""What a checkpoint's ``config`` records beside the :class:`TrainConfig` it was fitted with (the split, the encoder)."""
+
+
+def config_of(checkpoint_config: dict, **changes) -> TrainConfig:
+    """The :class:`TrainConfig` a model was fitted with, from its checkpoint's ``config`` (with ``changes``): a
+    model fitted again with it on the same data is the same model; on more data, a fit made as that one was. A
+    setting the checkpoint predates takes its default (each was added with the default that does what was done before)."""
+    fields = {f.name for f in dataclasses.fields(TrainConfig)}
+    c = {k: v for k, v in checkpoint_config.items() if k in fields and k not in RESOLVED_KEYS}
+    c["heldout_objects"] = tuple(c.get("heldout_objects") or ())
+    return TrainConfig(**{**c, **changes})
+
+
 def split_objects(objects: list[str], config: TrainConfig) -> tuple[list[str], list[str]]:
     """(training objects, held-out objects), disjoint; seeded."""
     if config.heldout_objects:

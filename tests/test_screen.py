@@ -93,6 +93,27 @@ def test_the_screen_run_again_redoes_nothing(screen, seed_parts, tmp_path):
     assert records["summary"]["variants"] == only["summary"]["variants"]
 
 
+def test_a_seed_whose_part_is_gone_is_read_from_the_records_given(screen, seed_parts, tmp_path):
+    """A later session runs one seed; the folders the other seeds ran from are gone: refused before anything runs,
+    then accepted with those seeds' records (a part's records copied, as checked in) given beside the part it runs."""
+    out, r = screen
+    moved = tmp_path / "s"
+    shutil.copytree(out, moved)
+    meta = json.loads((moved / "screen.json").read_text())
+    meta["parts"]["1"] = str(tmp_path / "gone")
+    (moved / "screen.json").write_text(json.dumps(meta))
+    before = (moved / "stages.json").read_text()
+    args = ("--variants", "uncertainty+success", "--seeds", "0", "--out", str(moved), "--quiet")
+    p = run_cli("screen", str(seed_parts / "seed-0"), *args, check=False)
+    assert p.returncode == 2 and "seed 1, whose part was read from" in p.stderr and len(p.stderr.strip().splitlines()) == 1
+    assert (moved / "stages.json").read_text() == before
+    records = tmp_path / "records_s1"
+    shutil.copytree(seed_parts / "reused", records, ignore=shutil.ignore_patterns("*.h5", "*.pt", "observations*"))
+    again = last_json(run_cli("screen", str(seed_parts / "seed-0"), str(records), *args, "--json"))
+    assert (moved / "stages.json").read_text() == before
+    assert again["summary"]["variants"] == json.loads(json.dumps(r["summary"]["variants"]))
+
+
 def test_bad_screens_are_refused_in_one_line_and_write_nothing(seed_parts, tmp_path):
     p0, p1 = str(seed_parts / "seed-0"), str(seed_parts / "reused")
     unfinished = tmp_path / "unfinished"
@@ -130,13 +151,13 @@ def test_a_variant_far_under_the_default_after_two_seeds_stops(tmp_path, monkeyp
     """More than 5 points under the default over two finished seeds: not run on the next (a seed begun is finished)."""
     from activegrasp.experiment import screen, screen_summary
 
-    monkeypatch.setattr(screen_summary, "variant_seeds", lambda out, name: [0, 1])
-    monkeypatch.setattr(screen_summary, "online_minus_default", lambda out, name, seeds: -0.06)
+    monkeypatch.setattr(screen_summary, "variant_seeds", lambda out, name, parts=None: [0, 1])
+    monkeypatch.setattr(screen_summary, "online_minus_default", lambda out, name, seeds, parts=None: -0.06)
     assert screen._stopped(tmp_path, "bald", 2) == [0, 1]
     assert screen._stopped(tmp_path, "bald", 1) is None  # one other seed only
-    monkeypatch.setattr(screen_summary, "online_minus_default", lambda out, name, seeds: -0.04)
+    monkeypatch.setattr(screen_summary, "online_minus_default", lambda out, name, seeds, parts=None: -0.04)
     assert screen._stopped(tmp_path, "bald", 2) is None
-    monkeypatch.setattr(screen_summary, "online_minus_default", lambda out, name, seeds: -0.06)
+    monkeypatch.setattr(screen_summary, "online_minus_default", lambda out, name, seeds, parts=None: -0.06)
     (tmp_path / "stages.json").write_text(json.dumps({"s2/bald/active": {}}))
     assert screen._stopped(tmp_path, "bald", 2) is None
 

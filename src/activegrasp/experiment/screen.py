@@ -119,7 +119,7 @@ def run_screen(parts, out: str | Path, variants: tuple[str, ...] | None = None, 
     from activegrasp.runtime import Runtime
 
     rt = (runtime or Runtime()).resolved()
-    by_seed = _parts(parts)
+    by_seed = _parts(p for p in parts if _is_seed_part(p))
     seeds = tuple(by_seed) if seeds is None else seeds
     missing = [k for k in seeds if k not in by_seed]
     if missing:
@@ -130,10 +130,12 @@ def run_screen(parts, out: str | Path, variants: tuple[str, ...] | None = None, 
     first = next(iter(by_seed.values()))
     owned = OwnedFolder(out, "screen.json", SCREEN_FORMAT, SCREEN_FORMAT_VERSION, "activegrasp screen", key="experiment")
     owned.check(first.settings(), extra={"provenance": provenance()})
+    records = _records_of_every_seed(out, parts, seeds, by_seed)
     exps = {k: _Experiment(by_seed[k].config(), by_seed[k].root, rt) for k in seeds}  # every part checked before a write
     for k, e in exps.items():
         if not e.layout.model("initial", k).is_file():
-            raise InputError(f"{by_seed[k].root} lost its initial model {e.layout.model('initial', k).name}; run its part again")
+            raise InputError(f"{by_seed[k].root} lost its initial model {e.layout.model('initial', k).name}; run its part again "
+                             "(or leave its seed out of --seeds: a records folder only feeds the summary)")
     owned.open()
     import torch  # noqa: F401 - loaded before the machine is read: its kernels and threads are part of it
 
@@ -151,26 +153,52 @@ def run_screen(parts, out: str | Path, variants: tuple[str, ...] | None = None, 
     with rt.session():
         for k in seeds:
             for name in variants:
-                before = _stopped(out, name, k) if name != DEFAULT else None
+                before = _stopped(out, name, k, records) if name != DEFAULT else None
                 if before:
                     why = f"more than {STOP_BELOW:.0%} under the default after seeds {', '.join(map(str, before))}"
                     stages.run(f"s{k}/{name}/stopped", lambda why=why: {"reason": why}, say)
                     continue
                 _variant(exps[k], k, VARIANTS[name], out, stages, rt, say)
-            write_summary(out)
-    return write_summary(out)
+            write_summary(out, records)
+    return write_summary(out, records)
 
 
-def _stopped(out: Path, name: str, k: int) -> list[int] | None:
+def _is_seed_part(path) -> bool:
+    meta = read_json(Path(path) / "experiment.json", hint="give a seed part's folder or a merged records folder")
+    part = (meta.get("config") or {}).get("part")
+    return isinstance(part, str) and part.startswith("seed-")
+
+
+def _records_of_every_seed(out: Path, parts, seeds, by_seed) -> dict[int, Path]:
+    """Seed -> where its part's records are read for the summary: the folders given (seed parts or merged records
+    folders), else the folder the screen ran that seed from, if it is still there. A seed the screen holds whose
+    records are nowhere is refused before anything runs."""
+    from activegrasp.experiment.screen_summary import part_records
+
+    given = part_records(parts)
+    given.update({k: by_seed[k].root for k in seeds})
+    meta = read_json(out / "screen.json") if (out / "screen.json").is_file() else {}
+    found = dict(given)
+    for k, path in ((int(k), Path(p)) for k, p in meta.get("parts", {}).items()):
+        if k in found:
+            continue
+        if not (path / "stages.json").is_file():
+            raise InputError(f"{out} holds seed {k}, whose part was read from {path} and is gone; give that part's folder "
+                             "or its records (a merged records folder, e.g. a checked-in one) as a PART too")
+        found[k] = path
+    return found
+
+
+def _stopped(out: Path, name: str, k: int, records: dict[int, Path] | None = None) -> list[int] | None:
     """The seeds after which variant ``name`` stops before seed ``k`` (two or more others done, its online model more
     than ``STOP_BELOW`` under the default's over them), or None: it runs. A seed it already began is finished."""
     from activegrasp.experiment.screen_summary import online_minus_default, variant_seeds
 
-    done = [s for s in variant_seeds(out, name) if s != k]
+    done = [s for s in variant_seeds(out, name, records) if s != k]
     if len(done) < 2 or (out / "stages.json").is_file() and any(key.startswith(f"s{k}/{name}/") for key in
                                                                 read_json(out / "stages.json")):
         return None
-    d = online_minus_default(out, name, done)
+    d = online_minus_default(out, name, done, records)
     return done if d is not None and d < -STOP_BELOW else None
 
 

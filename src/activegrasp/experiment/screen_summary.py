@@ -263,14 +263,14 @@ def summarise(out: str | Path, parts: dict[int, Path] | None = None) -> dict:
     return res
 
 
-def variant_seeds(out: Path, name: str) -> list[int]:
-    """The seeds on which variant ``name`` has its online model evaluated on every test set."""
-    return list(summarise(out)["variants"].get(name, {}).get("seeds", []))
+def variant_seeds(out: Path, name: str, parts: dict[int, Path] | None = None) -> list[int]:
+    """The seeds on which variant ``name`` has its online model evaluated on every test set (``parts``: as summarise's)."""
+    return list(summarise(out, parts)["variants"].get(name, {}).get("seeds", []))
 
 
-def online_minus_default(out: Path, name: str, seeds) -> float | None:
+def online_minus_default(out: Path, name: str, seeds, parts: dict[int, Path] | None = None) -> float | None:
     """The pooled difference of a variant's online model to the default's over ``seeds`` (None: not all there)."""
-    res = summarise(out)
+    res = summarise(out, parts)
     row = res["variants"].get(name, {})
     if sorted(row.get("seeds", [])) != sorted(seeds):
         return None

@@ -61,6 +61,12 @@ def test_a_variant_is_screened_on_every_seed_against_the_parts_passive_models(sc
     assert 0 <= cal["online"]["predicted"] <= 1 and cal["online"]["gap"] == pytest.approx(cal["online"]["predicted"] - cal["online"]["achieved"])
     md = (out / "summary.md").read_text()
     assert "| uncertainty+success | 0,1 |" in md and "| bald | not run |" in md
+    goals = r["summary"]["targets"]
+    assert len(goals) == 7 and "n18 >= +5, above 0" in goals
+    for m in ("online", "fresh"):
+        assert set(row["targets"][m]) == set(goals) and all(v in (True, False, None) for v in row["targets"][m].values())
+        assert f"| uncertainty+success | {m} |" in md
+    assert row["targets"]["fresh"]["control - initial above -3"] is True  # a fresh fit's control is the initial model
     # the fit after n queries: what the run had asked by then, in query order
     from activegrasp.training import load_grasp_data
 
@@ -160,6 +166,23 @@ def test_a_variant_far_under_the_default_after_two_seeds_stops(tmp_path, monkeyp
     monkeypatch.setattr(screen_summary, "online_minus_default", lambda out, name, seeds, parts=None: -0.06)
     (tmp_path / "stages.json").write_text(json.dumps({"s2/bald/active": {}}))
     assert screen._stopped(tmp_path, "bald", 2) is None
+
+
+def test_the_targets_read_the_lower_bounds_and_name_the_rows_on_fewer_seeds():
+    from activegrasp.experiment.screen_summary import _targets
+
+    def d(diff, lo, n_seeds=2):
+        return {"difference": diff, "ci95": [lo, lo + 0.1], "n_seeds": n_seeds}
+
+    row = {"seeds": [0, 1], "per_seed": {"0": {"queries": {"infeasible_share": 0.01}}, "1": {"queries": {"infeasible_share": 0.03}}},
+           "calibration": {"online": {"gap": 0.10}, "fresh": {"gap": -0.02}, "initial": {"gap": -0.03}},
+           "differences": {"online - passive_n8": d(0.06, 0.01), "online - passive_n2": d(0.03, -0.01), "online - passive_n4": d(0.02, 0.001),
+                           "fresh - passive_n8": d(0.04, 0.01), "fresh - passive_n2": d(0.05, 0.02, n_seeds=1),
+                           "control - initial": d(-0.01, -0.04), "online - control": d(0.05, 0.01), "fresh - initial": None}}
+    t = _targets(row, [2, 4, 6, 8])
+    assert list(t["online"].values()) == [True, False, True, False, True, False, True]
+    assert list(t["fresh"].values()) == [False, True, None, True, None, True, True]  # +4 is under +5; no n4 fit
+    assert t["on_fewer_seeds"] == {"online": [], "fresh": ["n2 above 0"]}
 
 
 def test_a_judged_variant_queries_every_training_object_but_the_judges(seed_parts):

@@ -127,6 +127,58 @@ def _pool(seeds: list[_Seed], get) -> dict | None:
     return out or None
 
 
+def targets(counts: list[int]) -> dict[str, str]:
+    """Issue 31's targets for the chosen default (name: what it asks), at the screen's equal-label points ``counts``
+    (its first two and last: 512, 1,024 and 2,048 at paper scale)."""
+    first, second, last = counts[0], counts[min(1, len(counts) - 1)], counts[-1]
+    return {
+        f"n{last} >= +5, above 0": f"final model - passive given {last} random labels at least +5 points, its interval's lower bound above 0",
+        f"n{first} above 0": f"... given {first}: lower bound above 0",
+        f"n{second} above 0": f"... given {second}: lower bound above 0",
+        "control - initial above -3": "the no-query control - initial model's lower bound above -3 points (a fresh final fit's "
+                                      "control is the initial model)",
+        "active - control above 0": "final model - its control: lower bound above 0",
+        "calibration no worse": "planned-grasp calibration gap no larger in size than the initial model's",
+        "no free grasp < 5 %": "queries whose alternatives all collide: under 5 %",
+    }
+
+
+def _targets(row: dict, counts: list[int]) -> dict:
+    """Which of :func:`targets` a variant's online model and its fresh fit meet (None: not measured)."""
+    d, cal = row["differences"], row["calibration"]
+    nofree = [f["queries"]["infeasible_share"] for f in row["per_seed"].values() if f["queries"].get("infeasible_share") is not None]
+    first, second, last = counts[0], counts[min(1, len(counts) - 1)], counts[-1]
+
+    partial: dict[str, list[str]] = {"online": [], "fresh": []}
+
+    def above(x, bound=0.0, least=None):
+        if not x:
+            return None
+        return bool(x["ci95"][0] > bound and (least is None or x["difference"] >= least))
+
+    def seeds_short(m, names_and_diffs):
+        for name, x in names_and_diffs:
+            if x and x.get("n_seeds", len(row["seeds"])) < len(row["seeds"]):
+                partial[m].append(name)
+
+    out = {}
+    for m in ("online", "fresh"):
+        c, ci = cal.get(m), cal.get("initial")
+        out[m] = dict(zip(targets(counts), (
+            above(d.get(f"{m} - passive_n{last}"), 0.0, 0.05),
+            above(d.get(f"{m} - passive_n{first}")),
+            above(d.get(f"{m} - passive_n{second}")),
+            above(d.get("control - initial"), -0.03) if m == "online" else True,  # fresh: the control is the initial model
+            above(d.get("online - control" if m == "online" else "fresh - initial")),
+            None if not (c and ci) else bool(abs(c["gap"]) <= abs(ci["gap"])),
+            None if not nofree else bool(float(np.mean(nofree)) < 0.05),
+        ), strict=True))
+        names = list(targets(counts))
+        seeds_short(m, [(names[0], d.get(f"{m} - passive_n{last}")), (names[1], d.get(f"{m} - passive_n{first}")),
+                        (names[2], d.get(f"{m} - passive_n{second}"))])
+    return {**out, "on_fewer_seeds": partial}
+
+
 def _calibration(seeds: list[_Seed], get) -> dict | None:
     pr = []
     for s in seeds:
@@ -259,7 +311,9 @@ def summarise(out: str | Path, parts: dict[int, Path] | None = None) -> dict:
                                       f"fresh - passive_n{final}": _diff((per[s.k].get("fresh") or ({},))[0],
                                                                          (s.base.get(f"passive_n{final}") or ({},))[0]),
                                       "queries": _run_facts(out, stages, s, name)} for s in ran}
+        row["targets"] = _targets(row, counts) if counts else {}
         res["variants"][name] = row
+    res["targets"] = targets(counts) if counts else {}
     return res
 
 
@@ -319,6 +373,17 @@ def _markdown(res: dict) -> str:
                  _pp(d.get("online - default")), _pp(d.get("fresh - default fresh")), gap,
                  f"{100 * float(np.mean(nofree)):.1f} %" if nofree else "-", f"{float(np.mean(ent)):.1f}" if ent else "-", f"{wall:.0f}"]
         lines.append("| " + " | ".join(cells) + " |")
+    goals = res.get("targets") or {}
+    if goals:
+        lines += ["", "Issue 31's targets for the chosen default, per variant for its online model and its fresh fit (yes, no; "
+                      "- not measured; * on fewer seeds than the row): " + "; ".join(f"*{k}*: {v}" for k, v in goals.items()) + ".", "",
+                  "| variant | model | " + " | ".join(goals) + " | met |", "|" + "---|" * (len(goals) + 3)]
+        for name, row in res["variants"].items():
+            tg = row.get("targets") or {}
+            for m, t in ((m, t) for m, t in tg.items() if m in ("online", "fresh")):
+                short = tg.get("on_fewer_seeds", {}).get(m, [])
+                marks = ["-" if t[k] is None else ("yes" if t[k] else "no") + ("*" if k in short else "") for k in goals]
+                lines.append(f"| {name} | {m} | " + " | ".join(marks) + f" | {sum(v is True for v in t.values())} of {len(goals)} |")
     judge = [(name, k, f["queries"]) for name, row in res["variants"].items() for k, f in (row.get("per_seed") or {}).items()
              if f["queries"].get("judge_success")]
     if judge:

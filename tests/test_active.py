@@ -332,10 +332,12 @@ def test_the_active_command_writes_a_complete_run(real_run):
     assert r["n_queries"] == 9
     from activegrasp.active import registry
 
-    arms = json.loads((out / "arms.json").read_text())  # the default (ensemble) recipe plays every registered arm
-    assert set(arms) == set(registry.names()) and sum(a["pulls"] for a in arms.values()) == 9
-    for a in arms.values():
-        assert a["pulls"] >= 1 and a["mean_query_time_s"] > 0 and np.isfinite(a["mean_reward"])
+    arms = json.loads((out / "arms.json").read_text())  # the default recipe's mixture: 3 max uncertainty, then max success
+    assert set(arms) <= set(registry.names()) and sum(a["pulls"] for a in arms.values()) == 9
+    pulled = {name: a["pulls"] for name, a in arms.items() if a["pulls"]}
+    assert pulled == {"max_uncertainty": 7, "max_success": 2}
+    for name in pulled:
+        assert arms[name]["mean_query_time_s"] > 0 and np.isfinite(arms[name]["mean_reward"])
 
 
 def test_the_active_command_is_identical_with_two_workers(real_run, tiny_model, tiny_dataset, tmp_path):

@@ -439,7 +439,33 @@ def test_a_run_that_names_no_strategy_plays_its_recipes(monkeypatch):
 
     from activegrasp.active import recipes
 
-    assert {ActiveConfig(objects=("a",), recipe=name).strategy for name in recipes.RECIPES} == {"ucb"}
+    assert {name: ActiveConfig(objects=("a",), recipe=name).strategy for name in recipes.RECIPES} == {
+        "paper": "ucb", "ensemble": "ucb", "teach": "ucb", "ensemble-uncertainty": "uncertainty+success"}
     monkeypatch.setitem(recipes.RECIPES, "ensemble", dataclasses.replace(recipes.RECIPES["ensemble"], strategy="uncertainty+success"))
     assert ActiveConfig(objects=("a",), recipe="ensemble").strategy == "uncertainty+success"
     assert ActiveConfig(objects=("a",), recipe="ensemble", strategy="round-robin").strategy == "round-robin"
+
+
+def test_the_default_recipe_is_the_screens_choice_applied_to_ensemble():
+    """ensemble-uncertainty is the screen's variant uncertainty+success+fallback of the ensemble recipe, nothing else;
+    the experiment knows the same recipes, and its ablations put UCB in place of the recipe's own strategy."""
+    import dataclasses
+
+    from activegrasp.active import recipes
+    from activegrasp.experiment import config
+    from activegrasp.experiment.runner import ablation_strategies
+    from activegrasp.experiment.screen_variants import VARIANTS
+
+    chosen = VARIANTS["uncertainty+success+fallback"]
+    as_screened = dataclasses.replace(recipes.recipe("ensemble", chosen.changes), strategy=chosen.strategy,
+                                      name="ensemble-uncertainty")
+    assert recipes.RECIPES["ensemble-uncertainty"] == as_screened and not chosen.train_changes
+    assert recipes.DEFAULT == config.DEFAULT_RECIPE == "ensemble-uncertainty"
+    assert set(config.RECIPES) == set(recipes.RECIPES)
+    models = ("ensemble", "pessimism", "n_candidates")  # the same models and planner as ensemble
+    assert all(getattr(config.RECIPES["ensemble-uncertainty"], f) == getattr(config.RECIPES["ensemble"], f) for f in models)
+    paper_scale = config.SCALE_PRESETS["paper"].ablations
+    assert ablation_strategies("ensemble", paper_scale) == (*paper_scale, "bald", "thompson")
+    assert ablation_strategies("ensemble-uncertainty", paper_scale) == ("ucb", *paper_scale, "bald", "thompson")
+    assert ablation_strategies("paper", paper_scale) == paper_scale
+    assert ablation_strategies("ensemble-uncertainty", ("round-robin",)) == ("round-robin",)  # tiny: one ablation

@@ -303,7 +303,7 @@ def test_a_recipe_whose_final_fit_is_fresh_fits_its_label_efficiency_points(fini
     active_points = [k for k in stages if k.startswith("label_") and "active_s0_n" in k]
     assert active_points
     (folder / "stages.json").write_text(json.dumps({k: v for k, v in stages.items() if k not in active_points}))
-    monkeypatch.setitem(recipes.RECIPES, "ensemble", dataclasses.replace(recipes.RECIPES["ensemble"], final_fit="fresh"))
+    monkeypatch.setitem(recipes.RECIPES, recipes.DEFAULT, dataclasses.replace(recipes.RECIPES[recipes.DEFAULT], final_fit="fresh"))
     rt = Runtime(quiet=True).resolved()
     exp = _Experiment(ExperimentConfig(scale="tiny"), folder, rt)
     with rt.session():

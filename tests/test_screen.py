@@ -24,7 +24,7 @@ def seed_parts(parts):
 @pytest.fixture(scope="module")
 def screen(seed_parts, tmp_path_factory):
     out = tmp_path_factory.mktemp("screen") / "s"
-    r = last_json(run_cli("screen", str(seed_parts / "seed-0"), str(seed_parts / "reused"), "--variants", "uncertainty+success",
+    r = last_json(run_cli("screen", str(seed_parts / "seed-0"), str(seed_parts / "reused"), "--variants", "uncertainty",
                           "--out", str(out), "--workers", "2", "--quiet", "--json"))
     return out, r
 
@@ -32,21 +32,21 @@ def screen(seed_parts, tmp_path_factory):
 def test_a_variant_is_screened_on_every_seed_against_the_parts_passive_models(screen, seed_parts):
     out, r = screen
     rows = r["summary"]["variants"]
-    assert rows["default"]["seeds"] == rows["uncertainty+success"]["seeds"] == [0, 1]
+    assert rows["default"]["seeds"] == rows["uncertainty"]["seeds"] == [0, 1]
     assert rows["bald"]["seeds"] == []  # not asked for
     stages = json.loads((out / "stages.json").read_text())
     for k in (0, 1):
         assert f"s{k}/default/fresh" in stages and f"s{k}/default/active" not in stages  # the part's own run, fitted afresh
         for name in ("active", "fresh", "eval/novel/online", "eval/builtin/fresh", "eval/novel/online_n6"):
-            assert f"s{k}/uncertainty+success/{name}" in stages, name
-        assert f"s{k}/uncertainty+success/control" not in stages  # the updates are the default's: so is the control
-        for name in ("default/fresh_n6", "default/fresh_n12", "uncertainty+success/fresh_n12", "default/eval/novel/fresh_n6"):
+            assert f"s{k}/uncertainty/{name}" in stages, name
+        assert f"s{k}/uncertainty/control" not in stages  # the updates are the default's: so is the control
+        for name in ("default/fresh_n6", "default/fresh_n12", "uncertainty/fresh_n12", "default/eval/novel/fresh_n6"):
             assert f"s{k}/{name}" in stages, name
         assert all(v["code"]["src_tree"] and v["machine"] for key, v in stages.items() if key.startswith(f"s{k}/"))
-    arms = stages["s0/uncertainty+success/active"]["arms"]
+    arms = stages["s0/uncertainty/active"]["arms"]
     n = sum(a["pulls"] for a in arms.values())
-    assert arms["max_success"]["pulls"] == n // 4 and arms["max_uncertainty"]["pulls"] == n - n // 4
-    row = rows["uncertainty+success"]
+    assert n and arms["max_uncertainty"]["pulls"] == n  # max uncertainty alone, in place of the recipe's mixture
+    row = rows["uncertainty"]
     counts = r["summary"]["label_counts"]
     assert counts == [6, 12, 18]
     for name in ("online - passive_n6", "online - passive_n18", "fresh - passive_n6", "fresh - passive_n12", "fresh - passive_n18",
@@ -60,25 +60,26 @@ def test_a_variant_is_screened_on_every_seed_against_the_parts_passive_models(sc
     cal = row["calibration"]
     assert 0 <= cal["online"]["predicted"] <= 1 and cal["online"]["gap"] == pytest.approx(cal["online"]["predicted"] - cal["online"]["achieved"])
     md = (out / "summary.md").read_text()
-    assert "| uncertainty+success | 0,1 |" in md and "| bald | not run |" in md
+    assert "| uncertainty | 0,1 |" in md and "| bald | not run |" in md and "| ensemble | not run |" in md
+    assert "| fallback |" not in md and "| uncertainty+success |" not in md  # the recipe's own: no change, no row
     goals = r["summary"]["targets"]
     assert len(goals) == 7 and "n18 >= +5, above 0" in goals
     for m in ("online", "fresh"):
         assert set(row["targets"][m]) == set(goals) and all(v in (True, False, None) for v in row["targets"][m].values())
-        assert f"| uncertainty+success | {m} |" in md
+        assert f"| uncertainty | {m} |" in md
     assert row["targets"]["fresh"]["control - initial above -3"] is True  # a fresh fit's control is the initial model
     # the fit after n queries: what the run had asked by then, in query order
     from activegrasp.training import load_grasp_data
 
-    first = load_grasp_data([str(out / "s1" / "uncertainty+success" / "queries_n6.h5")])
-    run = load_grasp_data([str(out / "s1" / "uncertainty+success" / "active" / "active.h5")])
+    first = load_grasp_data([str(out / "s1" / "uncertainty" / "queries_n6.h5")])
+    run = load_grasp_data([str(out / "s1" / "uncertainty" / "active" / "active.h5")])
     assert len(first.labels) == 6 and (first.configs == run.configs[:6]).all() and (first.labels == run.labels[:6]).all()
 
 
 def test_the_screen_run_again_redoes_nothing(screen, seed_parts, tmp_path):
     out, r = screen
     before = (out / "stages.json").read_text()
-    again = last_json(run_cli("screen", str(seed_parts / "seed-0"), str(seed_parts / "reused"), "--variants", "uncertainty+success",
+    again = last_json(run_cli("screen", str(seed_parts / "seed-0"), str(seed_parts / "reused"), "--variants", "uncertainty",
                               "--out", str(out), "--quiet", "--json"))
     assert (out / "stages.json").read_text() == before
     assert again["summary"]["variants"] == json.loads(json.dumps(r["summary"]["variants"]))
@@ -109,7 +110,7 @@ def test_a_seed_whose_part_is_gone_is_read_from_the_records_given(screen, seed_p
     meta["parts"]["1"] = str(tmp_path / "gone")
     (moved / "screen.json").write_text(json.dumps(meta))
     before = (moved / "stages.json").read_text()
-    args = ("--variants", "uncertainty+success", "--seeds", "0", "--out", str(moved), "--quiet")
+    args = ("--variants", "uncertainty", "--seeds", "0", "--out", str(moved), "--quiet")
     p = run_cli("screen", str(seed_parts / "seed-0"), *args, check=False)
     assert p.returncode == 2 and "seed 1, whose part was read from" in p.stderr and len(p.stderr.strip().splitlines()) == 1
     assert (moved / "stages.json").read_text() == before
@@ -209,7 +210,7 @@ def test_a_judged_runs_curve_is_in_the_table(screen, tmp_path):
 
     out = tmp_path / "s"
     shutil.copytree(screen[0], out)
-    f = out / "s0" / "uncertainty+success" / "active" / "updates.jsonl"
+    f = out / "s0" / "uncertainty" / "active" / "updates.jsonl"
     lines = [json.loads(x) for x in f.read_text().splitlines()]
     full = [x for x in lines if x["update"] == "full"]
     assert full
@@ -217,10 +218,10 @@ def test_a_judged_runs_curve_is_in_the_table(screen, tmp_path):
         x.update({"judge_success": 0.25 * (i % 2), "clf_kept_epoch": -1 if i == 0 else 3})
     f.write_text("".join(json.dumps(x) + "\n" for x in lines))
     res = write_summary(out)
-    facts = res["variants"]["uncertainty+success"]["per_seed"]["0"]["queries"]
+    facts = res["variants"]["uncertainty"]["per_seed"]["0"]["queries"]
     assert facts["judge_success"] == [0.25 * (i % 2) for i in range(len(full))]
-    assert "judge_success" not in res["variants"]["uncertainty+success"]["per_seed"]["1"]["queries"]
-    assert "- uncertainty+success, seed 0:" in (out / "summary.md").read_text()
+    assert "judge_success" not in res["variants"]["uncertainty"]["per_seed"]["1"]["queries"]
+    assert "- uncertainty, seed 0:" in (out / "summary.md").read_text()
     assert f"1 of {len(full)} full updates kept their start" in (out / "summary.md").read_text()
 
 
@@ -255,3 +256,21 @@ def test_a_variant_with_training_changes_starts_from_an_initial_model_of_its_own
     assert d["initial - part initial"]["n_seeds"] == 1 and d["control - initial"] != \
         r["summary"]["variants"]["default"]["differences"]["control - initial"]
     assert "Variants from an initial model of their own" in (out / "summary.md").read_text()
+
+
+def test_a_variant_is_a_change_of_the_parts_recipe():
+    """On parts of ensemble the former default is no variant; on parts of ensemble-uncertainty (the screen's choice)
+    the variants it already holds are none, the ensemble recipe is one; naming a variant that changes nothing is refused."""
+    from activegrasp.errors import InputError
+    from activegrasp.experiment.screen_variants import VARIANTS, changing
+
+    on_ensemble = changing("ensemble", None)
+    assert on_ensemble[0] == "default" and "ensemble" not in on_ensemble and "uncertainty+success+fallback" in on_ensemble
+    assert set(on_ensemble) == set(VARIANTS) - {"ensemble"}
+    on_chosen = changing("ensemble-uncertainty", None)
+    assert {"ensemble", "uncertainty", "bald", "random-prior", "judged"} <= set(on_chosen)
+    assert not {"fallback", "uncertainty+success", "uncertainty+success+fallback"} & set(on_chosen)
+    assert "uncertainty+success+fallback+random-prior" in on_chosen  # its random priors are a change
+    assert changing("ensemble-uncertainty", ("default", "ensemble")) == ("default", "ensemble")
+    with pytest.raises(InputError, match="fallback change nothing of the parts' recipe ensemble-uncertainty"):
+        changing("ensemble-uncertainty", ("default", "fallback"))

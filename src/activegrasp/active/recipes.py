@@ -1,4 +1,5 @@
-"""How the active learner asks and learns: the paper's recipe and the ensemble recipe (issue 19).
+"""How the active learner asks and learns: the paper's recipe, the ensemble recipe (issue 19) and the screen's
+choice, the default (issue 31).
 
 ``paper``: the paper's method exactly. Each arm's own reward (squashed objective plus offset), paid
 when the query is planned; colliding queries are labelled failures without re-planning; the round
@@ -21,6 +22,11 @@ the same on the heuristic training split plus all queries; the paper's three arm
   data with the passive model's step schedule (``full_lr``, divided by 10 at 1/3 and 2/3 of
   ``full_epochs``), each ensemble member on its own bootstrap resample.
 * **All registered arms**, the ensemble's BALD and Thompson among them.
+
+``ensemble-uncertainty`` (the default): ``ensemble`` with two changes, chosen by the screen over three seeds
+(``activegrasp screen``, docs/experiment.md): the queries are max uncertainty, every fourth one the planner's own grasp
+(the fixed mixture ``uncertainty+success``, no bandit), and a query whose alternatives all collide is labelled on the
+first free of ``fallback_samples`` prior samples ranked by the planner's objective (not dropped).
 
 ``teach``: the ensemble recipe with updates that do no harm and queries that keep their weight (issue 25).
 
@@ -133,7 +139,15 @@ RECIPES = {
                           query_share=0.25, max_query_weight=4, replans=2, learn_infeasible=True,
                           on_policy=("max_success",), common_draws=True),
 }
-DEFAULT = "ensemble"
+FALLBACK_SAMPLES = 128
+"""Prior samples of ``fallback_samples`` where a recipe or a screen variant turns it on (ours: enough that a tray's,
+6 % of whose heuristic grasps are free, holds a free one; scoring them is one batched forward pass, checking them the
+oracle's collision test alone)."""
+RECIPES["ensemble-uncertainty"] = dataclasses.replace(RECIPES["ensemble"], name="ensemble-uncertainty",
+                                                      strategy="uncertainty+success", fallback_samples=FALLBACK_SAMPLES)
+"""The screen's choice (issue 31): ``ensemble`` with its queries max uncertainty, every fourth the planner's own grasp
+(no bandit), and a query whose alternatives all collide labelled on the first free of the prior's samples."""
+DEFAULT = "ensemble-uncertainty"
 CHANGEABLE = ("round_epochs", "round_lr", "replay", "full_schedule", "full_epochs", "full_lr", "patience", "query_share",
               "max_query_weight", "replans", "learn_infeasible", "on_policy", "common_draws", "min_distance", "n_candidates",
               "fallback_samples", "full_start", "softrank", "judge_scenes", "judge_selects", "reward", "final_fit")

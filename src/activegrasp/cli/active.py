@@ -23,9 +23,12 @@ def add_arguments(p) -> None:
     p.add_argument("--lr", type=_args.positive_float, default=1e-5, help="learning rate of the updates (default 1e-5)")
     p.add_argument("--batch-size", type=pi, default=16, help="batch of the updates (default 16)")
     from activegrasp.active import registry
+    from activegrasp.active.recipes import DEFAULT, RECIPES
 
-    p.add_argument("--recipe", default="ensemble", choices=["ensemble", "teach", "paper"],
-                   help="ensemble (default: collision-checked diverse queries, rewards from the labels' surprise, "
+    p.add_argument("--recipe", default=DEFAULT, choices=list(RECIPES),
+                   help="ensemble-uncertainty (default: ensemble whose queries are max uncertainty, every fourth the "
+                        "planner's own grasp, with no bandit, and a free prior sample labelled where every alternative "
+                        "collides), ensemble (collision-checked diverse queries, rewards from the labels' surprise, "
                         "updates that learn, every registered arm; needs an ensemble model for bald and thompson), "
                         "teach (ensemble with full updates that fine-tune under early stopping on the initial model's "
                         "held-out objects, queries that keep their weight, re-planned when none is free) or "
@@ -37,7 +40,8 @@ def add_arguments(p) -> None:
     p.add_argument("--arms", default=None, help="comma-separated arms (default: the recipe's); registered: "
                                                 + ", ".join(registry.names()))
     p.add_argument("--strategy", default=None, choices=list(registry.strategies()),
-                   help="ucb, round-robin, random, one arm alone or a mixture (default: the recipe's; ucb for every recipe so far)")
+                   help="ucb, round-robin, random, one arm alone or a mixture (default: the recipe's; uncertainty+success for "
+                        "ensemble-uncertainty, ucb for the others)")
     p.add_argument("--ucb-c", type=_args.nonneg_float, default=math.sqrt(2), help="UCB exploration constant (default sqrt 2)")
     p.add_argument("--squash-base", type=_args.positive_float, default=None, help="reward squash 1/(1+base^-x) (default: ArmConfig)")
     p.add_argument("--success-offset", type=_args.finite_float, default=0.35)

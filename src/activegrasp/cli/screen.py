@@ -13,7 +13,8 @@ def add_arguments(p) -> None:
     p.add_argument("parts", nargs="+", metavar="PART", help="the folders of finished seed parts of one experiment (experiment --part seed-K)")
     p.add_argument("--out", required=True, help="the screen folder (created; an existing one of the same experiment is resumed)")
     p.add_argument("--variants", default=None, metavar="V,V,...",
-                   help=f"which variants (default: every one; `default`, the recipe as it is, always): {', '.join(VARIANTS)}")
+                   help=f"which variants (default: every one that changes the parts' recipe; `default`, the recipe as it is, "
+                        f"always): {', '.join(VARIANTS)}")
     p.add_argument("--seeds", default=None, metavar="K,K,...", help="which of the parts' seeds, in this order (default: every part's)")
     p.add_argument("--summary-only", action="store_true",
                    help="write summary.md and summary.json from what the folder holds now, reading each seed's part records "

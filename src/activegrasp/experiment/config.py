@@ -52,8 +52,12 @@ RECIPES = {
                     "update's grasps, queries re-planned twice when no alternative is free and learnt as failures when none "
                     "is, max-success queries in the planner's order, and the heuristic bootstrap resamples shared with the "
                     "no-query control"),
+    "ensemble-uncertainty": Recipe("ensemble-uncertainty", 5, 1.0, 0, "the ensemble recipe's models, planner and updates; "
+                                   "its queries max uncertainty, every fourth one the planner's own grasp (no bandit), "
+                                   "and a query whose alternatives all collide labelled on the first free of 128 prior "
+                                   "samples (the screen's choice, issue 31)"),
 }
-DEFAULT_RECIPE = "ensemble"
+DEFAULT_RECIPE = "ensemble-uncertainty"
 
 
 ENCODERS = ("shared", "per-seed")
@@ -87,7 +91,7 @@ class ScaleConfig:
     poses_per_object: int  # of the paper's 8 test objects
     map_starts: int = 16
     map_iter: int = 40
-    ablations: tuple[str, ...] = ()  # bandit strategies run in place of UCB (seed 0), evaluated on the built-in test set
+    ablations: tuple[str, ...] = ()  # strategies run in place of the recipe's (seed 0), evaluated on the built-in test set
     novel_objects: tuple[str, ...] | None = None  # None: the whole built-in novel set
     poses_large: int = 5  # poses per object of the novel and mesh sets (many objects: objects, not poses, resolve)
     seeds: int = 1  # learning seeds when --seeds is not given

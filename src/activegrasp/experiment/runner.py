@@ -21,7 +21,7 @@
        the prior weight of the MAP objective swept for the passive and
        active models (seed 0)                                                sweep/*.json
        bandit ablations: active learning from the seed-0 initial model with
-       round-robin, random and each arm alone in place of UCB                 ablation_<strategy>/
+       round-robin, random and each arm alone in place of the recipe's        ablation_<strategy>/
     4. entropy of the active queries against the heuristic data, pictures, the report.
 
 Every path and stage key comes from :mod:`activegrasp.experiment.layout`; every stage's record says
@@ -457,7 +457,7 @@ class _Experiment:
                     kind="sweep", method=method, prior_weight=w, test_set=SECONDARY_SET)
 
     def ablations(self) -> None:
-        """The seed-0 active run with another query strategy in place of UCB."""
+        """The seed-0 active run with another query strategy in place of the recipe's (UCB but for ensemble-uncertainty)."""
         from activegrasp.active import SimOracle, run_active
 
         L = self.layout
@@ -478,9 +478,7 @@ class _Experiment:
             self.stage(L.ablation_stage(strategy), ablation, kind="ablation", test_set=SECONDARY_SET)
 
     def ablation_strategies(self) -> tuple[str, ...]:
-        """The scale's ablations, and with the ensemble recipes (at the scales that ablate) their new arms alone."""
-        extra = ("bald", "thompson") if self.config.recipe != "paper" and len(self.sz.ablations) > 1 else ()
-        return (*self.sz.ablations, *extra)
+        return ablation_strategies(self.config.recipe, self.sz.ablations)
 
     def runs_with_queries(self, chains) -> dict[str, Path]:
         runs = {self.layout.learn_stage("active", k): self.layout.run_dir("active", k) for k in chains}
@@ -635,3 +633,15 @@ def _eval_summary(r: dict) -> dict:
             "n_objects": o["n_objects"], "results_file": r.get("results_file"),
             # the workers plan and simulate side by side: their planning seconds, summed (not wall time)
             "worker_time_s": {"planning": round(r["plan_time_s"]["mean"] * o["n"], 2)}}
+
+
+def ablation_strategies(recipe_name: str, ablations: tuple[str, ...]) -> tuple[str, ...]:
+    """The scale's ablations, and with the ensemble recipes (at the scales that ablate) their new arms alone; with a
+    recipe whose own strategy is not UCB (``ensemble-uncertainty``), UCB first, and never the recipe's own."""
+    from activegrasp.active.recipes import recipe
+
+    own = recipe(recipe_name).strategy
+    many = len(ablations) > 1
+    extra = ("bald", "thompson") if recipe_name != "paper" and many else ()
+    ucb = ("ucb",) if own != "ucb" and many else ()
+    return tuple(s for s in (*ucb, *ablations, *extra) if s != own)

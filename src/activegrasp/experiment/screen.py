@@ -32,6 +32,7 @@ from activegrasp.experiment.screen_variants import (
     STOP_BELOW,
     VARIANTS,
     Variant,
+    changing,
     eval_file,
     run_dir,
     variant_names,
@@ -125,9 +126,9 @@ def run_screen(parts, out: str | Path, variants: tuple[str, ...] | None = None, 
     if missing:
         raise InputError(f"--seeds {','.join(map(str, missing))}: no part of that seed given (parts: seeds "
                          f"{', '.join(map(str, by_seed))})")
-    variants = tuple(VARIANTS) if variants is None else variants
     out = Path(out)
     first = next(iter(by_seed.values()))
+    variants = changing(first.config().recipe, variants)
     owned = OwnedFolder(out, "screen.json", SCREEN_FORMAT, SCREEN_FORMAT_VERSION, "activegrasp screen", key="experiment")
     owned.check(first.settings(), extra={"provenance": provenance()})
     records = _records_of_every_seed(out, parts, seeds, by_seed)

@@ -236,7 +236,7 @@ def summarise(out: str | Path, parts: dict[int, Path] | None = None) -> dict:
     """The screen's table from what its folder and its parts hold now (variants and seeds so far). ``parts``: where
     each seed's part records are now (a part's folder, or a merged records folder holding it), in place of the
     folders the screen ran from (``screen.json``)."""
-    from activegrasp.experiment.screen_variants import DEFAULT, VARIANTS
+    from activegrasp.experiment.screen_variants import DEFAULT, VARIANTS, changing
 
     out = Path(out)
     meta = read_json(out / "screen.json", hint="not an activegrasp screen folder")
@@ -253,8 +253,10 @@ def summarise(out: str | Path, parts: dict[int, Path] | None = None) -> dict:
            "label_counts": counts, "variants": {}}
     default_online = {s.k: s.default.get("online") for s in seeds}
     default_fresh = {s.k: s.default.get("fresh") for s in seeds}
-    recipe_strategy = active_recipe((meta.get("experiment") or {}).get("recipe") or "ensemble").strategy
-    for name, v in VARIANTS.items():
+    recipe_name = (meta.get("experiment") or {}).get("recipe") or "ensemble"
+    recipe_strategy = active_recipe(recipe_name).strategy
+    for name in changing(recipe_name, None):  # a variant that changes nothing of the parts' recipe has no row
+        v = VARIANTS[name]
         models = ("online", "fresh", *(f"online_n{n}" for n in counts), *(f"fresh_n{n}" for n in counts),
                   *(("control",) if v.own_control else ()), *(("initial",) if v.own_initial else ()))
         per = {s.k: s.variant(name, models) for s in seeds}

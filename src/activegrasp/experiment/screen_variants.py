@@ -5,6 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from activegrasp.active.recipes import FALLBACK_SAMPLES
 from activegrasp.errors import InputError
 
 UPDATE_FIELDS = frozenset({"round_epochs", "round_lr", "replay", "full_schedule", "full_epochs", "full_lr", "patience",
@@ -16,9 +17,6 @@ STOP_BELOW = 0.05
 RANDOM_PRIOR_SCALE = 1.0
 """beta of the ``random-prior`` variant: untrained, a random prior network's logits differ by about one between
 members (ours, not tuned: Osband et al. choose it by validation)."""
-FALLBACK_SAMPLES = 128
-"""Prior samples of the ``fallback`` variant (ours: enough that a tray's, 6 % of whose heuristic grasps are free, holds
-a free one; scoring them is one batched forward pass, checking them the oracle's collision test alone)."""
 DEFAULT = "default"
 
 
@@ -71,13 +69,17 @@ VARIANTS = {v.name: v for v in (
     Variant("uncertainty+success+fallback+random-prior", "uncertainty+success, fallback and random-prior together",
             strategy="uncertainty+success", changes={"fallback_samples": FALLBACK_SAMPLES},
             train_changes={"random_prior_scale": RANDOM_PRIOR_SCALE}),
+    # on parts of the recipe the screen chose (ensemble-uncertainty): the recipe it replaced, as a variant
+    Variant("ensemble", "the UCB bandit over every arm, and a query whose alternatives all collide dropped: the ensemble "
+            "recipe, the default before the screen (a change only on parts of another recipe)", strategy="ucb",
+            changes={"fallback_samples": 0}),
 )}
 
 
-def variant_names(text: str | None) -> tuple[str, ...]:
-    """``--variants a,b`` (default: all), the default first."""
+def variant_names(text: str | None) -> tuple[str, ...] | None:
+    """``--variants a,b``, the default first (None: every variant that changes the parts' recipe, :func:`changing`)."""
     if text is None:
-        return tuple(VARIANTS)
+        return None
     names = [s.strip() for s in text.split(",") if s.strip()]
     bad = [n for n in names if n not in VARIANTS]
     if bad or not names:
@@ -91,3 +93,23 @@ def run_dir(out: Path, k: int, name: str) -> Path:
 
 def eval_file(out: Path, k: int, name: str, set_name: str, model: str) -> Path:
     return run_dir(out, k, name) / "eval" / set_name / f"{model}.json"
+
+
+def changing(recipe_name: str, names: tuple[str, ...] | None) -> tuple[str, ...]:
+    """Of ``names`` (None: every variant), the default and those that change recipe ``recipe_name``; naming one that
+    changes nothing of it (its row would be the default's, e.g. ``fallback`` on ensemble-uncertainty) is refused."""
+    from activegrasp.active.recipes import recipe
+
+    base = recipe(recipe_name)
+
+    def changes(v: Variant) -> bool:
+        rec = recipe(recipe_name, v.changes)
+        return v.name == DEFAULT or bool(v.train_changes) or rec != base or (v.strategy or base.strategy) != base.strategy
+
+    if names is None:
+        return tuple(n for n, v in VARIANTS.items() if changes(v))
+    same = [n for n in names if not changes(VARIANTS[n])]
+    if same:
+        raise InputError(f"--variants {','.join(same)} change nothing of the parts' recipe {recipe_name} (their rows would "
+                         f"be the default's); the variants that change it: {', '.join(changing(recipe_name, None))}")
+    return names

@@ -114,10 +114,13 @@ def _ablation_section(rep: _Report, evals: dict) -> None:
     if not abl:
         return
     L = rep.layout
+    from activegrasp.active.recipes import recipe
+
+    own = recipe(rep.exp.get("recipe") or "ensemble").strategy  # the active model's strategy: ucb but for ensemble-uncertainty
     ucb = [(k, r) for k, r in evals.get(SECONDARY_SET, {}).get("active", []) if k == 0]
     rows = []
     if ucb and (L.run_dir("active", 0) / "arms.json").is_file():
-        rows.append(("ucb (the active model)", _load(L.run_dir("active", 0) / "arms.json"), ucb[0][1], None))
+        rows.append((f"{own} (the active model)", _load(L.run_dir("active", 0) / "arms.json"), ucb[0][1], None))
     for rec in abl:
         f = L.ablation_file(rec["strategy"])
         res = rep.result(f) if f.is_file() else None
@@ -125,10 +128,10 @@ def _ablation_section(rep: _Report, evals: dict) -> None:
         rows.append((rec["strategy"], rec["arms"], res, test))
     names = list(dict.fromkeys(a for _, arms, _, _ in rows for a in arms))  # every arm any run played, in order
     rep.md += [f"## Bandit ablations (seed 0, {SECONDARY_SET} test set)", "",
-               "Active learning from the same initial model with another query strategy in place of UCB; the difference "
-               "from the UCB model on the same scenes, with its interval over objects and the sign-flip test.", "",
+               f"Active learning from the same initial model with another query strategy in place of the recipe's ({own}); the "
+               "difference from the active model on the same scenes, with its interval over objects and the sign-flip test.", "",
                f"| strategy | pulls ({' / '.join(a.replace('_', ' ') for a in names)}) | query success | "
-               "test success [95 % CI over objects] | − UCB [points] | p |", "|---|---|---|---|---|---|"]
+               f"test success [95 % CI over objects] | − {own} [points] | p |", "|---|---|---|---|---|---|"]
     for name, arms, res, test in rows:
         pulls = " / ".join(str(arms.get(a, {}).get("pulls", 0)) for a in names)
         n_q = sum(arms.get(a, {}).get("pulls", 0) for a in arms)

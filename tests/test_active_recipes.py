@@ -461,7 +461,8 @@ def test_the_default_recipe_is_the_screens_choice_applied_to_ensemble():
                                       name="ensemble-uncertainty")
     assert recipes.RECIPES["ensemble-uncertainty"] == as_screened and not chosen.train_changes
     assert recipes.DEFAULT == config.DEFAULT_RECIPE == "ensemble-uncertainty"
-    assert set(config.RECIPES) == set(recipes.RECIPES)
+    assert set(config.RECIPES) == set(recipes.RECIPES) == set(recipes.SUMMARIES)  # every recipe in the commands' help
+    assert recipes.recipes_help().startswith("ensemble-uncertainty (default, ")
     models = ("ensemble", "pessimism", "n_candidates")  # the same models and planner as ensemble
     assert all(getattr(config.RECIPES["ensemble-uncertainty"], f) == getattr(config.RECIPES["ensemble"], f) for f in models)
     paper_scale = config.SCALE_PRESETS["paper"].ablations

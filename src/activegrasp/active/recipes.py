@@ -148,6 +148,23 @@ RECIPES["ensemble-uncertainty"] = dataclasses.replace(RECIPES["ensemble"], name=
 """The screen's choice (issue 31): ``ensemble`` with its queries max uncertainty, every fourth the planner's own grasp
 (no bandit), and a query whose alternatives all collide labelled on the first free of the prior's samples."""
 DEFAULT = "ensemble-uncertainty"
+SUMMARIES = {
+    "ensemble-uncertainty": "the screen's choice: ensemble whose queries are max uncertainty, every fourth the planner's own "
+                            "grasp, with no bandit, and a free prior sample labelled where every alternative collides",
+    "ensemble": "5 bootstrap classifier members planned on their lower confidence bound; collision-checked, diverse queries "
+                "chosen by the UCB bandit over every registered arm (bald and thompson need an ensemble), rewarded by the "
+                "labels' surprise; updates that learn",
+    "teach": "ensemble with full updates that fine-tune under early stopping on the initial model's held-out objects, "
+             "queries that keep their weight, re-planned when none is free",
+    "paper": "the paper's method exactly: one network, MAP, the paper's arms, rewards and updates",
+}
+"""One line per recipe, for the commands' help."""
+
+
+def recipes_help() -> str:
+    """Every recipe and its line, the default first."""
+    names = [DEFAULT, *(n for n in RECIPES if n != DEFAULT)]
+    return ", ".join(f"{n} ({'default, ' if n == DEFAULT else ''}{SUMMARIES[n]})" for n in names)
 CHANGEABLE = ("round_epochs", "round_lr", "replay", "full_schedule", "full_epochs", "full_lr", "patience", "query_share",
               "max_query_weight", "replans", "learn_infeasible", "on_policy", "common_draws", "min_distance", "n_candidates",
               "fallback_samples", "full_start", "softrank", "judge_scenes", "judge_selects", "reward", "final_fit")

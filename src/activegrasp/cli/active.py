@@ -23,16 +23,10 @@ def add_arguments(p) -> None:
     p.add_argument("--lr", type=_args.positive_float, default=1e-5, help="learning rate of the updates (default 1e-5)")
     p.add_argument("--batch-size", type=pi, default=16, help="batch of the updates (default 16)")
     from activegrasp.active import registry
-    from activegrasp.active.recipes import DEFAULT, RECIPES
+    from activegrasp.active.recipes import DEFAULT, RECIPES, recipes_help
 
     p.add_argument("--recipe", default=DEFAULT, choices=list(RECIPES),
-                   help="ensemble-uncertainty (default: ensemble whose queries are max uncertainty, every fourth the "
-                        "planner's own grasp, with no bandit, and a free prior sample labelled where every alternative "
-                        "collides), ensemble (collision-checked diverse queries, rewards from the labels' surprise, "
-                        "updates that learn, every registered arm; needs an ensemble model for bald and thompson), "
-                        "teach (ensemble with full updates that fine-tune under early stopping on the initial model's "
-                        "held-out objects, queries that keep their weight, re-planned when none is free) or "
-                        "paper (the paper's method exactly; --epochs, --lr and --batch-size are its update's)")
+                   help=recipes_help() + "; with paper, --epochs, --lr and --batch-size are its update's")
     p.add_argument("--final-fit", default=None, choices=["online", "fresh"],
                    help="the final model: the last round's heads (online, every recipe's default) or fitted from scratch as "
                         "--model was (its settings, seed, encoder, held-out objects) on --data plus the run's labels (fresh: "

@@ -11,7 +11,7 @@ HELP = "the paper's experiment: heuristic data, initial / passive / active / con
 
 def add_arguments(p) -> None:
     # the experiment's recipes are the active learner's, by name
-    from activegrasp.active.recipes import DEFAULT, RECIPES
+    from activegrasp.active.recipes import DEFAULT, RECIPES, recipes_help
 
     p.add_argument("--scale", default="small", choices=["tiny", "small", "paper"], help="sizes of every stage (default small)")
     p.add_argument("--out", required=True, help="experiment folder (created; an existing one of the same settings is resumed)")
@@ -25,12 +25,7 @@ def add_arguments(p) -> None:
     p.add_argument("--poses", type=_args.count(1000), default=None,
                    help="poses per object of every test set (default: the scale's; paper 25 for the paper's 8, 5 for the others)")
     p.add_argument("--recipe", default=DEFAULT, choices=list(RECIPES),
-                   help="how the models are made and planned with and how the active learner learns: ensemble-uncertainty "
-                        "(default, the screen's choice: ensemble's models and updates, queries of max uncertainty with every "
-                        "fourth the planner's own, no bandit, a free prior sample labelled where every alternative collides), "
-                        "ensemble (5 bootstrap classifier members, plans on their lower confidence bound, the UCB bandit over "
-                        "every arm), teach (the same models; updates that fine-tune under early stopping on held-out objects, "
-                        "queries that keep their weight) or paper (the paper's method exactly: one network, MAP)")
+                   help="how the models are made and planned with and how the active learner learns: " + recipes_help())
     p.add_argument("--initial-sets", type=_args.count(100), default=None,
                    help="heuristic sets the initial model (and the shared encoder) trains on (default: the scale's, paper 5 of "
                         "10; 1 is the low-data setting: 924 grasps at paper scale, where queries have room to show)")

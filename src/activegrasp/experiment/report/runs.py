@@ -52,7 +52,10 @@ def _bandit_section(rep: _Report) -> None:
         if not (run / "arms.json").is_file():
             continue
         arms = _load(run / "arms.json")
-        rep.md += [f"## Bandit statistics, {run.name} (paper Table I)", "", *arm_table(arms), ""]
+        strategy = ((_load(run / "run.json").get("run") or {}).get("config") or {}).get("strategy") if (run / "run.json").is_file() else None
+        played = ("" if strategy in (None, "ucb") else
+                  f"The queries' strategy is `{strategy}`, not the bandit: the rewards are recorded, not acted on.")
+        rep.md += [f"## Bandit statistics, {run.name} (paper Table I)", "", *([played, ""] if played else []), *arm_table(arms), ""]
         ups = _load_lines(run / "updates.jsonl")
         if ups:
             rep.md += update_table(ups) + [""]

@@ -32,7 +32,7 @@ def test_the_report_has_every_section_with_numbers(tiny_experiment):
     md = (out / "report.md").read_text()
     for section in ("## Success on the test objects (builtin, 2 objects)", "## Success on the test objects (novel, 2 objects)",
                     "### Which differences survive (builtin, 1 learning seed(s))", "| active − control |", "**Statistics.**",
-                    "## Diversity", "## Bandit ablations", "| round-robin |", "## Bandit statistics", "## Stages",
+                    "## Diversity", "## Bandit ablations", "| round-robin |", "## Arm statistics, active_s0 (paper Table I's columns)", "## Stages",
                     "The queries' strategy is `uncertainty+success`, not the bandit"):  # the default recipe's mixture
         assert section in md, section
     for method in ("| heuristic |", "| initial |", "| passive |", "| active |", "| control |"):

@@ -53,9 +53,10 @@ def _bandit_section(rep: _Report) -> None:
             continue
         arms = _load(run / "arms.json")
         strategy = ((_load(run / "run.json").get("run") or {}).get("config") or {}).get("strategy") if (run / "run.json").is_file() else None
-        played = ("" if strategy in (None, "ucb") else
-                  f"The queries' strategy is `{strategy}`, not the bandit: the rewards are recorded, not acted on.")
-        rep.md += [f"## Bandit statistics, {run.name} (paper Table I)", "", *([played, ""] if played else []), *arm_table(arms), ""]
+        bandit = strategy in (None, "ucb")
+        played = "" if bandit else f"The queries' strategy is `{strategy}`, not the bandit: the rewards are recorded, not acted on."
+        title = f"Bandit statistics, {run.name} (paper Table I)" if bandit else f"Arm statistics, {run.name} (paper Table I's columns)"
+        rep.md += [f"## {title}", "", *([played, ""] if played else []), *arm_table(arms), ""]
         ups = _load_lines(run / "updates.jsonl")
         if ups:
             rep.md += update_table(ups) + [""]

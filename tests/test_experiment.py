@@ -190,7 +190,7 @@ def test_report_json_holds_the_numbers_the_markdown_shows(tiny_experiment):
         j = rep["success"]["pooled"][method]
         lo, hi = j["ci95_objects"]
         assert cells[1] == f"{100 * j['success_rate']:.1f} % [{100 * lo:.0f}, {100 * hi:.0f}]", method
-        assert cells[2].startswith(f"{j['n']} (")
+        assert cells[2] == ", ".join(f"{100 * x:.1f}" for x in j["per_seed"]) and cells[4].startswith(f"{j['n']} (")
     tables = {}  # "### Which differences survive (set, ...)" and the pooled table: comparison -> cells
     current = None
     for line in md.splitlines():

@@ -61,13 +61,13 @@ def _success_section(rep: _Report, set_name: str, by_method: dict[str, list]) ->
     md = rep.md
     n_obj = len(by_method[present[0]][0][1]["objects"]) if present else 0
     md += [f"## Success on the test objects ({set_name}, {n_obj} objects)", "",
-           "| method | success over objects x seeds [95 % CI] | per seed | mean ± std over seeds | attempts (effective) | "
+           "| method | success over objects x seeds [95 % CI] | per seed | mean ± sd over seeds | attempts (effective) | "
            "design effect | side / overhead (seed 0) | paper |", "|---|---|---|---|---|---|---|---|"]
     for m in present:
         runs = by_method[m]
         pooled = _pooled(runs)
         rates = [r["overall"]["success_rate"] for _, r in runs]
-        spread = f"{100 * np.mean(rates):.1f} ± {100 * np.std(rates):.1f}" if len(rates) > 1 else "-"
+        spread = _spread(rates)
         r0 = runs[0][1]["overall"]
         deff = "-" if pooled["design_effect"] is None else f"{pooled['design_effect']:.1f}"
         rep.data["success"].setdefault(set_name, {})[m] = _rate_json(pooled, rates)
@@ -156,6 +156,21 @@ def _success_section(rep: _Report, set_name: str, by_method: dict[str, list]) ->
     rep.save(fig, f"calibration_{set_name}.png", f"Calibration of the models, {set_name}")
 
 
+def _spread(rates: list[float]) -> str:
+    """Mean ± sample standard deviation over the learning seeds, in points ("-" for one seed)."""
+    return f"{100 * np.mean(rates):.1f} ± {100 * np.std(rates, ddof=1):.1f}" if len(rates) > 1 else "-"
+
+
+def _per_seed_rates(runs: list[tuple[int | None, dict]]) -> list[float]:
+    """One method's success per learning seed over every test set at once (attempts pooled), in seed order."""
+    k_n: dict = {}
+    for k, r in runs:
+        got = k_n.setdefault(k, [0, 0])
+        got[0] += sum(bool(s["success"]) for s in r.get("scenes", []))
+        got[1] += len(r.get("scenes", []))
+    return [k / n for _, (k, n) in sorted(k_n.items(), key=lambda x: (x[0] is None, x[0] or 0)) if n]
+
+
 def _pooled_section(rep: _Report, evals: dict) -> None:
     """The headline: every method and the paired differences over the objects of every test set at once
     (86 objects at paper scale with the YCB meshes resolve what the paper's 8 cannot)."""
@@ -169,21 +184,24 @@ def _pooled_section(rep: _Report, evals: dict) -> None:
     n_obj = sum(len(by_m[next(iter(by_m))][0][1]["objects"]) for by_m in evals.values())
     md = rep.md
     md += [f"## Pooled over every test set ({', '.join(evals)}: {n_obj} objects)", "",
-           "| method | success over objects x seeds [95 % CI] | attempts (effective) |", "|---|---|---|"]
+           "| method | success over objects x seeds [95 % CI] | per seed | mean ± sd over seeds | attempts (effective) |", "|---|---|---|---|---|"]
     for m in present:
         pooled = _pooled(by_method[m])
-        rep.data["success"].setdefault("pooled", {})[m] = _rate_json(pooled, [])
-        md.append(f"| {m} | {_pct(pooled['success_rate'])} {_ci(pooled['ci95_objects'])} | {pooled['n']} ({pooled['effective_n']:.0f}) |")
+        rates = _per_seed_rates(by_method[m])
+        rep.data["success"].setdefault("pooled", {})[m] = _rate_json(pooled, rates)
+        md.append(f"| {m} | {_pct(pooled['success_rate'])} {_ci(pooled['ci95_objects'])} | {', '.join(f'{100 * x:.1f}' for x in rates)} | "
+                  f"{_spread(rates)} | {pooled['n']} ({pooled['effective_n']:.0f}) |")
     md.append("")
     rows = [(a, b, _comparison(by_method[a], by_method[b])) for a, b in COMPARISONS if by_method.get(a) and by_method.get(b)]
     rows = [r for r in rows if r[2]]
     if rows:
-        md += ["| comparison (pooled) | mean [95 % CI over objects x seeds] | wins / losses (scenes) | objects | p (sign flip) | verdict |",
-               "|---|---|---|---|---|---|"]
+        md += ["| comparison (pooled) | mean [95 % CI over objects x seeds] | per seed | wins / losses (scenes) | objects | p (sign flip) | "
+               "verdict |", "|---|---|---|---|---|---|---|"]
         for a, b, c in rows:
             rep.data["differences"].setdefault("pooled", {})[f"{a} - {b}"] = _difference_json(c)
             ci = "-" if not np.isfinite(c["ci95"][0]) else f"[{100 * c['ci95'][0]:+.1f}, {100 * c['ci95'][1]:+.1f}]"
-            md.append(f"| {a} − {b} | {100 * c['difference']:+.1f} {ci} | {c['wins']} / {c['losses']} | {c['n_objects']} | "
+            per_seed = ", ".join(f"{100 * x:+.1f}" for x in c["per_seed"]) if len(c["per_seed"]) > 1 else "-"
+            md.append(f"| {a} − {b} | {100 * c['difference']:+.1f} {ci} | {per_seed} | {c['wins']} / {c['losses']} | {c['n_objects']} | "
                       f"{c['p_value']:.3g} | {c['verdict']} |")
         md.append("")
 

@@ -213,3 +213,36 @@ def test_the_fallback_labels_a_free_prior_sample_when_every_plan_collides(tiny_m
     off = tmp_path / "off"  # without the fallback every query is a colliding failure
     run_active(_cfg(recipe="teach"), tiny_model[0], [str(tiny_dataset)], off, OnlyPriorSamplesAreFree(), quiet=True)
     assert (_rows(off)["feasible"] == 0).all() and [u["fallback"] for u in _updates(off)] == [0] * 4
+
+
+def test_a_round_killed_while_it_learns_counts_its_replans_and_fallbacks_when_resumed(tiny_model, tiny_dataset, tmp_path,
+                                                                                    monkeypatch):
+    """Interrupted in the last round's update (every query of the round stored, its update line not written), then
+    resumed: the update's line counts the round's re-plans and fallbacks as the uninterrupted run's does, from
+    tries.jsonl (the resumed round plans and labels nothing)."""
+    from activegrasp.active import journal
+
+    cfg = _cfg(recipe="teach", recipe_changes={"fallback_samples": 12})
+    ref, cut = tmp_path / "ref", tmp_path / "cut"
+    run_active(cfg, tiny_model[0], [str(tiny_dataset)], ref, OnlyPriorSamplesAreFree(), quiet=True)
+    real = journal._update_round
+
+    def dies_in_the_last_update(model, r, *args, **kw):
+        if r == cfg.rounds - 1:
+            raise KeyboardInterrupt
+        return real(model, r, *args, **kw)
+
+    monkeypatch.setattr(journal, "_update_round", dies_in_the_last_update)
+    with pytest.raises(KeyboardInterrupt):
+        run_active(cfg, tiny_model[0], [str(tiny_dataset)], cut, OnlyPriorSamplesAreFree(), quiet=True)
+    monkeypatch.setattr(journal, "_update_round", real)
+    assert len(_updates(cut)) == cfg.rounds - 1 and len(_rows(cut)["label"]) == cfg.rounds * cfg.queries_per_round
+    resumed = OnlyPriorSamplesAreFree()
+    run_active(cfg, tiny_model[0], [str(tiny_dataset)], cut, resumed, quiet=True)
+    assert resumed.labelled == 0
+
+    def counts(run_dir):
+        return [(u["round"], u["replanned"], u["fallback"], u["no_free_grasp"]) for u in _updates(run_dir)]
+
+    assert counts(cut) == counts(ref) == [(r, 4, 4, 0) for r in range(cfg.rounds)]
+    _same_run(ref, cut)

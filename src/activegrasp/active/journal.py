@@ -123,6 +123,8 @@ class ActiveJournal:
                 self.paid = t + 1
         rewrite_jsonl(run.file("bandit.jsonl"), log_lines)
         rewrite_jsonl(run.file("updates.jsonl"), [x for x in _read_jsonl(run.file("updates.jsonl")) if x["round"] < k])
+        if run.file("tries.jsonl").is_file():  # the tries of the stored queries; the rest are planned again
+            rewrite_jsonl(run.file("tries.jsonl"), [x for x in _read_jsonl(run.file("tries.jsonl")) if x["query"] < n_done])
         self.judge = None  # the planner's grasps on held-out objects, that the full updates are judged by
         if self.rec.judge_scenes:
             self.judge = Judge(run.file("judge.jsonl"), config, list(self.info["config"].get("heldout_objects_resolved") or ()), k)
@@ -152,10 +154,16 @@ class ActiveJournal:
         else:
             self.bandit.update(arm, query.reward)
 
-    def record_round(self, r: int, todo: list[int], lost: dict, planned: list, outcomes: list, features) -> None:
+    def record_round(self, r: int, todo: list[int], lost: dict, planned: list, outcomes: list, features,
+                     tries: dict[int, dict] | None = None) -> None:
         """Store round ``r``'s queries and their labels in query order (so the store and the log are the same for
-        any worker count), log each decision, and pay the round's delayed rewards."""
+        any worker count), log each decision, and pay the round's delayed rewards. ``tries``: query -> its re-plans
+        and fallback, logged in ``tries.jsonl`` before the queries are stored, so that a round killed before its
+        update counts them when it resumes."""
         config, store, M = self.config, self.store, self.config.queries_per_round
+        if tries:
+            with open(self.run.file("tries.jsonl"), "a") as log:
+                log.writelines(json.dumps({"round": r, "query": t, **tries[t]}) + "\n" for t in sorted(tries))
         mhash = model_hash(self.model)
         by_query = {item[0]: (item, out_) for item, out_ in zip(planned, outcomes, strict=True)}
         seen = {t: features(by_query[t][0][3]) for t in todo if t not in lost}  # each scene's object input, once
@@ -221,9 +229,10 @@ class ActiveJournal:
                                                               np.array([c[3] for c in use]), torch.cat([c[4] for c in use])))
         return {c[0]: float(v) for c, v in zip(cands, rank_rewards(score, labelled), strict=True) if c[0] >= self.n_done}
 
-    def update(self, r: int, full: bool, replanned: int = 0, fallback: int = 0) -> None:
+    def update(self, r: int, full: bool) -> None:
         """Round ``r``'s update of the heads (this round's labels; ``full``: the heuristic training split and every
-        label so far), its line in ``updates.jsonl`` and the round's checkpoint."""
+        label so far), its line in ``updates.jsonl`` (with the round's re-planned and fallen-back queries, from
+        ``tries.jsonl``) and the round's checkpoint."""
         rows, rec, M, n_done = self.rows, self.rec, self.config.queries_per_round, self.n_done
         usable = rows["fault"] != "worker_died"  # a lost trial has no label to learn from
         if rec.collision_check and not rec.learn_infeasible:
@@ -237,7 +246,8 @@ class ActiveJournal:
                                   self.heur, self.heldout, self.judge.data() if self.judge is not None else None)
         if full and self.judge is not None:
             entry.update(self.judge.round_facts(r))
-        entry.update({"replanned": replanned, "fallback": fallback,
+        tried = [x for x in _read_jsonl(self.run.file("tries.jsonl")) if x["round"] == r] if self.run.file("tries.jsonl").is_file() else []
+        entry.update({"replanned": sum(x["replanned"] for x in tried), "fallback": sum(x["fallback"] for x in tried),
                       "no_free_grasp": int((rows["feasible"][r * M : n_done] == 0).sum())})
         append_jsonl(self.run.file("updates.jsonl"), entry)
         with self.times("saving"):

@@ -110,8 +110,8 @@ def _active_round(config: ActiveConfig, run: ActiveJournal, oracle: Oracle, ahea
     if r + 1 < config.rounds:  # the next round's scenes, seen by the workers while the driver learns
         M = config.queries_per_round
         ahead.start([config.job(t) for t in range((r + 1) * M, (r + 2) * M)])
-    run.record_round(r, todo, lost, planned, outcomes, features)
-    run.update(r, full=full, **tries)  # the heads; every K-th on all data
+    run.record_round(r, todo, lost, planned, outcomes, features, tries)
+    run.update(r, full=full)  # the heads; every K-th on all data
     if not quiet:
         print(f"round {r + 1}/{config.rounds}: {run.bandit.summary()}", file=sys.stderr, flush=True)
 
@@ -150,7 +150,8 @@ def _label_round(oracle: Oracle, planned: list, arms: QueryArms, features, earli
     """The round's labels: each query's first collision-free alternative (or, by the recipe, the query as
     planned); queries with none free planned again from new starts (``replans``), then, with
     ``fallback_samples``, labelled on the first free prior sample. Returns (index into each query's candidate
-    order, or -1, and the outcome) per planned query, and how many were re-planned and fell back."""
+    order, or -1, and the outcome) per planned query, and query index -> the tries beyond its first plan
+    (``replanned``, ``fallback``) for the queries that needed them."""
     rec, config = run.rec, run.config
     with run.times("simulation"):
         outcomes = _label(oracle, planned, rec) if planned else []
@@ -163,13 +164,13 @@ def _label_round(oracle: Oracle, planned: list, arms: QueryArms, features, earli
             for i, o in zip(redo, _label(oracle, [planned[i] for i in redo], rec), strict=True):
                 outcomes[i] = o
 
-    n_replanned = n_fallback = 0
+    tries: dict[int, dict] = {}
     for attempt in range(1, rec.replans + 1):  # no free alternative: planned again from new starts
         redo = none_free()
         if not redo:
             break
-        n_replanned += len(redo) if attempt == 1 else 0
         for i in redo:
+            tries.setdefault(planned[i][0], {"replanned": True, "fallback": False})
             t, job, srow, obs, query, order, scores, counts = planned[i]
             with run.times("planning"):
                 again = arms.query(query.arm, features(obs), obs.size, (job.streams.planner + attempt * REPLAN_STRIDE) % (2**31))
@@ -180,15 +181,15 @@ def _label_round(oracle: Oracle, planned: list, arms: QueryArms, features, earli
         relabel(redo)
     redo = none_free()
     if rec.fallback_samples and redo:  # still none free: the first free of the prior's samples
-        n_fallback = len(redo)
         for i in redo:
+            tries.setdefault(planned[i][0], {"replanned": False, "fallback": True})["fallback"] = True
             t, job, srow, obs, query, order, scores, counts = planned[i]
             with run.times("planning"):
                 fb = arms.fallback(query, features(obs), obs.size, (job.streams.planner + FALLBACK_STREAM) % (2**31),
                                    rec.fallback_samples)
             planned[i] = (t, job, srow, obs, fb, list(range(len(fb.candidates))), scores, counts)
         relabel(redo)
-    return outcomes, {"replanned": n_replanned, "fallback": n_fallback}
+    return outcomes, tries
 
 
 def _candidate_order(query, earlier: list, model: GraspModel, rec, seed: int) -> list[int]:

@@ -2,7 +2,8 @@
 
 A run folder holds ``run.json`` (what this run is: its resolved configuration, a hash of the
 initial model's weights and the SHA-256 of the heuristic datasets), ``active.h5`` (the queries, the ``collect`` format),
-``bandit.jsonl`` (every bandit decision), ``checkpoints/round_NNNN.pt``, ``arms.json``,
+``bandit.jsonl`` (every bandit decision), ``updates.jsonl`` (every update), ``tries.jsonl`` (the queries
+re-planned or fallen back), ``checkpoints/round_NNNN.pt``, ``arms.json``,
 ``rounds.json`` and ``final.pt``. A folder that holds files but no ``run.json`` of this kind was
 not written by ``activegrasp active`` and is refused; one made with other settings is refused too.
 """

@@ -295,3 +295,32 @@ def test_a_pool_broken_at_submit_is_not_a_job_death_and_three_in_a_row_give_up(m
         with pytest.raises(executor.TooManyDeaths, match="broke 3 times before a job ran"):
             list(ex.map(range(3)))
     assert fake.made == 3 and fake.events == []
+
+
+def test_a_driver_exits_promptly_with_a_worker_still_busy_and_leaves_no_worker_behind():
+    """At exit the pools are shut down before the interpreter joins their threads: a worker still busy
+    after the grace period is killed (it used to be waited for; one blocked writing a result no one
+    read hung the exit for good)."""
+    import subprocess
+    import sys
+    import time
+
+    code = "\n".join([
+        "import time",
+        "from activegrasp.pipeline import executor",
+        "executor.EXIT_GRACE_S = 0.5",
+        "pool = executor._pool(2)",
+        "busy = pool.submit(time.sleep, 120)",
+        "while not busy.running(): time.sleep(0.05)",
+        "print(' '.join(str(p) for p in pool._processes), flush=True)",
+    ])
+    t0 = time.monotonic()
+    p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=100)
+    took = time.monotonic() - t0
+    assert p.returncode == 0, p.stderr[-2000:]
+    pids = [int(x) for x in p.stdout.split()]
+    assert pids and took < 90, took  # not the 120 s of the busy job
+    deadline = time.time() + 10
+    while (alive := [q for q in pids if _alive(q)]) and time.time() < deadline:
+        time.sleep(0.2)
+    assert not alive, f"workers left running {alive}"

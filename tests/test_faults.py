@@ -22,7 +22,7 @@ def _run(*args, die_on: str = ""):
     if die_on:
         env["ACTIVEGRASP_TEST_DIE_ON"] = die_on
         env["PYTHONPATH"] = FAULTS + os.pathsep + env.get("PYTHONPATH", "")
-    p = subprocess.run([sys.executable, "-m", "activegrasp", *args], capture_output=True, text=True, env=env, timeout=900)
+    p = subprocess.run([sys.executable, "-m", "activegrasp", *args], capture_output=True, text=True, env=env, timeout=300)
     assert p.returncode == 0, p.stderr[-3000:]
     return p
 

@@ -30,6 +30,7 @@ from concurrent.futures import ProcessPoolExecutor
 from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass
 from multiprocessing import get_context
+from multiprocessing.connection import wait as ready
 from typing import Any, Protocol
 
 from activegrasp.errors import ParameterError, SimulationError
@@ -174,19 +175,42 @@ def _pool(workers: int) -> ProcessPoolExecutor:
     return pool
 
 
-def _drop_pool(workers: int) -> None:
+def _stop(pool: ProcessPoolExecutor, grace_s: float) -> None:
+    """Shut ``pool`` down and make sure its processes are gone: a worker that has not exited after
+    ``grace_s`` seconds is killed. Left to itself, a shut-down pool can wait forever on a worker that
+    is blocked writing a result no one reads any more, and the interpreter's exit joins that wait
+    (seen as a rare hang after a worker died)."""
+    procs = list((getattr(pool, "_processes", None) or {}).values())  # no public handle on them
+    pool.shutdown(wait=False, cancel_futures=True)
+    # sentinels only, never join() or exitcode: the pool's own thread reaps these processes
+    alive = {p.sentinel: p for p in procs if not ready([p.sentinel], timeout=0)}
+    deadline = time.monotonic() + grace_s
+    while alive and time.monotonic() < deadline:
+        for s in ready(list(alive), timeout=max(0.0, deadline - time.monotonic())):
+            alive.pop(s)
+    for p in alive.values():
+        p.kill()
+
+
+def _drop_pool(workers: int, grace_s: float = 0.0) -> None:
     pool = _POOLS.pop(workers, None)
     if pool is not None:
-        pool.shutdown(wait=False, cancel_futures=True)
+        _stop(pool, grace_s)
 
 
-def close_pools() -> None:
-    """Shut every worker pool down (also done at exit)."""
+EXIT_GRACE_S = 10.0  # how long a busy worker may go on at exit before it is killed: its result is lost anyway
+
+
+def close_pools(grace_s: float | None = None) -> None:
+    """Shut every worker pool down, killing workers still busy after ``grace_s`` seconds (default
+    ``EXIT_GRACE_S``); also done when the interpreter exits."""
     for w in list(_POOLS):
-        _drop_pool(w)
+        _drop_pool(w, EXIT_GRACE_S if grace_s is None else grace_s)
 
 
-atexit.register(close_pools)
+# before the interpreter joins the pools' own threads (concurrent.futures registers that join the
+# same way, earlier, and these run last-registered first); atexit would run only after that join
+getattr(threading, "_register_atexit", atexit.register)(close_pools)
 
 
 class LocalExecutor:

@@ -124,6 +124,7 @@ def test_more_seeds_add_their_stages_to_a_finished_experiment(tiny_experiment, t
     md = (out / "report.md").read_text()
     assert "### Which differences survive (builtin, 2 learning seed(s))" in md
     assert "## Where the seed spread comes from (novel test set, passive model)" in md
+    assert "the learning seeds share one frozen encoder" in md  # --encoders shared, the default
     for source in ("| all (learning seed) |", "| encoder |", "| heads |", "| planner |", "| scenes |"):
         row = next(line for line in md.splitlines() if line.startswith(source))
         assert len(row.split("|")[2].split(",")) == 2, row  # two variants each

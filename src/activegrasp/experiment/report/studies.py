@@ -35,11 +35,15 @@ def _variance_section(rep: _Report, evals: dict) -> None:
                    for rec in found if rec["source"] == source})
         rates[source] = [rs[k]["overall"]["success_rate"] for k in sorted(rs)]
     total = np.var(rates["all (learning seed)"], ddof=1) if len(rates["all (learning seed)"]) > 1 else float("nan")
+    # before --encoders existed every run shared seed 0's encoder
+    seeds_hold = ("each learning seed has an encoder of its own, so the seeds hold the encoder row's source too"
+                  if rep.exp.get("encoders") == "per-seed" else
+                  "the learning seeds share one frozen encoder, so the encoder row is a source the seeds do not hold")
     rep.md += [f"## Where the seed spread comes from ({SECONDARY_SET} test set, passive model)", "",
                "Each source varied alone around the seed-0 passive model (variant 0 is that model): the autoencoder's seed "
                "(heads of seed 0), the heads' seed (encoder of seed 0), the planner's start seed (same model and scenes), "
-               "the test scenes (same model); the first row varies the learning seed (heads, planner and update seeds; the "
-               "learning seeds share one frozen encoder, so the encoder row is a source the seeds do not hold). Share: the "
+               "the test scenes (same model); the first row varies the learning seed (heads, planner and update seeds; "
+               f"{seeds_hold}). Share: the "
                "source's variance over the learning seeds' (sources are not additive: each also holds the evaluation's noise).", "",
                "| source | success per variant [%] | mean ± std [points] | share of the seeds' variance |", "|---|---|---|---|"]
     for source, v in rates.items():

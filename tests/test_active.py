@@ -305,9 +305,10 @@ def _same_run(a, b):
                 if k in TIMING_COLUMNS:
                     continue
                 assert np.array_equal(fa[group][k][:], fb[group][k][:], equal_nan=fa[group][k].dtype.kind == "f"), (group, k)
-    la = [json.loads(x) for x in (a / "bandit.jsonl").read_text().splitlines()]
-    lb = [json.loads(x) for x in (b / "bandit.jsonl").read_text().splitlines()]
-    assert la == lb
+    for log in ("bandit.jsonl", "updates.jsonl"):  # neither holds a wall time: a resumed run's lines are the same
+        la = [json.loads(x) for x in (a / log).read_text().splitlines()]
+        lb = [json.loads(x) for x in (b / log).read_text().splitlines()]
+        assert la and la == lb, log
     ma, _ = load_model(a / "final.pt")
     mb, _ = load_model(b / "final.pt")
     for k, v in ma.state_dict().items():

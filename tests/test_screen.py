@@ -100,6 +100,24 @@ def test_the_screen_run_again_redoes_nothing(screen, seed_parts, tmp_path):
     assert records["summary"]["variants"] == only["summary"]["variants"]
 
 
+def test_fresh_fits_on_fewer_seeds_than_the_parts_are_pooled_over_those_seeds(screen, seed_parts, tmp_path):
+    """The default's row reads every part's own run; a screen that has fitted afresh only some of those seeds so far
+    pools the fresh fit's comparisons over those, and says on how many."""
+    out, _ = screen
+    part = tmp_path / "s"
+    shutil.copytree(out, part)
+    for f in (part / "s1" / "default" / "eval").rglob("fresh.*"):
+        f.unlink()
+    r = last_json(run_cli("screen", str(seed_parts / "seed-0"), str(seed_parts / "reused"), "--out", str(part),
+                          "--summary-only", "--quiet", "--json"))
+    row = r["summary"]["variants"]["default"]
+    assert row["seeds"] == [0, 1] and row["differences"]["online - passive_n18"]["n_seeds"] == 2
+    assert row["differences"]["fresh - passive_n18"]["n_seeds"] == row["differences"]["fresh - initial"]["n_seeds"] == 1
+    assert row["success"]["fresh"]["n_scenes"] < row["success"]["online"]["n_scenes"] and row["calibration"]["fresh"]
+    assert r["summary"]["variants"]["uncertainty"]["differences"]["fresh - default fresh"]["n_seeds"] == 1
+    assert "(1 seed)" in (part / "summary.md").read_text().split("| default |")[1].splitlines()[0]
+
+
 def test_a_seed_whose_part_is_gone_is_read_from_the_records_given(screen, seed_parts, tmp_path):
     """A later session runs one seed; the folders the other seeds ran from are gone: refused before anything runs,
     then accepted with those seeds' records (a part's records copied, as checked in) given beside the part it runs."""

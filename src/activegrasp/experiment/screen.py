@@ -156,7 +156,7 @@ def run_screen(parts, out: str | Path, variants: tuple[str, ...] | None = None, 
             for name in variants:
                 before = _stopped(out, name, k, records) if name != DEFAULT else None
                 if before:
-                    why = f"more than {STOP_BELOW:.0%} under the default after seeds {', '.join(map(str, before))}"
+                    why = f"more than {100 * STOP_BELOW:.0f} points under the default after seeds {', '.join(map(str, before))}"
                     stages.run(f"s{k}/{name}/stopped", lambda why=why: {"reason": why}, say)
                     continue
                 _variant(exps[k], k, VARIANTS[name], out, stages, rt, say)

@@ -277,14 +277,19 @@ def summarise(out: str | Path, parts: dict[int, Path] | None = None) -> dict:
         def base(m):
             return lambda sd: sd.base.get(m)
 
-        pool = {m: _pool(ran, model(m)) for m in models}
-        pool["control"] = _pool(ran, own_or_default_control)
-        for m in ("initial", "passive", *(f"passive_n{n}" for n in counts)):
-            pool[m] = _pool(ran, base(m))
+        get = {m: model(m) for m in models}
+        get["control"] = own_or_default_control
+        get.update({m: base(m) for m in ("initial", "passive", *(f"passive_n{n}" for n in counts))})
         own_initial = model("initial") if v.own_initial else base("initial")  # the variant's initial model
         if v.own_initial:
-            pool["part initial"], pool["initial"] = pool["initial"], _pool(ran, own_initial)
-        d_online, d_fresh = _pool(ran, lambda s: default_online[s.k]), _pool(ran, lambda s: default_fresh[s.k])
+            get["part initial"], get["initial"] = base("initial"), own_initial
+        pool = {m: _pool(ran, g) for m, g in get.items()}
+        # the fresh fit's comparisons pool the seeds that have it: the default's row reads every part's run, and a
+        # screen may not have fitted them all yet
+        fitted = [s for s in ran if per[s.k].get("fresh") is not None]
+        fresh = {m: _pool(fitted, g) for m, g in get.items()} if len(fitted) < len(ran) else pool
+        both = [s for s in fitted if default_fresh[s.k] is not None]  # the seeds with this fresh fit and the default's
+        d_online, d_fresh = _pool(ran, lambda s: default_online[s.k]), _pool(both, lambda s: default_fresh[s.k])
         final = counts[-1] if counts else None
         diffs = {f"online - passive_n{n}": _diff(pool.get(f"online_n{n}") if n != final else pool["online"], pool.get(f"passive_n{n}"))
                  for n in counts}
@@ -293,20 +298,20 @@ def summarise(out: str | Path, parts: dict[int, Path] | None = None) -> dict:
             diffs[f"fresh - passive_n{n}"] = _diff(_pool(have, model(f"fresh_n{n}")), _pool(have, base(f"passive_n{n}"))) \
                 if have else None
         diffs.update({
-            f"fresh - passive_n{final}": _diff(pool["fresh"], pool.get(f"passive_n{final}")),
+            f"fresh - passive_n{final}": _diff(fresh["fresh"], fresh.get(f"passive_n{final}")),
             "online - passive (twice the data)": _diff(pool["online"], pool["passive"]),
             "online - control": _diff(pool["online"], pool["control"]),
             "control - initial": _diff(pool["control"], pool["initial"]),
             "online - initial": _diff(pool["online"], pool["initial"]),
-            "fresh - online": _diff(pool["fresh"], pool["online"]),
-            "fresh - initial": _diff(pool["fresh"], pool["initial"]),  # a fresh final fit's active - control
+            "fresh - online": _diff(fresh["fresh"], fresh["online"]),
+            "fresh - initial": _diff(fresh["fresh"], fresh["initial"]),  # a fresh final fit's active - control
             "online - default": None if name == DEFAULT else _diff(pool["online"], d_online),
-            "fresh - default fresh": None if name == DEFAULT else _diff(pool["fresh"], d_fresh),
+            "fresh - default fresh": None if name == DEFAULT else _diff(_pool(both, get["fresh"]), d_fresh),
             **({"initial - part initial": _diff(pool["initial"], pool["part initial"])} if v.own_initial else {}),
         })
-        row["success"] = {m: _rate(pool.get(m)) for m in ("online", "fresh", "control", "initial", "passive")}
+        row["success"] = {m: _rate((fresh if m == "fresh" else pool).get(m)) for m in ("online", "fresh", "control", "initial", "passive")}
         row["differences"] = diffs
-        row["calibration"] = {"online": _calibration(ran, model("online")), "fresh": _calibration(ran, model("fresh")),
+        row["calibration"] = {"online": _calibration(ran, model("online")), "fresh": _calibration(fitted, model("fresh")),
                               "initial": _calibration(ran, own_initial)}
         row["per_seed"] = {str(s.k): {"initial": _rate((own_initial(s) or (None,))[0]),
                                       f"online - passive_n{final}": _diff(per[s.k]["online"][0], (s.base.get(f"passive_n{final}") or ({},))[0]),

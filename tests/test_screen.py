@@ -100,6 +100,26 @@ def test_the_screen_run_again_redoes_nothing(screen, seed_parts, tmp_path):
     assert records["summary"]["variants"] == only["summary"]["variants"]
 
 
+def test_a_seeds_records_are_read_from_the_part_the_screen_ran_it_on(screen, seed_parts, tmp_path):
+    """Records of another part of the same seed (another machine's run, say) are not the screen's: where several
+    folders hold a seed, the one with the screen's encoder is read, whatever their order; another part's alone is refused."""
+    out, r = screen
+    other = tmp_path / "other"
+    shutil.copytree(seed_parts / "reused", other, ignore=shutil.ignore_patterns("*.h5", "*.pt", "observations*"))
+    stages = json.loads((other / "stages.json").read_text())
+    stages["initial_s1"]["encoder"] = "0" * 32
+    (other / "stages.json").write_text(json.dumps(stages))
+    want = json.loads(json.dumps(r["summary"]["variants"]))
+    for order in ((other, seed_parts / "reused"), (seed_parts / "reused", other)):
+        got = last_json(run_cli("screen", str(seed_parts / "seed-0"), *map(str, order), "--out", str(out), "--summary-only",
+                                "--quiet", "--json"))
+        assert got["summary"]["variants"] == want
+    before = (out / "summary.json").read_text()
+    p = run_cli("screen", str(seed_parts / "seed-0"), str(other), "--out", str(out), "--summary-only", check=False)
+    assert p.returncode == 2 and "of another part than the screen ran seed 1 on" in p.stderr
+    assert len(p.stderr.strip().splitlines()) == 1 and (out / "summary.json").read_text() == before
+
+
 def test_fresh_fits_on_fewer_seeds_than_the_parts_are_pooled_over_those_seeds(screen, seed_parts, tmp_path):
     """The default's row reads every part's own run; a screen that has fitted afresh only some of those seeds so far
     pools the fresh fit's comparisons over those, and says on how many."""

@@ -49,7 +49,7 @@ def run(args) -> dict:
             raise InputError(f"--out {args.out} is not a screen folder (no screen.json); run the screen first")
         from activegrasp.experiment.screen_summary import part_records
 
-        return {"out": args.out, "summary": write_summary(args.out, part_records(args.parts))}
+        return {"out": args.out, "summary": write_summary(args.out, part_records(args.parts, args.out))}
     runtime = Runtime(args.workers, _args.backend(args), args.device, args.cache_dir, args.quiet)
     return {"out": args.out, "summary": run_screen(args.parts, args.out, variants, seeds, runtime=runtime)}
 

@@ -176,7 +176,7 @@ def _records_of_every_seed(out: Path, parts, seeds, by_seed) -> dict[int, Path]:
     records are nowhere is refused before anything runs."""
     from activegrasp.experiment.screen_summary import part_records
 
-    given = part_records(parts)
+    given = part_records(parts, out)
     given.update({k: by_seed[k].root for k in seeds})
     meta = read_json(out / "screen.json") if (out / "screen.json").is_file() else {}
     found = dict(given)

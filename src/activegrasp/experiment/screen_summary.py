@@ -416,10 +416,13 @@ def _markdown(res: dict) -> str:
     return "\n".join(lines)
 
 
-def part_records(paths) -> dict[int, Path]:
+def part_records(paths, out: str | Path | None = None) -> dict[int, Path]:
     """Seed -> folder, for the records of seed parts: a part's own folder (``seed-K``) or a merged records folder (every
-    seed it holds); a seed that several hold is read from the first of them."""
-    found: dict[int, Path] = {}
+    seed it holds). With the screen folder ``out``, a seed is read from the folder of the part the screen ran it on
+    (its initial model's encoder is the one the screen's fits were made on): a seed that several hold is read from
+    that one, and records of another part only are refused; without it (or before the screen fitted that seed), from
+    the first folder that holds it."""
+    held: dict[int, list[Path]] = {}
     for p in map(Path, paths):
         meta = read_json(p / "experiment.json", hint="give a seed part's folder or a merged records folder")
         part = (meta.get("config") or {}).get("part")
@@ -432,7 +435,34 @@ def part_records(paths) -> dict[int, Path]:
         else:
             raise InputError(f"{p} holds no seed part (part {part!r}); give a seed part's folder or a merged records folder")
         for k in ks:
-            found.setdefault(k, p)
+            held.setdefault(k, []).append(p)
+    screened = _screened_encoders(Path(out)) if out is not None else {}
+    found: dict[int, Path] = {}
+    for k, folders in held.items():
+        want = screened.get(k)
+        if want is None:
+            found[k] = folders[0]
+            continue
+        match = [p for p in folders if _initial_encoder(p, k) == want]
+        if not match:
+            raise InputError(f"the records given for seed {k} ({', '.join(map(str, folders))}) are of another part than the "
+                             f"screen ran seed {k} on (its encoder {want}); give that part's folder or its records")
+        found[k] = match[0]
+    return found
+
+
+def _initial_encoder(folder: Path, k: int) -> str | None:
+    rec = read_json(folder / "stages.json", hint="give a seed part's folder or a merged records folder").get(f"initial_s{k}")
+    return rec.get("encoder") if isinstance(rec, dict) else None
+
+
+def _screened_encoders(out: Path) -> dict[int, str]:
+    """Seed -> the encoder the screen's fresh fits of that seed were made on (the part's initial model's)."""
+    stages = read_json(out / "stages.json") if (out / "stages.json").is_file() else {}
+    found: dict[int, str] = {}
+    for key, rec in stages.items():
+        if isinstance(rec, dict) and key.startswith("s") and key.endswith("/fresh") and rec.get("encoder"):
+            found.setdefault(int(key.split("/")[0][1:]), rec["encoder"])
     return found
 
 

@@ -30,10 +30,15 @@ def machine() -> dict:
 
 
 def write(out: str | Path, result: dict) -> None:
+    import tempfile
+
+    from activegrasp.portable import portable
     from activegrasp.provenance import provenance
 
-    result = {"machine": machine(), "provenance": provenance(), **result}
     p = Path(out)
+    # paths recorded relative to the results' folder, a scratch file's as tmp/...: the record travels
+    result = {"machine": machine(), "provenance": provenance(),
+              **portable(result, p.resolve().parent, {tempfile.gettempdir(): "tmp"})}
     p.parent.mkdir(parents=True, exist_ok=True)
     tmp = p.with_name(p.name + ".tmp")
     tmp.write_text(json.dumps(result, indent=2))

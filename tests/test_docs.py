@@ -77,3 +77,57 @@ def test_the_checker_catches_a_wrong_flag():
     found = _invocations("run `activegrasp train --data a.h5 --epochz 3` or\n```bash\nactivegrasp plann --model m.pt\n```\n")
     assert ("train", ["--data", "--epochz"]) in found and any(c == "plann" for c, _ in found)
     assert "--epochz" not in flags["train"] and "plann" not in commands
+
+
+def _script(name: str):
+    """A script of benchmarks/ as a module (they are not a package)."""
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location(f"_bench_{name}", ROOT / "benchmarks" / f"{name}.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def test_the_results_page_and_the_readme_headline_are_up_to_date_with_the_records():
+    """docs/results.md and the README's headline block, generated again from the checked-in records, are the
+    checked-in ones (figures left as they are): no number on them is typed."""
+    page = _script("results_page")
+    assert page.page(None) == (ROOT / "docs" / "results.md").read_text(), "run python benchmarks/results_page.py"
+    assert page.readme_block() in (ROOT / "README.md").read_text(), "run python benchmarks/results_page.py"
+    for img in re.findall(r"!\[[^]]*\]\(([^)]+)\)", (ROOT / "docs" / "results.md").read_text()):
+        assert (ROOT / "docs" / img).resolve().is_file(), img
+
+
+DIARY = re.compile(r"so far|under way|contended|\bfamily[- ]\d+", re.I)
+
+
+@pytest.mark.parametrize("page", ["README.md", "docs/results.md", "docs/experiment.md"])
+def test_the_front_pages_hold_no_diary(page):
+    """How a run was made (dates of sessions, machines busy beside it, CPU families) belongs in its records' NOTES.md."""
+    text = (ROOT / page).read_text()
+    assert not DIARY.findall(text), DIARY.findall(text)[:5]
+    if page == "docs/experiment.md":
+        assert len(text.splitlines()) <= 250
+
+
+def test_every_run_folder_has_notes_up_to_date_with_its_records():
+    notes = _script("run_notes")
+    folders = notes.run_folders()
+    assert len(folders) >= 10
+    for f in folders:
+        assert (f / "NOTES.md").is_file(), f"{f} has no NOTES.md"
+        assert notes.render(f) == (f / "NOTES.md").read_text(), f"run python benchmarks/run_notes.py ({f.name})"
+
+
+ABSOLUTE = re.compile(rb'"/[^"\s/]|\s/(?:work|home|tmp|root|Users|mnt)/')
+
+
+def test_no_checked_in_record_holds_an_absolute_path():
+    """The records travel: paths relative to their run folder, objects folders by name and digest."""
+    held = []
+    for p in sorted((ROOT / "benchmarks" / "results").rglob("*.json")):
+        b = p.read_bytes()
+        if (b'"/' in b or b" /" in b) and ABSOLUTE.search(b):
+            held.append(str(p.relative_to(ROOT)))
+    assert not held, held[:5]

@@ -325,3 +325,20 @@ def test_a_recipe_whose_final_fit_is_fresh_fits_its_label_efficiency_points(fini
         ckpt, _ = load_model(L.run_dir("active", 0) / "checkpoints" / f"round_{r:04d}.pt")
         assert not torch.equal(model.state_dict()["classifier.obj1.weight"], ckpt.state_dict()["classifier.obj1.weight"])
         assert L.label_file("active", 0, n).is_file()
+
+
+def test_the_report_opens_with_the_short_answers_of_its_records(tiny_experiment):
+    """Under its title the report gives the short answers report.json's numbers give (the sentences docs/results.md
+    quotes for the checked-in runs)."""
+    from activegrasp.experiment.report.answers import short_answers
+
+    out, _, _ = tiny_experiment
+    lines = (out / "report.md").read_text().splitlines()
+    data = json.loads((out / "report.json").read_text())
+    found = short_answers(data)
+    assert lines[2] == "## Short answers" and len(found) >= 4
+    for _, question, answer in found:
+        assert f"- **{question}** {answer}" in lines
+    assert {"per_object", "failures", "calibration"} <= set(data)
+    f = data["failures"]["pooled"]["active"]
+    assert f["n"] == f["successes"] + sum(f["reasons"].values())

@@ -216,9 +216,10 @@ def test_a_part_reuses_the_shared_stages_of_an_earlier_part(parts):
     root, out = parts
     reused, own = out["reused"]["stages"], out["seed-1"]["stages"]
     shared = [k for k in reused if k.startswith("heuristic_set_") or k.startswith("eval_") and k.endswith("_heuristic")] + ["initial_s0"]
-    assert len(shared) > 5 and all(reused[k]["reused_from"] == str((root / "seed-0").resolve()) for k in shared)
+    # the records name the folder they came from and their files relative to their own folder (they travel)
+    assert len(shared) > 5 and all(reused[k]["reused_from"] == "../seed-0" for k in shared)
     assert all("reused_from" not in v for k, v in reused.items() if k not in shared)
-    assert reused["heuristic_set_00"]["path"].startswith(str((root / "reused").resolve()))
+    assert reused["heuristic_set_00"]["path"] == "heuristic/set_00.h5"
     for k, v in own.items():
         if v.get("kind") == "eval":
             assert (reused[k]["successes"], reused[k]["n"]) == (v["successes"], v["n"]), k

@@ -242,7 +242,7 @@ def test_a_judged_variant_queries_every_training_object_but_the_judges(seed_part
     assert acfg.objects == objects and acfg.recipe_settings.judge_scenes == 16
 
 
-def test_a_judged_runs_curve_is_in_the_table(screen, tmp_path):
+def test_a_judged_runs_curve_is_in_the_table(screen, seed_parts, tmp_path):
     """The judge's per-round success (updates.jsonl of a judged run) reaches summary.json and summary.md."""
     from activegrasp.experiment.screen_summary import write_summary
 
@@ -255,7 +255,7 @@ def test_a_judged_runs_curve_is_in_the_table(screen, tmp_path):
     for i, x in enumerate(full):
         x.update({"judge_success": 0.25 * (i % 2), "clf_kept_epoch": -1 if i == 0 else 3})
     f.write_text("".join(json.dumps(x) + "\n" for x in lines))
-    res = write_summary(out)
+    res = write_summary(out, {0: seed_parts / "seed-0", 1: seed_parts / "reused"})  # (the copy's parts are not beside it)
     facts = res["variants"]["uncertainty"]["per_seed"]["0"]["queries"]
     assert facts["judge_success"] == [0.25 * (i % 2) for i in range(len(full))]
     assert "judge_success" not in res["variants"]["uncertainty"]["per_seed"]["1"]["queries"]

@@ -19,6 +19,8 @@ def add_arguments(p) -> None:
     p.add_argument("--summary-only", action="store_true",
                    help="write summary.md and summary.json from what the folder holds now, reading each seed's part records "
                         "from PART (a part's folder or a merged records folder, e.g. a checked-in one); run nothing")
+    p.add_argument("--objects-dir", action="append", default=[], metavar="DIR",
+                   help="an objects folder the parts name (they record it by name and content digest, not by path); repeatable")
     p.add_argument("--cache-dir", default=None, help="where convex decompositions are cached")
     _args.device(p)
     _args.common(p, with_seed=False, workers=True)
@@ -51,7 +53,8 @@ def run(args) -> dict:
 
         return {"out": args.out, "summary": write_summary(args.out, part_records(args.parts, args.out))}
     runtime = Runtime(args.workers, _args.backend(args), args.device, args.cache_dir, args.quiet)
-    return {"out": args.out, "summary": run_screen(args.parts, args.out, variants, seeds, runtime=runtime)}
+    return {"out": args.out, "summary": run_screen(args.parts, args.out, variants, seeds, runtime=runtime,
+                                                         objects_dirs=tuple(args.objects_dir))}
 
 
 def human(r: dict) -> str:

@@ -8,6 +8,7 @@ evaluated must have the same scene seed, or nothing is compared. Writes ``compar
 from __future__ import annotations
 
 import json
+import os
 from pathlib import Path
 
 from activegrasp.errors import InputError
@@ -175,6 +176,8 @@ def write_comparison(folder_a: str | Path, folder_b: str | Path, out: str | Path
     for name in FILES:
         check_output(out / name, "--out", "a comparison", _is_ours)
     res = compare(folder_a, folder_b)
+    for side, folder in (("a", folder_a), ("b", folder_b)):  # named from the comparison's folder: the record travels
+        res[side]["folder"] = os.path.relpath(Path(folder).resolve(), out.resolve()).replace(os.sep, "/")
     out.mkdir(parents=True, exist_ok=True)
     write_text_atomic(out / "compare.json", json.dumps(res, indent=1, sort_keys=True))
     write_text_atomic(out / "compare.md", markdown(res))

@@ -179,8 +179,12 @@ class ExperimentConfig:
         return self.sizes.poses_per_object if test_set == "builtin" else self.sizes.poses_large
 
     def resolved(self) -> dict:
+        """The experiment's identity: its settings, the objects folders by name and content digest (wherever they lie)."""
+        from activegrasp.portable import identity_ref
+
         d = dataclasses.asdict(self)
         d["seeds"] = self.n_seeds
+        d["objects_dir"], d["train_objects_dir"] = identity_ref(self.objects_dir), identity_ref(self.train_objects_dir)
         return {**d, "sizes": dataclasses.asdict(self.sizes), "recipe_settings": dataclasses.asdict(self.recipe_settings)}
 
     @property

@@ -28,6 +28,7 @@ from activegrasp.experiment.config import EXPERIMENT_FORMAT, EXPERIMENT_FORMAT_V
 from activegrasp.experiment.layout import FINISHED, MACHINES, META_KINDS, Layout
 from activegrasp.experiment.reading import read_json
 from activegrasp.outputs import OwnedFolder, is_png, write_text_atomic
+from activegrasp.portable import folder_ref, portable, with_refs
 from activegrasp.provenance import code_of
 
 RECORD_SUFFIXES = (".json", ".jsonl", ".png", ".csv")
@@ -90,7 +91,7 @@ def _load_input(f: Path, base: dict, code: dict | None, allow_dirty: bool) -> _I
     meta = _read(f / "experiment.json")
     if meta.get("format") != EXPERIMENT_FORMAT or meta.get("format_version") != EXPERIMENT_FORMAT_VERSION:
         raise InputError(f"{f} is not an experiment folder of format {EXPERIMENT_FORMAT_VERSION}")
-    cfg = meta.get("config") or {}
+    cfg = with_refs(meta.get("config") or {})
     diff = sorted(k for k in set(base) | set(cfg) if k != "part" and base.get(k) != cfg.get(k))
     if diff:
         raise InputError(f"part {f} was run with other settings than the first part (differs in: {', '.join(diff)}); "
@@ -133,7 +134,8 @@ def _load_input(f: Path, base: dict, code: dict | None, allow_dirty: bool) -> _I
                              f"(src tree {c.get('src_tree')}); rerun the part from one clean checkout")
     inp.machines = dict((st.get(MACHINES) or {}).get("machines") or {})
     core = [r for r in inp.stages.values() if r.get("kind") not in META_KINDS]
-    inp.parts = [{"part": part, "folder": str(f.resolve()), "provenance": meta.get("provenance"), "finished": True,
+    # the folder it ran in by name: its absolute path means nothing on another machine
+    inp.parts = [{"part": part, "folder": f.resolve().name, "provenance": meta.get("provenance"), "finished": True,
                   "covers": sorted(_covers(part, int(cfg.get("seeds") or 1))),
                   "machines": sorted({r["machine"] for r in core if r.get("machine")}),
                   "heuristic_successes": [r.get("n_success") for r in core if r.get("kind") == "heuristic"],
@@ -178,7 +180,7 @@ def merge_parts(parts: list[str | Path], out: str | Path, allow_dirty: bool = Fa
     if any(out.resolve() == f.resolve() or f.resolve() in out.resolve().parents for f in folders):
         raise InputError(f"--out {out} is one of the parts or inside one; give a new folder")
     first = _read(folders[0] / "experiment.json")
-    base = {k: v for k, v in (first.get("config") or {}).items() if k != "part"}
+    base = {k: v for k, v in with_refs(first.get("config") or {}).items() if k != "part"}
     code = code_of(first.get("provenance") or {})
     inputs = [_load_input(f, base, code, allow_dirty) for f in folders]
     held: dict[str, Path] = {}
@@ -227,10 +229,20 @@ def merge_parts(parts: list[str | Path], out: str | Path, allow_dirty: bool = Fa
     owned.open()
     layout = Layout(out)
     written: set[Path] = set()
+    refs = {f: folder_ref(f) for inp in inputs for k in ("objects_dir", "train_objects_dir")
+            if isinstance(f := (inp.meta.get("config") or {}).get(k), str) and Path(f).is_dir()}
 
-    def copy(src: Path, dst: Path) -> None:
+    def copy(src: Path, dst: Path, root: Path) -> None:
+        """A record copied with its paths made portable (relative to the part's folder, whose layout the merge keeps)."""
         dst.parent.mkdir(parents=True, exist_ok=True)
-        shutil.copyfile(src, dst)
+        if src.suffix == ".json":
+            try:
+                data = json.loads(src.read_text())
+            except (OSError, ValueError, UnicodeDecodeError):
+                raise InputError(f"{src} is not a readable record; rerun the part it belongs to") from None
+            write_text_atomic(dst, json.dumps(portable(data, root, refs), indent=1, default=str))
+        else:
+            shutil.copyfile(src, dst)
         written.add(dst)
 
     heuristic_files: set[Path] = set()
@@ -245,7 +257,8 @@ def merge_parts(parts: list[str | Path], out: str | Path, allow_dirty: bool = Fa
                 for k in _seeds(inp.covers):
                     if layout.eval_stage(rec["test_set"], "heuristic", k) not in stages:
                         stages[layout.eval_stage(rec["test_set"], "heuristic", k)] = {**rec, "seed_index": k, "part": inp.name}
-                        copy(src, layout.eval_file(rec["test_set"], "heuristic", k))
+                        origin[layout.eval_stage(rec["test_set"], "heuristic", k)] = inp
+                        copy(src, layout.eval_file(rec["test_set"], "heuristic", k), inp.folder)
     entropy: dict[str, dict] = {}
     for inp in inputs:
         for src in sorted(inp.folder.rglob("*")):
@@ -253,13 +266,14 @@ def merge_parts(parts: list[str | Path], out: str | Path, allow_dirty: bool = Fa
             if not src.is_file() or src.suffix not in RECORD_SUFFIXES or rel.parts[0] in SKIPPED_DIRS or \
                     (len(rel.parts) == 1 and rel.name in WRITTEN_FILES) or src in heuristic_files or out / rel in written:
                 continue  # (a file two parts both hold: a shared stage's, the first copy stands)
-            copy(src, out / rel)
+            copy(src, out / rel, inp.folder)
         if (inp.folder / "entropy.json").is_file():
             for key, val in _read(inp.folder / "entropy.json").items():
                 entropy.setdefault(key, val)
     part_records = [p for inp in inputs for p in inp.parts]
     files = sorted(str(p.relative_to(out)) for p in written)
     # paths in the records point into the parts' folders: the report reads through the layout, not them
+    stages = {k: portable(r, origin[k].folder if k in origin else out, refs) for k, r in stages.items()}
     write_text_atomic(out / "stages.json", json.dumps(stages, indent=1, default=str))
     write_text_atomic(out / "entropy.json", json.dumps(entropy, indent=1, default=str))
     write_text_atomic(owned.marker, json.dumps({"format": EXPERIMENT_FORMAT, "format_version": EXPERIMENT_FORMAT_VERSION,

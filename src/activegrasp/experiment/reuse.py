@@ -11,6 +11,7 @@ from pathlib import Path
 from activegrasp.errors import InputError
 from activegrasp.experiment.config import EXPERIMENT_FORMAT, EXPERIMENT_FORMAT_VERSION
 from activegrasp.experiment.reading import read_json
+from activegrasp.portable import with_refs
 from activegrasp.provenance import code_of
 
 
@@ -27,7 +28,7 @@ class ReusedPart:
         meta, stages = read_json(meta_file, hint=hint), read_json(self.root / "stages.json", hint=hint)
         if meta.get("format") != EXPERIMENT_FORMAT or meta.get("format_version") != EXPERIMENT_FORMAT_VERSION:
             raise InputError(f"--reuse {path}: not an experiment folder of format {EXPERIMENT_FORMAT_VERSION}")
-        theirs = meta.get("config") or {}
+        theirs = with_refs(meta.get("config") or {})
         diff = sorted(k for k in set(theirs) | set(config) if k not in ("part", "seeds") and theirs.get(k) != config.get(k))
         if diff:
             raise InputError(f"--reuse {path} was run with other settings (differs in: {', '.join(diff)}); reuse a part of this experiment")

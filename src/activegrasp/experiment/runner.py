@@ -59,12 +59,18 @@ from activegrasp.experiment.layout import (
 from activegrasp.experiment.reading import read_json
 from activegrasp.experiment.reuse import ReusedPart
 from activegrasp.outputs import OwnedFolder, write_text_atomic
+from activegrasp.portable import folder_refs, portable, portable_tree, with_refs
 from activegrasp.provenance import code_of, machine_key, provenance
 from activegrasp.runtime import Runtime
 
 
 def _more_seeds(have: dict, want: dict) -> dict | None:
-    """The experiment's identity when two differ only in the seeds: the larger count (seeds may grow)."""
+    """The experiment's identity when two differ only in the seeds: the larger count (seeds may grow). A folder made
+    before identities named objects folders by reference (an absolute path) is the same experiment when that path's
+    folder has the reference wanted."""
+    have = with_refs(have)
+    if have == want:
+        return want
     if isinstance(have.get("seeds"), int) and isinstance(want.get("seeds"), int) and {**have, "seeds": want["seeds"]} == want:
         return {**want, "seeds": max(have["seeds"], want["seeds"])}
     return None
@@ -143,6 +149,7 @@ class _Experiment:
         self.code, self.machine = code_of(provenance()), machine()
         self.machine_key = machine_key(self.machine)
         self.reuse = None if reuse is None else ReusedPart(reuse, config.resolved(), self.code)
+        self.objects_refs = folder_refs(config.objects_dir, config.train_objects_dir)
         registry = ObjectRegistry.default(config.objects_dir, cache_dir=rt.cache_dir)
         self.train_objects = self.sz.train_objects or tuple(registry.names("train"))
         self.train_dir = config.train_objects_dir  # heuristic data and active queries simulate in this setup
@@ -193,17 +200,24 @@ class _Experiment:
         if FINISHED in self.folder.stages:  # a stage to run (more seeds): unfinished until the end of this run
             self.folder.forget(FINISHED)
         if files is not None and self.reuse is not None and (record := self.reuse.take(name, files, self.layout.root)) is not None:
+            record = portable(record, self.layout.root, self.objects_refs)
             self.folder.finish(name, record)
             self.say(f"{name} reused from {self.reuse.root}")
             return record
         self.say(f"{name} ...")
-        t0 = time.perf_counter()
+        t0, written_after = time.perf_counter(), time.time_ns() - 10**9
         record = {**fn(), **what}  # what the stage is wins over its summary's own keys
         record["wall_time_s"] = round(time.perf_counter() - t0, 2)
         record["code"], record["machine"] = self.code, self.machine_key
-        self.folder.finish(name, record)
+        self.make_portable(written_after)
+        self.folder.finish(name, portable(record, self.layout.root, self.objects_refs))
         self.say(f"{name} done in {record['wall_time_s']:.0f} s")
         return record
+
+    def make_portable(self, written_after: int) -> None:
+        """The stage's JSON records name paths relative to the folder and objects folders by reference
+        (:mod:`activegrasp.portable`): the lower layers record the paths they were given, meaningless elsewhere."""
+        portable_tree(self.layout.root, self.objects_refs, written_after, skip=("observations", "encoders"))
 
     def seed_of(self, k: int) -> int:
         from activegrasp.rng import child_seed

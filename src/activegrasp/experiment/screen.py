@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import os
 import sys
 import time
 from pathlib import Path
@@ -38,6 +39,7 @@ from activegrasp.experiment.screen_variants import (
     variant_names,
 )
 from activegrasp.outputs import OwnedFolder, write_text_atomic
+from activegrasp.portable import folder_ref, folder_refs, is_ref, portable, portable_tree, with_refs
 from activegrasp.provenance import code_of, machine, machine_key, provenance
 
 SCREEN_FORMAT, SCREEN_FORMAT_VERSION = "activegrasp.screen", 1
@@ -62,15 +64,23 @@ class Part:
         self.stages = stages
 
     def settings(self) -> dict:
-        """The experiment's settings but the part."""
-        return {k: v for k, v in self.config_dict.items() if k != "part"}
+        """The experiment's settings but the part (its objects folders by reference)."""
+        return {k: v for k, v in with_refs(self.config_dict).items() if k != "part"}
 
-    def config(self) -> ExperimentConfig:
+    def config(self, folders: tuple[str, ...] = ()) -> ExperimentConfig:
+        """The part's settings, its objects folders found among ``folders`` by their reference."""
         fields = {f.name for f in dataclasses.fields(ExperimentConfig)}
         c = {k: (tuple(v) if isinstance(v, list) else v) for k, v in self.config_dict.items() if k in fields}
+        for key in ("objects_dir", "train_objects_dir"):
+            if is_ref(c.get(key)):
+                found = [f for f in folders if Path(f).is_dir() and folder_ref(f) == c[key]]
+                if not found:
+                    raise InputError(f"{self.root} was run on the objects folder {c[key]}; give that folder with --objects-dir DIR "
+                                     "(the same files: the reference is their content's digest)")
+                c[key] = found[0]
         cfg = ExperimentConfig(**c)
         if json.loads(json.dumps(cfg.resolved(), sort_keys=True, default=str)) != \
-                json.loads(json.dumps(self.config_dict, sort_keys=True, default=str)):
+                json.loads(json.dumps(with_refs(self.config_dict), sort_keys=True, default=str)):
             raise InputError(f"{self.root} was made by another version of activegrasp (its settings resolve differently here); "
                              "screen parts made by this version")
         return cfg
@@ -95,26 +105,28 @@ def _parts(paths) -> dict[int, Part]:
 class _Stages:
     """The screen's record of finished stages (append-only in effect: a stage is written once, when it ends)."""
 
-    def __init__(self, path: Path, code: dict, machine_id: str) -> None:
-        self.path, self.code, self.machine = path, code, machine_id
+    def __init__(self, path: Path, code: dict, machine_id: str, refs: dict[str, str] | None = None) -> None:
+        self.path, self.code, self.machine, self.refs = path, code, machine_id, refs or {}
         self.records = read_json(path, hint="remove it to redo the screen") if path.is_file() else {}
 
     def run(self, name: str, fn, say) -> dict:
         if name in self.records:
             return self.records[name]
         say(f"{name} ...")
-        t0 = time.perf_counter()
+        t0, written_after = time.perf_counter(), time.time_ns() - 10**9
         rec = dict(fn() or {})
         rec.update(wall_time_s=round(time.perf_counter() - t0, 2), code=self.code, machine=self.machine)
-        self.records[name] = rec
+        portable_tree(self.path.parent, self.refs, written_after, skip=(self.path.name,))  # the runs' records travel too
+        self.records[name] = rec = portable(rec, self.path.parent, self.refs)
         write_text_atomic(self.path, json.dumps(self.records, indent=1, default=str))
         say(f"{name} done in {rec['wall_time_s']:.0f} s")
         return rec
 
 
 def run_screen(parts, out: str | Path, variants: tuple[str, ...] | None = None, seeds: tuple[int, ...] | None = None,
-               runtime=None) -> dict:
-    """Run (or resume) the screen of ``variants`` over the seed parts ``parts`` into ``out``; returns its summary."""
+               runtime=None, objects_dirs: tuple[str, ...] = ()) -> dict:
+    """Run (or resume) the screen of ``variants`` over the seed parts ``parts`` into ``out``; returns its summary.
+    ``objects_dirs``: the objects folders the parts name by reference."""
     from activegrasp.experiment.runner import _Experiment
     from activegrasp.experiment.screen_summary import write_summary
     from activegrasp.runtime import Runtime
@@ -128,11 +140,11 @@ def run_screen(parts, out: str | Path, variants: tuple[str, ...] | None = None, 
                          f"{', '.join(map(str, by_seed))})")
     out = Path(out)
     first = next(iter(by_seed.values()))
-    variants = changing(first.config().recipe, variants)
+    variants = changing(first.config(objects_dirs).recipe, variants)
     owned = OwnedFolder(out, "screen.json", SCREEN_FORMAT, SCREEN_FORMAT_VERSION, "activegrasp screen", key="experiment")
     owned.check(first.settings(), extra={"provenance": provenance()})
     records = _records_of_every_seed(out, parts, seeds, by_seed)
-    exps = {k: _Experiment(by_seed[k].config(), by_seed[k].root, rt) for k in seeds}  # every part checked before a write
+    exps = {k: _Experiment(by_seed[k].config(objects_dirs), by_seed[k].root, rt) for k in seeds}  # every part checked before a write
     for k, e in exps.items():
         if not e.layout.model("initial", k).is_file():
             raise InputError(f"{by_seed[k].root} lost its initial model {e.layout.model('initial', k).name}; run its part again "
@@ -141,10 +153,11 @@ def run_screen(parts, out: str | Path, variants: tuple[str, ...] | None = None, 
     import torch  # noqa: F401 - loaded before the machine is read: its kernels and threads are part of it
 
     m = machine()
-    stages = _Stages(out / "stages.json", code_of(provenance()), machine_key(m))
+    stages = _Stages(out / "stages.json", code_of(provenance()), machine_key(m), folder_refs(*objects_dirs))
     meta = read_json(out / "screen.json", hint="remove the folder to start again")
     meta.setdefault("machines", {})[machine_key(m)] = m
-    meta["parts"] = {**meta.get("parts", {}), **{str(k): str(by_seed[k].root.resolve()) for k in seeds}}
+    meta["parts"] = {**meta.get("parts", {}), **{str(k): os.path.relpath(by_seed[k].root.resolve(), out.resolve()).replace(os.sep, "/")
+                                                  for k in seeds}}  # relative to the screen folder: the record travels
     write_text_atomic(out / "screen.json", json.dumps(meta, indent=1, default=str))
 
     def say(msg: str) -> None:

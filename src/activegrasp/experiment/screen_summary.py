@@ -241,7 +241,7 @@ def summarise(out: str | Path, parts: dict[int, Path] | None = None) -> dict:
     out = Path(out)
     meta = read_json(out / "screen.json", hint="not an activegrasp screen folder")
     stages = read_json(out / "stages.json") if (out / "stages.json").is_file() else {}
-    where = {int(k): Path(p) for k, p in meta.get("parts", {}).items()}
+    where = {int(k): Path(out) / p for k, p in meta.get("parts", {}).items()}  # relative to the screen folder
     if parts is not None:
         missing = sorted(set(where) - set(parts))
         if missing:

@@ -11,6 +11,7 @@ import numpy as np
 
 from activegrasp.errors import InputError
 from activegrasp.experiment.config import EXPERIMENT_FORMAT_VERSION
+from activegrasp.experiment.report.answers import answers_markdown
 from activegrasp.experiment.report.base import _LOADED, METHOD_COLOURS, _load, _Report
 from activegrasp.experiment.report.results import (
     PAPER_HEADLINE,
@@ -114,6 +115,7 @@ def _write_report(out: Path) -> dict:
     _training_section(rep)
     _stages_section(rep)
     rep.md[head:head] = _summary_box(rep) + _paper_headline(rep)
+    rep.md[2:2] = answers_markdown(rep.data)  # the report opens with them, under its title
     figs.mkdir(exist_ok=True)
     for name, data in rep.pngs.items():
         with atomic_path(figs / name) as tmp:

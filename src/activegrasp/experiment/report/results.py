@@ -8,6 +8,7 @@ from pathlib import Path
 
 import numpy as np
 
+from activegrasp.evaluation.failures import FAILURE_REASONS, failure_counts
 from activegrasp.experiment.layout import (
     LEARNED,
     METHODS,
@@ -95,6 +96,11 @@ def _success_section(rep: _Report, set_name: str, by_method: dict[str, list]) ->
                       f"{c['wins']} / {c['losses']} | {c['p_value']:.3g} | {c['verdict']} |")
         md.append("")
     objects = list(by_method[present[0]][0][1]["objects"]) if present else []
+    rep.data.setdefault("per_object", {})[set_name] = {
+        m: {o: [sum(r["objects"][o]["successes"] for _, r in by_method[m] if o in r["objects"]),
+                sum(r["objects"][o]["n"] for _, r in by_method[m] if o in r["objects"])] for o in objects} for m in present}
+    rep.data.setdefault("failures", {})[set_name] = {
+        m: failure_counts([s for _, r in by_method[m] for s in r.get("scenes", [])]) for m in present}
     md += [f"Per object, successes over all seeds ({set_name}):", "",
            "| object | " + " | ".join(present) + " |", "|---|" + "---|" * len(present)]
     for o in objects:
@@ -129,6 +135,8 @@ def _success_section(rep: _Report, set_name: str, by_method: dict[str, list]) ->
         recs = [s for _, r in by_method[m] for s in r.get("scenes", [])]
         c = planned_calibration(recs) if m != "heuristic" else None
         if c:
+            rep.data.setdefault("calibration", {}).setdefault(set_name, {})[m] = {
+                k: c[k] for k in ("n", "predicted", "achieved", "gap", "ece")}
             cal_rows.append(f"| {m} | {c['n']} | {c['predicted']:.3f} | {c['achieved']:.3f} | {c['gap']:+.3f} | {c['ece']:.3f} | "
                             + (f"{c['mean_bald']:.3f}" if c["mean_bald"] is not None else "-") + " |")
     if cal_rows:
@@ -191,6 +199,15 @@ def _pooled_section(rep: _Report, evals: dict) -> None:
         rep.data["success"].setdefault("pooled", {})[m] = _rate_json(pooled, rates)
         md.append(f"| {m} | {_pct(pooled['success_rate'])} {_ci(pooled['ci95_objects'])} | {', '.join(f'{100 * x:.1f}' for x in rates)} | "
                   f"{_spread(rates)} | {pooled['n']} ({pooled['effective_n']:.0f}) |")
+    md.append("")
+    fails = {m: failure_counts([s for _, r in by_method[m] for s in r.get("scenes", [])]) for m in present}
+    rep.data.setdefault("failures", {})["pooled"] = fails
+    md += ["Why the attempts failed (pooled, share of every attempt): " + "; ".join(
+        f"*{k}*: {v}" for k, v in FAILURE_REASONS.items()) + ".", "",
+        "| method | attempts | success | " + " | ".join(FAILURE_REASONS) + " |", "|---|---|---|" + "---|" * len(FAILURE_REASONS)]
+    for m, f in fails.items():
+        md.append(f"| {m} | {f['n']} | {_pct(f['successes'] / f['n'] if f['n'] else None)} | "
+                  + " | ".join(_pct(f["reasons"][k] / f["n"] if f["n"] else None) for k in FAILURE_REASONS) + " |")
     md.append("")
     rows = [(a, b, _comparison(by_method[a], by_method[b])) for a, b in COMPARISONS if by_method.get(a) and by_method.get(b)]
     rows = [r for r in rows if r[2]]

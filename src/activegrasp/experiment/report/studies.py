@@ -50,6 +50,10 @@ def _variance_section(rep: _Report, evals: dict) -> None:
         v = np.array(v) * 100
         var = np.var(v / 100, ddof=1) if len(v) > 1 else float("nan")
         share = f"{var / total:.2f}" if np.isfinite(var) and np.isfinite(total) and total > 0 else "-"
+        rep.data.setdefault("variance", {})[source] = {
+            "rates": [float(x) / 100 for x in v], "mean": float(v.mean()) / 100,
+            "sd": float(v.std(ddof=1)) / 100 if len(v) > 1 else None,
+            "share": float(var / total) if np.isfinite(var) and np.isfinite(total) and total > 0 else None}
         rep.md.append(f"| {source} | {', '.join(f'{x:.1f}' for x in v)} | {v.mean():.1f} ± {v.std(ddof=1) if len(v) > 1 else 0:.1f} | {share} |")
     rep.md.append("")
 

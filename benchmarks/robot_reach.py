@@ -1,0 +1,69 @@
+"""How much of the floating hand's grasps the paper's robot can reach: the palm poses of the checked-in evaluations
+(the heuristic's and a learned model's planned grasps, every test set, the experiment's scenes) solved for the arm's
+joints by ``RobotKinematics.solve`` (mink's differential IK, restarts), from the robot's base placement. Prints and
+writes the share reached per planner and grasp family, the IK's time and the FK round trip's error.
+
+    python benchmarks/robot_reach.py --robots-dir ../shared/robots [--every 2] [--out benchmarks/results/robot_reach.json]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from pathlib import Path
+
+import numpy as np
+
+from _common import write
+
+ROOT = Path(__file__).resolve().parents[1]
+RUN = ROOT / "benchmarks" / "results" / "decisive_default"
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--robots-dir", default=None, help="MuJoCo Menagerie's folders (else MENAGERIE_ROOT or the package)")
+    ap.add_argument("--every", type=int, default=2, help="take every N-th planned grasp")
+    ap.add_argument("--out", default=str(ROOT / "benchmarks" / "results" / "robot_reach.json"))
+    args = ap.parse_args()
+    from activegrasp.sim.robot import ROBOTS, RobotKinematics
+
+    kin = RobotKinematics(robots_dir=args.robots_dir)
+    poses = []
+    for planner, stem in (("heuristic", "heuristic"), ("active model (default recipe, seed 0)", "active_s0")):
+        for f in sorted(RUN.glob(f"eval/*/{stem}.json")):
+            for s in json.loads(f.read_text())["scenes"][:: args.every]:
+                if s.get("world_T_palm") and not s.get("planning_failure"):
+                    poses.append((planner, f.parent.name, s["grasp_type"], np.array(s["world_T_palm"])))
+    rows: dict[str, dict] = {}
+    times, first_times, errs = [], [], []
+    for planner, _test_set, family, T in poses:
+        t0 = time.perf_counter()
+        first = kin.ik(T)
+        first_times.append(time.perf_counter() - t0)
+        r = first if first.converged else kin.solve(T)
+        times.append(time.perf_counter() - t0)
+        row = rows.setdefault(f"{planner} / {family}", {"n": 0, "reached": 0, "reached_first_start": 0})
+        row["n"] += 1
+        row["reached"] += int(r.converged)
+        row["reached_first_start"] += int(first.converged)
+        if r.converged:
+            back = kin.palm_pose(r.q)
+            errs.append(float(np.linalg.norm(back[:3, 3] - T[:3, 3])))
+    for row in rows.values():
+        row["share"] = row["reached"] / row["n"]
+    robot = ROBOTS[kin.name]
+    result = {"robot": kin.name, "arm": robot.arm.name, "hand": robot.hand.name, "base_pos": list(robot.base_pos),
+              "base_yaw": robot.base_yaw, "poses": len(poses), "source": "decisive_default/eval/*/{heuristic,active_s0}.json",
+              "reach": rows, "ik_time_s": {"median": float(np.median(times)), "p90": float(np.percentile(times, 90)),
+                                            "first_start_median": float(np.median(first_times))},
+              "fk_round_trip_max_error_m": max(errs) if errs else None}
+    for k, row in rows.items():
+        print(f"{k}: {row['reached']} / {row['n']} reached ({100 * row['share']:.0f} %; from the first start "
+              f"{row['reached_first_start']})")
+    write(args.out, result)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,50 @@
+"""A hand as a model file and a short description: which body is the palm (the grasp frame), which joints shape
+the preshape (the paper's 8 for the Allegro: the first two of each finger), which close the grasp, which bodies
+are the fingertips. Everything else (kinematics, limits, collision geometry, masses) comes from the file."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from activegrasp.errors import InputError
+
+
+@dataclass(frozen=True)
+class HandDescription:
+    name: str
+    menagerie: str  # Menagerie's folder
+    file: str
+    palm_body: str
+    """The grasp frame is this body's frame (for the Allegro: +x palm normal, +y thumb side, +z the middle finger)."""
+    joints: tuple[str, ...]
+    """Every hand joint in the order of the package's 16-vectors (index, middle, ring, thumb; base to tip)."""
+    preshape_joints: tuple[str, ...]
+    closing_joints: tuple[str, ...]
+    fingertip_bodies: tuple[str, ...]
+
+    def check(self, spec, path) -> None:
+        """Every body and joint the description names is in the model ``spec`` read from ``path``: else a one-line
+        error naming what is missing."""
+        bodies = {b.name for b in spec.bodies}
+        joints = {j.name for j in spec.joints}
+        for kind, names, have in (("body", (self.palm_body, *self.fingertip_bodies), bodies),
+                                  ("joint", (*self.joints, *self.preshape_joints, *self.closing_joints), joints)):
+            missing = [n for n in names if n not in have]
+            if missing:
+                raise InputError(f"{path} has no {kind} {missing[0]!r}, which the {self.name} hand description names; "
+                                 f"give the {self.menagerie} model it describes")
+
+
+ALLEGRO = HandDescription(
+    name="allegro",
+    menagerie="wonik_allegro",
+    file="right_hand.xml",
+    palm_body="palm",
+    joints=tuple(f"{f}j{k}" for f in ("ff", "mf", "rf", "th") for k in range(4)),
+    preshape_joints=("ffj0", "ffj1", "mfj0", "mfj1", "rfj0", "rfj1", "thj0", "thj1"),
+    closing_joints=("ffj1", "ffj2", "ffj3", "mfj1", "mfj2", "mfj3", "rfj1", "rfj2", "rfj3", "thj2", "thj3"),
+    fingertip_bodies=("ff_tip", "mf_tip", "rf_tip", "th_tip"),
+)
+"""Wonik's Allegro hand V3 (right) as MuJoCo Menagerie models it (BSD-2-Clause, (c) 2016 SimLab)."""
+
+HANDS = {h.name: h for h in (ALLEGRO,)}

@@ -1,0 +1,180 @@
+"""The paper's robot from real models: MuJoCo Menagerie's Allegro hand on the flange of its KUKA LBR iiwa 14 (the
+paper's LBR4 has no permissively licensed model; the iiwa 14 is its successor with the same 7R layout), the arm's
+base beside the table on the robot's side. Forward kinematics of the palm and inverse kinematics of the arm by
+``mink`` (differential IK on MuJoCo: a frame task on the palm, a posture task, joint limits)."""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from activegrasp.errors import InputError
+from activegrasp.sim.hand_description import ALLEGRO, HandDescription
+from activegrasp.sim.robot_models import load_spec, model_file
+
+HAND_PREFIX = "hand/"
+FLIP_ELBOW = np.array([1.0, -1.0, 1.0, 1.0, 1.0, 1.0, 1.0])  # joint 2 mirrored: the same palm height, the elbow over
+
+
+@dataclass(frozen=True)
+class ArmDescription:
+    name: str
+    menagerie: str
+    file: str
+    flange_site: str
+    joints: tuple[str, ...]
+    nominal: tuple[float, ...]
+    """A configuration clear of the table that IK starts from and the posture task pulls towards: the arm
+    leaning over the table, elbow up, the palm facing down."""
+
+
+IIWA14 = ArmDescription(
+    name="iiwa14", menagerie="kuka_iiwa_14", file="iiwa14.xml", flange_site="attachment_site",
+    joints=tuple(f"joint{k}" for k in range(1, 8)),
+    nominal=(-np.pi / 2, 0.6, 0.0, -1.4, 0.0, 1.1, 0.0),
+)
+"""The KUKA LBR iiwa 14 R820 as Menagerie models it (BSD-3-Clause, Drake / MIT CSAIL)."""
+
+
+@dataclass(frozen=True)
+class RobotSpec:
+    """A robot: an arm, a hand on its flange, and where the arm's base stands (world frame, z up; the table top is
+    at the scene's table height, the camera on the table's -x side)."""
+
+    name: str
+    arm: ArmDescription
+    hand: HandDescription
+    base_pos: tuple[float, float, float] = (0.0, 0.62, 0.6)
+    base_yaw: float = -np.pi / 2  # the arm's x axis towards the table (-y)
+
+
+ROBOTS = {"allegro-iiwa14": RobotSpec("allegro-iiwa14", IIWA14, ALLEGRO)}
+"""``--robot NAME``: the robots there are."""
+
+
+def robot_spec(name: str = "allegro-iiwa14", robots_dir: str | os.PathLike | None = None, download: bool = True):
+    """The robot's ``mujoco.MjSpec``: the arm file with the hand file attached at its flange site (the hand's palm
+    frame on the flange, fingers along the flange's axis), the hand's contact options (elliptic cones, impratio 10),
+    the base placed. Bad or missing files are one-line errors."""
+    if name not in ROBOTS:
+        raise InputError(f"--robot {name!r} is not a robot here; the robots: {', '.join(ROBOTS)}")
+    r = ROBOTS[name]
+    arm_path = model_file(r.arm.menagerie, r.arm.file, robots_dir, download)
+    hand_path = model_file(r.hand.menagerie, r.hand.file, robots_dir, download)
+    arm, hand = load_spec(arm_path), load_spec(hand_path)
+    r.hand.check(hand, hand_path)
+    missing = [j for j in r.arm.joints if j not in {x.name for x in arm.joints}]
+    if missing:
+        raise InputError(f"{arm_path} has no joint {missing[0]!r}, which the {r.arm.name} arm description names")
+    site = next((s for s in arm.sites if s.name == r.arm.flange_site), None)
+    if site is None:
+        raise InputError(f"{arm_path} has no site {r.arm.flange_site!r} on its flange to attach the hand to; give "
+                         f"Menagerie's {r.arm.menagerie}/{r.arm.file}")
+    hand.body(r.hand.palm_body).quat = [1.0, 0.0, 0.0, 0.0]  # the file's own mounting turns the fingers sideways
+    hand.body(r.hand.palm_body).add_site(name="palm", size=[0.005, 0, 0])
+    # the hand's contact options on the arm's spec before the attach, which would keep the arm's (and log a conflict)
+    arm.option.cone, arm.option.impratio = hand.option.cone, hand.option.impratio
+    arm.attach(hand, prefix=HAND_PREFIX, site=site)
+    base = arm.body("base")
+    base.pos = list(r.base_pos)
+    base.quat = [np.cos(r.base_yaw / 2), 0.0, 0.0, np.sin(r.base_yaw / 2)]
+    return arm
+
+
+@dataclass
+class IKResult:
+    q: np.ndarray  # the arm's joints
+    converged: bool
+    position_error: float  # [m]
+    rotation_error: float  # [rad]
+    iterations: int
+
+
+@dataclass
+class RobotKinematics:
+    """The robot's model for kinematics: palm and fingertip poses at joint vectors, and the arm's IK."""
+
+    name: str = "allegro-iiwa14"
+    robots_dir: str | None = None
+    download: bool = True
+    model: object = field(init=False)
+
+    def __post_init__(self) -> None:
+        import mujoco
+
+        spec = robot_spec(self.name, self.robots_dir, self.download)  # (an unknown name is refused here)
+        self.robot = ROBOTS[self.name]
+        self.model = spec.compile()
+        self.data = mujoco.MjData(self.model)
+        m = self.model
+        self.arm_qpos = np.array([m.joint(j).qposadr[0] for j in self.robot.arm.joints])
+        self.hand_qpos = np.array([m.joint(HAND_PREFIX + j).qposadr[0] for j in self.robot.hand.joints])
+        self.palm_site = m.site(HAND_PREFIX + "palm").id
+        self.tip_bodies = [m.body(HAND_PREFIX + b).id for b in self.robot.hand.fingertip_bodies]
+        lo, hi = m.jnt_range[[m.joint(j).id for j in self.robot.arm.joints]].T
+        self.arm_lower, self.arm_upper = lo.copy(), hi.copy()
+        self.nominal = np.array(self.robot.arm.nominal)
+
+    def set(self, q_arm: np.ndarray, q_hand: np.ndarray | None = None) -> None:
+        import mujoco
+
+        self.data.qpos[:] = 0.0
+        self.data.qpos[self.arm_qpos] = q_arm
+        if q_hand is not None:
+            self.data.qpos[self.hand_qpos] = q_hand
+        mujoco.mj_kinematics(self.model, self.data)
+
+    def palm_pose(self, q_arm: np.ndarray) -> np.ndarray:
+        """(4, 4) world pose of the palm (grasp) frame at the arm's joints."""
+        self.set(q_arm)
+        T = np.eye(4)
+        T[:3, :3] = self.data.site_xmat[self.palm_site].reshape(3, 3)
+        T[:3, 3] = self.data.site_xpos[self.palm_site]
+        return T
+
+    def solve(self, world_T_palm: np.ndarray, q_start: np.ndarray | None = None, restarts: int = 8) -> IKResult:
+        """IK from ``q_start`` (default the nominal pose), then from the nominal pose with the elbow the other way,
+        then from up to ``restarts`` starts drawn in the joint limits (a fixed seed: the answer depends on the pose
+        alone). Differential IK finds the solution its start leads to; a palm turned back towards the robot needs
+        the arm in another branch. The first that converges, else the closest."""
+        starts = [self.nominal if q_start is None else np.asarray(q_start, float), self.nominal * FLIP_ELBOW]
+        rng = np.random.default_rng(0)
+        best = None
+        for k in range(2 + restarts):
+            q0 = starts[k] if k < 2 else rng.uniform(self.arm_lower, self.arm_upper)
+            r = self.ik(world_T_palm, q0)
+            if r.converged:
+                return r
+            if best is None or r.position_error + 0.1 * r.rotation_error < best.position_error + 0.1 * best.rotation_error:
+                best = r
+        return best
+
+    def ik(self, world_T_palm: np.ndarray, q_start: np.ndarray | None = None, max_iters: int = 60,
+           pos_tol: float = 1e-4, rot_tol: float = 1e-3) -> IKResult:
+        """Arm joints that put the palm at ``world_T_palm``, within the joint limits, from ``q_start`` (default the
+        nominal pose): ``mink``'s differential IK (frame task on the palm site, a light posture task towards the
+        start, configuration limits, solver daqp)."""
+        import mink
+
+        cfg = mink.Configuration(self.model)
+        q0 = np.zeros(self.model.nq)
+        q0[self.arm_qpos] = self.nominal if q_start is None else q_start
+        cfg.update(q0)
+        task = mink.FrameTask(HAND_PREFIX + "palm", "site", position_cost=1.0, orientation_cost=0.5)
+        task.set_target(mink.SE3.from_matrix(np.asarray(world_T_palm, dtype=float)))
+        posture = mink.PostureTask(self.model, cost=1e-3)
+        posture.set_target(q0)
+        limits = [mink.ConfigurationLimit(self.model)]
+        dt = 0.05
+        err, used = np.full(6, np.inf), 0
+        for used in range(1, max_iters + 1):  # noqa: B007 - the count is the result's
+            v = mink.solve_ik(cfg, [task, posture], dt, "daqp", damping=1e-3, limits=limits)
+            cfg.integrate_inplace(v, dt)
+            err = task.compute_error(cfg)
+            if np.linalg.norm(err[:3]) < pos_tol and np.linalg.norm(err[3:]) < rot_tol:
+                break
+        q = cfg.q[self.arm_qpos].copy()
+        pe, re = float(np.linalg.norm(err[:3])), float(np.linalg.norm(err[3:]))
+        return IKResult(q, pe < pos_tol and re < rot_tol, pe, re, used)

@@ -25,10 +25,16 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--robots-dir", default=None, help="MuJoCo Menagerie's folders (else MENAGERIE_ROOT or the package)")
     ap.add_argument("--every", type=int, default=2, help="take every N-th planned grasp")
+    ap.add_argument("--base", default=None, metavar="X,Y,Z", help="stand the arm's base here instead [m] (a placement study)")
     ap.add_argument("--out", default=str(ROOT / "benchmarks" / "results" / "robot_reach.json"))
     args = ap.parse_args()
+    import dataclasses
+
     from activegrasp.sim.robot import ROBOTS, RobotKinematics
 
+    if args.base:
+        name = "allegro-iiwa14"
+        ROBOTS[name] = dataclasses.replace(ROBOTS[name], base_pos=tuple(float(v) for v in args.base.split(",")))
     kin = RobotKinematics(robots_dir=args.robots_dir)
     poses = []
     for planner, stem in (("heuristic", "heuristic"), ("active model (default recipe, seed 0)", "active_s0")):

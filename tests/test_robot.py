@@ -126,3 +126,77 @@ def test_no_models_folder_says_what_to_install(tmp_path):
     with pytest.raises(InputError) as e:
         robot_spec("shadow-ur5", robots_dir=tmp_path, download=False)
     assert "allegro-iiwa14" in str(e.value)
+
+
+@pytest.fixture(scope="module")
+def robot_scene():
+    from activegrasp.sim.catalogue import ObjectRegistry
+    from activegrasp.sim.robot_scene import RobotWorld
+
+    if not (ROBOTS_DIR / "wonik_allegro" / "right_hand.xml").is_file():
+        pytest.skip("no robot models in ../shared/robots")
+    world = RobotWorld(ObjectRegistry.default(None).get("mug"), robots_dir=ROBOTS_DIR, download=False)
+    return world, world.settle(0)
+
+
+def _palm_down(p, fingers=(0.0, -1.0, 0.0)):
+    """Palm normal (+x) straight down, the fingers (+z) along ``fingers``."""
+    z, x = np.array(fingers), np.array([0.0, 0.0, -1.0])
+    T = np.eye(4)
+    T[:3, :3] = np.column_stack([x, np.cross(z, x), z])
+    T[:3, 3] = p
+    return T
+
+
+@needs_models
+def test_the_robot_world_settles_an_object_and_parks_the_arm_clear_of_it(robot_scene):
+    world, scene = robot_scene
+    assert scene.settled and abs(scene.world_T_object[2, 3] - world.config.table_height) < 0.05
+    world.restore(scene)
+    from activegrasp.sim.robot_scene import _robot_hits
+
+    assert _robot_hits(world, 0.0) == []  # parked: nothing touched
+    assert world.hand_geom_mask.any() and world.arm_geom_mask.any() and not (world.hand_geom_mask & world.arm_geom_mask).any()
+
+
+@needs_models
+def test_a_reachable_grasp_has_an_arm_path_and_an_unreachable_or_colliding_one_its_reason(robot_scene):
+    from activegrasp.sim.robot_scene import plan_arm
+
+    world, scene = robot_scene
+    obj = scene.world_T_object[:3, 3]
+    world.restore(scene)
+    above = _palm_down(obj + [0.0, 0.0, 0.2])
+    before = world.data.qpos.copy()
+    plan = plan_arm(world, above, np.zeros(16))
+    assert np.array_equal(world.data.qpos, before)  # the scene is left as it was
+    assert plan.feasible and len(plan.path) == 6
+    assert np.linalg.norm(world.kin.palm_pose(plan.path[-1])[:3, 3] - above[:3, 3]) < 1e-3
+    world.restore(scene)
+    far = plan_arm(world, _palm_down(obj + [1.5, 0.0, 0.2]), np.zeros(16))
+    assert far.reason == "unreachable_approach" and not far.feasible
+    world.restore(scene)
+    low = plan_arm(world, _palm_down([obj[0] + 0.2, obj[1], world.config.table_height + 0.01]), np.zeros(16))
+    assert not low.feasible and "collides_with_table" in low.reason  # the arm's links or the hand hit the table
+
+
+@needs_models
+def test_the_trial_on_the_arm_moves_along_the_approach_closes_lifts_and_records_the_arm(robot_scene):
+    from activegrasp.sim.arm_trial import ArmTrial
+    from activegrasp.sim.trial import TrialConfig
+
+    world, scene = robot_scene
+    trial = ArmTrial(world)
+    obj = scene.world_T_object[:3, 3]
+    above = _palm_down(obj + [0.0, 0.0, 0.2])
+    palm = {}
+    out = trial.run(scene, above, np.zeros(16), on_moment=lambda name, w: palm.setdefault(name, w.data.site_xpos[w.palm_site].copy()))
+    assert out.feasible and out.extras["reachable"] and len(out.extras["arm_joints"]) == 7 and not out.fault
+    assert not out.label  # 20 cm above the mug's base the fingers close on air: lifted, never a success
+    assert np.linalg.norm(palm["preshape"] - above[:3, 3]) < 0.01  # the arm tracked the approach to the preshape
+    assert abs(palm["lifted"][2] - palm["closed"][2] - 0.15) < 0.02  # and lifted the palm 0.15 m
+    far = trial.run(scene, _palm_down(obj + [1.5, 0.0, 0.2]), np.zeros(16))
+    assert not far.feasible and not far.label and far.infeasible_reason == "unreachable_approach"
+    assert far.extras["reachable"] is False and far.extras["arm_joints"] == []
+    with pytest.raises(InputError, match="shake"):
+        ArmTrial(world, TrialConfig(hold_test="shake"))

@@ -21,6 +21,18 @@ class HandDescription:
     preshape_joints: tuple[str, ...]
     closing_joints: tuple[str, ...]
     fingertip_bodies: tuple[str, ...]
+    wrist_offset: float
+    """How far the palm frame lies ahead of the hand's wrist plane along its +z [m]: the palm body stands this far out
+    from the arm's flange, so that the wrist sits on it."""
+    kp: float = 3.0
+    """The joints' position gain [N m / rad] and ``torque_limit`` [N m], ``damping`` [N m s / rad], and the contact
+    stiffness of the hand's collision geoms (``solref``, ``condim``): the floating hand's (hand_spec.py), so that the
+    hand closes and squeezes as it does there. The file's own (kp 1, no torque limit, MuJoCo's default soft contacts)
+    are a simulation default, not the hand's; a realistic Allegro joint gives about 0.7 N m continuous."""
+    torque_limit: float = 0.7
+    damping: float = 0.15
+    solref: tuple[float, float] = (0.004, 1.0)
+    condim: int = 4
 
     def check(self, spec, path) -> None:
         """Every body and joint the description names is in the model ``spec`` read from ``path``: else a one-line
@@ -44,6 +56,7 @@ ALLEGRO = HandDescription(
     preshape_joints=("ffj0", "ffj1", "mfj0", "mfj1", "rfj0", "rfj1", "thj0", "thj1"),
     closing_joints=("ffj1", "ffj2", "ffj3", "mfj1", "mfj2", "mfj3", "rfj1", "rfj2", "rfj3", "thj2", "thj3"),
     fingertip_bodies=("ff_tip", "mf_tip", "rf_tip", "th_tip"),
+    wrist_offset=0.095,  # the palm's collision box reaches 0.095 m behind the knuckle line: the wrist
 )
 """Wonik's Allegro hand V3 (right) as MuJoCo Menagerie models it (BSD-2-Clause, (c) 2016 SimLab)."""
 

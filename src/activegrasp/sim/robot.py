@@ -46,7 +46,7 @@ class RobotSpec:
     name: str
     arm: ArmDescription
     hand: HandDescription
-    base_pos: tuple[float, float, float] = (0.0, 0.62, 0.6)
+    base_pos: tuple[float, float, float] = (0.0, 0.62, 0.7)  # 0.1 m above the table top: benchmarks/results/robot_base_scan.json
     base_yaw: float = -np.pi / 2  # the arm's x axis towards the table (-y)
 
 
@@ -55,8 +55,8 @@ ROBOTS = {"allegro-iiwa14": RobotSpec("allegro-iiwa14", IIWA14, ALLEGRO)}
 
 
 def robot_spec(name: str = "allegro-iiwa14", robots_dir: str | os.PathLike | None = None, download: bool = True):
-    """The robot's ``mujoco.MjSpec``: the arm file with the hand file attached at its flange site (the hand's palm
-    frame on the flange, fingers along the flange's axis), the hand's contact options (elliptic cones, impratio 10),
+    """The robot's ``mujoco.MjSpec``: the arm file with the hand file attached at its flange site (the hand's wrist
+    on the flange, its fingers along the flange's axis), the hand's contact options (elliptic cones, impratio 10),
     the base placed. Bad or missing files are one-line errors."""
     if name not in ROBOTS:
         raise InputError(f"--robot {name!r} is not a robot here; the robots: {', '.join(ROBOTS)}")
@@ -73,7 +73,9 @@ def robot_spec(name: str = "allegro-iiwa14", robots_dir: str | os.PathLike | Non
         raise InputError(f"{arm_path} has no site {r.arm.flange_site!r} on its flange to attach the hand to; give "
                          f"Menagerie's {r.arm.menagerie}/{r.arm.file}")
     hand.body(r.hand.palm_body).quat = [1.0, 0.0, 0.0, 0.0]  # the file's own mounting turns the fingers sideways
+    hand.body(r.hand.palm_body).pos = [0.0, 0.0, r.hand.wrist_offset]  # the wrist on the flange, not the palm inside it
     hand.body(r.hand.palm_body).add_site(name="palm", size=[0.005, 0, 0])
+    _actuate(hand, r.hand)
     # the hand's contact options on the arm's spec before the attach, which would keep the arm's (and log a conflict)
     arm.option.cone, arm.option.impratio = hand.option.cone, hand.option.impratio
     arm.attach(hand, prefix=HAND_PREFIX, site=site)
@@ -81,6 +83,22 @@ def robot_spec(name: str = "allegro-iiwa14", robots_dir: str | os.PathLike | Non
     base.pos = list(r.base_pos)
     base.quat = [np.cos(r.base_yaw / 2), 0.0, 0.0, np.sin(r.base_yaw / 2)]
     return arm
+
+
+def _actuate(hand, desc: HandDescription) -> None:
+    """The description's actuation and contact stiffness on the hand's spec (see :class:`HandDescription`)."""
+    import mujoco
+
+    for a in hand.actuators:
+        a.gainprm[0], a.biasprm[1] = desc.kp, -desc.kp
+        a.forcelimited = mujoco.mjtLimited.mjLIMITED_TRUE
+        a.forcerange = [-desc.torque_limit, desc.torque_limit]
+    for j in hand.joints:
+        j.damping = [desc.damping, 0.0, 0.0]  # (MjSpec keeps a 3-vector per joint; a hinge reads the first)
+    for g in hand.geoms:
+        if g.contype or g.conaffinity:
+            g.solref = list(desc.solref)
+            g.condim = desc.condim
 
 
 @dataclass

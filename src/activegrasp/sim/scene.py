@@ -84,8 +84,9 @@ def object_inertial(obj: ObjectSpec) -> tuple[np.ndarray, np.ndarray]:
     return com, np.array([i[0, 0], i[1, 1], i[2, 2], i[0, 1], i[0, 2], i[1, 2]])
 
 
-def build_scene_xml(obj: ObjectSpec, config: SceneConfig) -> tuple[str, dict[str, bytes]]:
-    """MJCF of table + ``obj`` + hand, and the mesh assets it references.
+def build_scene_xml(obj: ObjectSpec, config: SceneConfig, with_hand: bool = True) -> tuple[str, dict[str, bytes]]:
+    """MJCF of table + ``obj`` + hand (the free-floating one; ``with_hand=False``: none, for a robot attached
+    to it), and the mesh assets it references.
 
     Contact friction: MuJoCo takes the coefficients of the geom with the higher ``priority`` (the
     element-wise maximum between equals). Object and table have priority 1, the hand 0, so a
@@ -118,7 +119,9 @@ def build_scene_xml(obj: ObjectSpec, config: SceneConfig) -> tuple[str, dict[str
             'conaffinity="0" mass="0" rgba="0.85 0.55 0.25 1"/>'
         )
     com, inertia = object_inertial(obj)
-    mocap_body, weld = hand_mocap_xml()
+    mocap_body, weld = hand_mocap_xml() if with_hand else ("", "")
+    hand = {"default": hand_default_xml(), "body": hand_body_xml(), "contact": hand_contact_xml(),
+            "actuator": hand_actuator_xml()} if with_hand else dict.fromkeys(("default", "body", "contact", "actuator"), "")
     tz = config.table_height
     hx, hy = config.table_half_size
     cx, cy = config.table_center_xy
@@ -130,7 +133,7 @@ def build_scene_xml(obj: ObjectSpec, config: SceneConfig) -> tuple[str, dict[str
   <size memory="20M"/>
   <visual><global offwidth="1280" offheight="960"/><quality shadowsize="2048"/></visual>
   <default>
-    {hand_default_xml()}
+    {hand['default']}
     <default class="object">
       <geom contype="1" conaffinity="1" condim="4" priority="1" friction="{obj.friction} 0.02 0.0001" solref="0.004 1"
             rgba="0.85 0.55 0.25 1" density="0"/>
@@ -153,11 +156,11 @@ def build_scene_xml(obj: ObjectSpec, config: SceneConfig) -> tuple[str, dict[str
       {"".join(geoms)}
     </body>
     {mocap_body}
-    {hand_body_xml()}
+    {hand['body']}
   </worldbody>
-  <contact>{hand_contact_xml()}</contact>
+  <contact>{hand['contact']}</contact>
   <equality>{weld}</equality>
-  <actuator>{hand_actuator_xml()}</actuator>
+  <actuator>{hand['actuator']}</actuator>
 </mujoco>
 """
     return xml, assets

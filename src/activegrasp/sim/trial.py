@@ -130,15 +130,17 @@ class GraspTrial:
         self.world = world
         self.config = config or TrialConfig()
         m = world.model
+        prefix = getattr(world, "hand_prefix", "")  # a robot world's hand bodies and joints carry its prefix
+        self._hand_act = getattr(world, "hand_actuators", np.arange(len(JOINT_NAMES)))  # the hand's 16 controls
         self._close_idx = np.array([JOINT_NAMES.index(j) for j in CLOSING_JOINTS])
         # for every closing joint, the hand bodies at or beyond it (a contact there stops the joint)
         self._joint_subtree: list[np.ndarray] = []
         body_parent = m.body_parentid
         for j in CLOSING_JOINTS:
-            b0 = m.jnt_bodyid[m.joint(j).id]
+            b0 = m.jnt_bodyid[m.joint(prefix + j).id]
             sub = [b for b in range(m.nbody) if _is_descendant(body_parent, b, b0)]
             self._joint_subtree.append(np.array(sub))
-        self._link_body = np.array([m.body(n).id for n in HAND_LINKS])
+        self._link_body = np.array([m.body(prefix + n).id for n in HAND_LINKS])
         # (nbody, n_closing) True where a contact on that body stops that closing joint
         self._subtree_mask = np.zeros((m.nbody, len(CLOSING_JOINTS)), dtype=bool)
         for i, sub in enumerate(self._joint_subtree):
@@ -271,16 +273,14 @@ class GraspTrial:
 
         w.restore(scene)
         obj_z0 = float(d.xipos[w.object_body][2])
-        world_T_body = world_T_palm @ invert_transform(w.body_T_site)
-        self._set_hand(world_T_body, joints16)
-        mujoco.mj_forward(m, d)
+        approach_phys, approach_t = self._place(world_T_palm, joints16)
         if on_moment:
             on_moment("preshape", w)
 
         n_sub = max(1, int(round(cfg.control_dt / m.opt.timestep)))
         dt = n_sub * m.opt.timestep
-        phys = 0.0
-        sim_t = 0.0
+        phys = approach_phys
+        sim_t = approach_t
         max_pen = 0.0
         unstable = False
         over_budget = False
@@ -312,7 +312,8 @@ class GraspTrial:
         ci = self._close_idx
         q_idx = w.hand_joint_qpos_adr[ci]
         v_idx = w.hand_joint_dof_adr[ci]
-        target = d.ctrl.copy()
+        hand_act = self._hand_act
+        target = d.ctrl[hand_act].copy()
         cur = target[ci].copy()
         moving = np.ones(len(ci), dtype=bool)
         stall_count = np.zeros(len(ci), dtype=int)
@@ -323,7 +324,7 @@ class GraspTrial:
         while moving.any() and t < cfg.close_max_time and not (unstable or over_budget):
             cur = np.where(moving, np.minimum(cur + speed, upper), cur)
             target[ci] = cur
-            d.ctrl[:] = target
+            d.ctrl[hand_act] = target
             step()
             t += dt
             touching = self._touching()
@@ -335,7 +336,7 @@ class GraspTrial:
                 cur = np.where(stop, np.minimum(q + cfg.squeeze_offset, upper + cfg.squeeze_offset), cur)
                 moving &= ~stop
         target[ci] = cur
-        d.ctrl[:] = np.clip(target, m.actuator_ctrlrange[:, 0], m.actuator_ctrlrange[:, 1])
+        d.ctrl[hand_act] = np.clip(target, m.actuator_ctrlrange[hand_act, 0], m.actuator_ctrlrange[hand_act, 1])
         chunk = 5  # ticks per step call where nothing is commanded (squeeze, hold)
         for _ in range(max(1, int(round(cfg.squeeze_time / dt / chunk)))):
             step(chunk)
@@ -345,25 +346,23 @@ class GraspTrial:
         palm_T_obj_closed = self._palm_T_object()
 
         # ---- lift, then hold
-        z0 = d.mocap_pos[w.mocap_id].copy()
         n_lift = max(1, int(round(cfg.lift_time / dt)))
         s = np.arange(1, n_lift + 1) / n_lift
-        lift_z = z0[2] + cfg.lift_height * (10 * s**3 - 15 * s**4 + 6 * s**5)  # minimum-jerk profile
-        mocap = d.mocap_pos[w.mocap_id]
+        rise_at = cfg.lift_height * (10 * s**3 - 15 * s**4 + 6 * s**5)  # minimum-jerk profile
+        lift_to, sideways = self._lifter(rise_at)
         for k in range(n_lift):
-            mocap[2] = lift_z[k]
+            lift_to(k)
             step()
             if unstable or over_budget:
                 break
         n_hold = int(round(cfg.hold_time / dt / chunk))
-        lifted = mocap.copy()
         if cfg.hold_test == "2g":  # the object's weight once more, straight down
             d.xfrc_applied[w.object_body, 2] = -float(m.body_subtreemass[w.object_body]) * abs(float(m.opt.gravity[2]))
         if cfg.hold_test == "shake":  # one command per control tick
             for k in range(n_hold * chunk):
                 if unstable or over_budget:
                     break
-                mocap[0] = lifted[0] + SHAKE_AMPLITUDE * np.sin(2 * np.pi * SHAKE_HZ * (k + 1) * dt)
+                sideways(SHAKE_AMPLITUDE * np.sin(2 * np.pi * SHAKE_HZ * (k + 1) * dt))
                 step()
         else:
             for _ in range(n_hold):
@@ -398,6 +397,28 @@ class GraspTrial:
             physics_time=phys,
             wall_time=time.perf_counter() - t_start,
         )
+
+    def _place(self, world_T_palm: np.ndarray, joints16: np.ndarray) -> tuple[float, float]:
+        """Put the hand at the preshape (its approach was checked free); returns the physics wall time and the
+        simulated time it took (none here: the floating hand is placed)."""
+        self._set_hand(world_T_palm @ invert_transform(self.world.body_T_site), joints16)
+        mujoco.mj_forward(self.world.model, self.world.data)
+        return 0.0, 0.0
+
+    def _lifter(self, rise: np.ndarray):
+        """(lift_to(k): the wrist commanded ``rise[k]`` above where it closed, sideways(dx): and ``dx`` along x):
+        the floating hand's mocap target."""
+        d, w = self.world.data, self.world
+        mocap = d.mocap_pos[w.mocap_id]
+        z0 = mocap.copy()
+
+        def lift_to(k: int) -> None:
+            mocap[2] = z0[2] + rise[k]
+
+        def sideways(dx: float) -> None:
+            mocap[0] = z0[0] + dx
+
+        return lift_to, sideways
 
     def _palm_T_object(self) -> np.ndarray:
         w, d = self.world, self.world.data

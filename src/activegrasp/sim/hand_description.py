@@ -25,12 +25,13 @@ class HandDescription:
     """How far the palm frame lies ahead of the hand's wrist plane along its +z [m]: the palm body stands this far out
     from the arm's flange, so that the wrist sits on it."""
     kp: float = 3.0
-    """The joints' position gain [N m / rad] and ``torque_limit`` [N m], ``damping`` [N m s / rad], and the contact
+    """The joints' position gain [N m / rad] and ``torque_limit`` [N m], ``damping`` [N m s / rad], ``armature``, and the contact
     stiffness of the hand's collision geoms (``solref``, ``condim``): the floating hand's (hand_spec.py), so that the
     hand closes and squeezes as it does there. The file's own (kp 1, no torque limit, MuJoCo's default soft contacts)
     are a simulation default, not the hand's; a realistic Allegro joint gives about 0.7 N m continuous."""
     torque_limit: float = 0.7
     damping: float = 0.15
+    armature: float = 0.002  # [kg m^2], reflected rotor inertia (the file has none)
     solref: tuple[float, float] = (0.004, 1.0)
     condim: int = 4
 
@@ -56,7 +57,8 @@ ALLEGRO = HandDescription(
     preshape_joints=("ffj0", "ffj1", "mfj0", "mfj1", "rfj0", "rfj1", "thj0", "thj1"),
     closing_joints=("ffj1", "ffj2", "ffj3", "mfj1", "mfj2", "mfj3", "rfj1", "rfj2", "rfj3", "thj2", "thj3"),
     fingertip_bodies=("ff_tip", "mf_tip", "rf_tip", "th_tip"),
-    wrist_offset=0.095,  # the palm's collision box reaches 0.095 m behind the knuckle line: the wrist
+    wrist_offset=0.11,  # the wrist 0.095 m behind the knuckle line, on a 15 mm mount plate: with none, 32 of 144
+    # thumb configurations across its range touch the flange's link (the thumb's preshape then cannot be reached)
 )
 """Wonik's Allegro hand V3 (right) as MuJoCo Menagerie models it (BSD-2-Clause, (c) 2016 SimLab)."""
 

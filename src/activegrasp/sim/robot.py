@@ -95,10 +95,12 @@ def _actuate(hand, desc: HandDescription) -> None:
         a.forcerange = [-desc.torque_limit, desc.torque_limit]
     for j in hand.joints:
         j.damping = [desc.damping, 0.0, 0.0]  # (MjSpec keeps a 3-vector per joint; a hinge reads the first)
+        j.armature = desc.armature
     for g in hand.geoms:
         if g.contype or g.conaffinity:
             g.solref = list(desc.solref)
             g.condim = desc.condim
+            g.contype, g.conaffinity = 2, 1  # the hand's links touch the world, not each other (as the built-in hand)
 
 
 @dataclass

@@ -37,7 +37,7 @@ def folder_refs(*folders: str | os.PathLike | None) -> dict[str, str]:
     """Each existing folder, as given and as an absolute path, -> its reference (what :func:`portable` takes)."""
     out = {}
     for f in folders:
-        if f is not None and not is_ref(f) and Path(f).is_dir():
+        if isinstance(f, str | os.PathLike) and not is_ref(f) and Path(f).is_dir():
             ref = folder_ref(f)
             out[str(f)] = out[str(Path(f).resolve())] = out[os.path.abspath(f)] = ref
     return out

@@ -28,7 +28,7 @@ from activegrasp.experiment.config import EXPERIMENT_FORMAT, EXPERIMENT_FORMAT_V
 from activegrasp.experiment.layout import FINISHED, MACHINES, META_KINDS, Layout
 from activegrasp.experiment.reading import read_json
 from activegrasp.outputs import OwnedFolder, is_png, write_text_atomic
-from activegrasp.portable import folder_ref, portable, with_refs
+from activegrasp.portable import FOLDER_SETTINGS, folder_refs, portable, with_refs
 from activegrasp.provenance import code_of
 
 RECORD_SUFFIXES = (".json", ".jsonl", ".png", ".csv")
@@ -229,8 +229,7 @@ def merge_parts(parts: list[str | Path], out: str | Path, allow_dirty: bool = Fa
     owned.open()
     layout = Layout(out)
     written: set[Path] = set()
-    refs = {f: folder_ref(f) for inp in inputs for k in ("objects_dir", "train_objects_dir")
-            if isinstance(f := (inp.meta.get("config") or {}).get(k), str) and Path(f).is_dir()}
+    refs = folder_refs(*[(inp.meta.get("config") or {}).get(k) for inp in inputs for k in FOLDER_SETTINGS])
 
     def copy(src: Path, dst: Path, root: Path) -> None:
         """A record copied with its paths made portable (relative to the part's folder, whose layout the merge keeps)."""

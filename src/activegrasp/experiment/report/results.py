@@ -96,7 +96,7 @@ def _success_section(rep: _Report, set_name: str, by_method: dict[str, list]) ->
                       f"{c['wins']} / {c['losses']} | {c['p_value']:.3g} | {c['verdict']} |")
         md.append("")
     objects = list(by_method[present[0]][0][1]["objects"]) if present else []
-    rep.data.setdefault("per_object", {})[set_name] = {
+    per_object = rep.data.setdefault("per_object", {})[set_name] = {
         m: {o: [sum(r["objects"][o]["successes"] for _, r in by_method[m] if o in r["objects"]),
                 sum(r["objects"][o]["n"] for _, r in by_method[m] if o in r["objects"])] for o in objects} for m in present}
     rep.data.setdefault("failures", {})[set_name] = {
@@ -104,12 +104,7 @@ def _success_section(rep: _Report, set_name: str, by_method: dict[str, list]) ->
     md += [f"Per object, successes over all seeds ({set_name}):", "",
            "| object | " + " | ".join(present) + " |", "|---|" + "---|" * len(present)]
     for o in objects:
-        cells = []
-        for m in present:
-            k = sum(r["objects"][o]["successes"] for _, r in by_method[m] if o in r["objects"])
-            n = sum(r["objects"][o]["n"] for _, r in by_method[m] if o in r["objects"])
-            cells.append(f"{k}/{n}")
-        md.append(f"| {o} | " + " | ".join(cells) + " |")
+        md.append(f"| {o} | " + " | ".join(f"{per_object[m][o][0]}/{per_object[m][o][1]}" for m in present) + " |")
     md.append("")
     fig, ax = plt.subplots(figsize=(min(22, max(6, 0.45 * len(objects) * max(1, len(present)) / 2 + 2)), 3.8))
     w = 0.8 / max(1, len(present))

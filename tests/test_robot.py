@@ -94,8 +94,7 @@ def _layout(tmp_path: Path) -> Path:
     return out
 
 
-@needs_models
-@pytest.mark.parametrize("spoil, says", [
+BAD_MODELS = [
     (lambda d: shutil.rmtree(d / "kuka_iiwa_14"), "holds no kuka_iiwa_14/iiwa14.xml"),
     (lambda d: (d / "kuka_iiwa_14" / "iiwa14.xml").write_text("<mujoco><worldbody><body>"), "is not a model MuJoCo compiles"),
     (lambda d: (d / "wonik_allegro" / "right_hand.xml").write_text(
@@ -103,7 +102,12 @@ def _layout(tmp_path: Path) -> Path:
     (lambda d: (d / "kuka_iiwa_14" / "iiwa14.xml").write_text(
         (d / "kuka_iiwa_14" / "iiwa14.xml").read_text().replace('name="attachment_site"', 'name="flange"')),
      "has no site 'attachment_site'"),
-], ids=["no-arm-folder", "arm-does-not-compile", "hand-lacks-a-joint", "flange-without-site"])
+]
+BAD_IDS = ["no-arm-folder", "arm-does-not-compile", "hand-lacks-a-joint", "flange-without-site"]
+
+
+@needs_models
+@pytest.mark.parametrize("spoil, says", BAD_MODELS, ids=BAD_IDS)
 def test_bad_robot_models_are_one_line_errors(tmp_path, spoil, says):
     from activegrasp.sim.robot import robot_spec
 
@@ -200,3 +204,118 @@ def test_the_trial_on_the_arm_moves_along_the_approach_closes_lifts_and_records_
     assert far.extras["reachable"] is False and far.extras["arm_joints"] == []
     with pytest.raises(InputError, match="shake"):
         ArmTrial(world, TrialConfig(hold_test="shake"))
+
+
+COMMANDS = {
+    "collect": ["collect", "--objects", "mug", "--scenes-per-object", "1", "--grasps-per-scene", "1", "--out", "OUT/d.h5"],
+    "evaluate": ["evaluate", "--planner", "heuristic", "--objects", "mug", "--poses-per-object", "1", "--out", "OUT/e.json"],
+    "experiment": ["experiment", "--scale", "tiny", "--out", "OUT/x"],
+    "render": ["render", "--object", "mug", "--grasps", "1", "--out", "OUT/pics"],
+}
+
+
+@needs_models
+@pytest.mark.parametrize("command", list(COMMANDS))
+@pytest.mark.parametrize("spoil, says", [*BAD_MODELS, (lambda d: shutil.rmtree(d), "is not a folder"),
+                                         (None, "is not a robot here")], ids=[*BAD_IDS, "no-robots-dir", "unknown-robot"])
+def test_the_commands_refuse_bad_robots_in_one_line_and_write_nothing(tmp_path, command, spoil, says):
+    from conftest import cli_in_process
+
+    d = _layout(tmp_path)
+    if spoil is not None:
+        spoil(d)
+    out = tmp_path / "out"
+    out.mkdir()
+    argv = [a.replace("OUT", str(out)) for a in COMMANDS[command]]
+    r = cli_in_process([*argv, "--robot", "allegro-iiwa14" if spoil else "shadow-ur5", "--robots-dir", d])
+    lines = r.stderr.strip().splitlines()
+    assert r.returncode == 2 and r.escaped is None and len(lines) == 1 and says in lines[0], r.stderr
+    assert list(out.iterdir()) == []
+
+
+@needs_models
+def test_the_robot_world_settles_the_floating_worlds_scenes_bit_for_bit():
+    """The same scene seeds are the same scenes in both worlds (the robot parks out of the camera's view, which sees
+    the table and the object only): robot - floating comparisons are paired exactly."""
+    from activegrasp.pipeline.scene import SceneRunner, SceneSetup, scene_jobs
+
+    floating = SceneRunner(SceneSetup())
+    robot = SceneRunner(SceneSetup(robot="allegro-iiwa14", robots_dir=str(ROBOTS_DIR)))
+    for job in scene_jobs(("mug", "lego"), 2, 0):
+        a, b = floating.observe(job), robot.observe(job)
+        assert np.array_equal(a.settled.qpos[a.world.object_qpos_adr:a.world.object_qpos_adr + 7],
+                              b.settled.qpos[b.world.object_qpos_adr:b.world.object_qpos_adr + 7])
+        assert np.array_equal(a.obs.voxel, b.obs.voxel) and np.array_equal(a.obs.world_T_object, b.obs.world_T_object)
+        assert type(b.trial).__name__ == "ArmTrial"
+
+
+@needs_models
+def test_robot_world_records_name_the_robot_and_its_models_and_refuse_the_floating_world(tmp_path):
+    import h5py
+
+    from activegrasp.collect import CollectConfig, collect
+    from activegrasp.errors import ActiveGraspError
+
+    cfg = CollectConfig(objects=("mug",), scenes_per_object=1, grasps_per_scene=2, robot="allegro-iiwa14",
+                        robots_dir=str(ROBOTS_DIR))
+    out = tmp_path / "d.h5"
+    s = collect(cfg, out, quiet=True)
+    assert s["n_grasps"] == 2
+    with h5py.File(out) as f:
+        stored = json.loads(f.attrs["config"])
+        reasons = [r.decode() for r in f["grasps"]["infeasible_reason"][:]]
+    assert stored["robot"] == "allegro-iiwa14" and "robots_dir" not in stored
+    assert [m.split("@")[0] for m in stored["robot_models"]] == ["kuka_iiwa_14", "wonik_allegro"]
+    assert all(r == "" or r.startswith(("unreachable_", "preshape_", "approach_")) for r in reasons)
+    # the floating world's config keeps no robot keys (its stores and records as before) ...
+    assert "robot" not in CollectConfig(objects=("mug",), scenes_per_object=1, grasps_per_scene=2).to_json()
+    # ... and a robot-world store is not resumed by the floating world
+    with pytest.raises(ActiveGraspError, match="robot"):
+        collect(CollectConfig(objects=("mug",), scenes_per_object=2, grasps_per_scene=2), out, quiet=True)
+
+
+@needs_models
+def test_a_merge_refuses_robot_world_parts_beside_floating_ones(tmp_path):
+    from activegrasp.experiment.config import (
+        EXPERIMENT_FORMAT,
+        EXPERIMENT_FORMAT_VERSION,
+        ExperimentConfig,
+    )
+    from activegrasp.experiment.merge import MERGED_PART, merge_parts
+    from activegrasp.provenance import provenance
+
+    def folder(name, cfg):
+        f = tmp_path / name
+        f.mkdir()
+        meta = {"format": EXPERIMENT_FORMAT, "format_version": EXPERIMENT_FORMAT_VERSION, "config": cfg,
+                "provenance": provenance(), "parts": [{"part": "seed-0", "finished": True, "covers": ["seed-0"]}]}
+        (f / "experiment.json").write_text(json.dumps(meta))
+        return f
+
+    floating = folder("floating", {**ExperimentConfig(scale="tiny", seeds=2).resolved(), "part": MERGED_PART})
+    robot = folder("robot", {**ExperimentConfig(scale="tiny", robot="allegro-iiwa14", robots_dir=str(ROBOTS_DIR),
+                                                part="seed-1", seeds=2).resolved()})
+    with pytest.raises(InputError, match=r"differs in: robot, robot_models\)"):
+        merge_parts([floating, robot], tmp_path / "merged", allow_dirty=True)
+    assert not (tmp_path / "merged").exists()
+
+
+@needs_models
+def test_the_files_hand_on_the_floating_wrist_holds_its_pose_and_runs_the_floating_trial():
+    """sim/file_hand_world.py: Menagerie's hand without the arm, to tell what the hand's file changes from what
+    the arm changes (benchmarks/arm_vs_floating.py)."""
+    import mujoco
+
+    from activegrasp.sim.catalogue import ObjectRegistry
+    from activegrasp.sim.file_hand_world import FileHandTrial, FileHandWorld
+
+    world = FileHandWorld(ObjectRegistry.default(None).get("mug"), robots_dir=ROBOTS_DIR, download=False)
+    scene = world.settle(0)
+    world.restore(scene)
+    m, d = world.model, world.data
+    start = d.xpos[world.palm_body].copy()
+    mujoco.mj_step(m, d, 250)
+    assert np.linalg.norm(d.xpos[world.palm_body] - start) < 1e-4  # welded where the mocap body holds it
+    obj = scene.world_T_object[:3, 3]
+    out = FileHandTrial(world).run(scene, _palm_down(obj + [0.0, 0.0, 0.2]), np.zeros(16))
+    assert out.feasible and not out.label and not out.fault

@@ -24,6 +24,7 @@ from activegrasp.pipeline.rows import grasp_row, lost_scene_row, scene_row
 from activegrasp.pipeline.scene import SceneJob, SceneRunner, SceneSetup, scene_jobs
 from activegrasp.planning.heuristic import HeuristicConfig, HeuristicPlanner
 from activegrasp.sim.camera import CameraConfig
+from activegrasp.sim.robot_models import check_robot, robot_identity
 from activegrasp.sim.scene import SceneConfig
 from activegrasp.sim.trial import TrialConfig
 
@@ -45,8 +46,12 @@ class CollectConfig:
     perception: PerceptionConfig = field(default_factory=PerceptionConfig)
     trial: TrialConfig = field(default_factory=TrialConfig)
     heuristic: HeuristicConfig = field(default_factory=HeuristicConfig)
+    robot: str | None = None  # None: the built-in floating hand; else a robot from its model files (SceneSetup)
+    robots_dir: str | None = None
 
     def __post_init__(self) -> None:
+        if self.robot:
+            check_robot(self.robot, self.robots_dir)
         if self.scenes_per_object < 1:
             raise ParameterError("scenes_per_object", f"must be a positive integer, got {self.scenes_per_object}")
         if self.grasps_per_scene < 1:
@@ -58,13 +63,13 @@ class CollectConfig:
 
     @property
     def setup(self) -> SceneSetup:
-        return SceneSetup(self.objects_dir, self.scene, self.camera, self.perception, self.trial)
+        return SceneSetup(self.objects_dir, self.scene, self.camera, self.perception, self.trial, self.robot, self.robots_dir)
 
     def jobs(self) -> list[SceneJob]:
         return scene_jobs(self.objects, self.scenes_per_object, self.seed)
 
     def to_json(self) -> dict:
-        d = dataclasses.asdict(self)
+        d = robot_identity(dataclasses.asdict(self))
         d["objects_resolved"] = list(d.pop("objects"))
         return d
 

@@ -100,13 +100,14 @@ def voxel_figure(path: Path, partial: np.ndarray, full: np.ndarray) -> None:
 
 
 def render_scene(object_name: str, scene_seed: int, out_dir: str | Path, n_grasps: int = 2,
-                 objects_dir: str | None = None, cache_dir: str | None = None) -> dict:
+                 objects_dir: str | None = None, cache_dir: str | None = None, robot: str | None = None,
+                 robots_dir: str | None = None) -> dict:
     """Write pictures of one scene (camera view, depth, cloud + frame, voxels) and of ``n_grasps``
     heuristic grasp trials (preshape, closed, lifted). Returns what was written and what was skipped."""
     from activegrasp.sim.render import SceneRenderer, gl_available
 
     config = CollectConfig(objects=(object_name,), scenes_per_object=1, grasps_per_scene=n_grasps,
-                           seed=scene_seed, objects_dir=objects_dir)
+                           seed=scene_seed, objects_dir=objects_dir, robot=robot, robots_dir=robots_dir)
     runner = CollectWorker(config, cache_dir)
     runner.scenes.registry.get(object_name)
     # before anything is written: a folder (not a file) whose pictures of these names are pictures

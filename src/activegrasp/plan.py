@@ -79,7 +79,8 @@ def _uncertainty(model, planner, obs: ObjectObservation, q: np.ndarray) -> dict:
 def plan_grasp(model_path: str, object_name: str | None = None, scene_seed: int = 0, cloud: str | None = None,
                camera_pose: str | None = None, objects_dir: str | None = None, execute: bool = False,
                render: str | None = None, seed: int = 0, map_config: MapConfig | None = None,
-               cache_dir: str | None = None, device: str = "cpu") -> dict:
+               cache_dir: str | None = None, device: str = "cpu", robot: str | None = None,
+               robots_dir: str | None = None) -> dict:
     from activegrasp.models import load_model
     from activegrasp.planning.model_planner import ModelPlanner, plan_feasible
 
@@ -89,6 +90,12 @@ def plan_grasp(model_path: str, object_name: str | None = None, scene_seed: int 
         raise InputError("--execute needs a simulated scene (--object NAME), not a cloud")
     if camera_pose is not None and cloud is None:
         raise InputError("--camera-pose is the pose of a --cloud's camera; a simulated scene (--object) has its own")
+    if robot is not None and cloud is not None:
+        raise InputError("--robot plans in a simulated scene (--object NAME); a --cloud's scene has the floating hand")
+    if robot is not None:
+        from activegrasp.sim.robot_models import check_robot
+
+        check_robot(robot, robots_dir)
     if render is not None:
         render = check_output(render, "--render", "a PNG picture", is_png)
     map_config = map_config or MapConfig()
@@ -96,7 +103,7 @@ def plan_grasp(model_path: str, object_name: str | None = None, scene_seed: int 
     planner = ModelPlanner(model, map_config)
     scene = None
     if object_name is not None:
-        runner = SceneRunner(SceneSetup(objects_dir), cache_dir)
+        runner = SceneRunner(SceneSetup(objects_dir, robot=robot, robots_dir=robots_dir), cache_dir)
         observed = runner.observe(SceneJob(0, object_name, 0, scene_seed))
         world, trial, scene, obs = observed.world, observed.trial, observed.settled, observed.obs
     else:

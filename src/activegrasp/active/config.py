@@ -42,8 +42,14 @@ class ActiveConfig:
     recipe: str = "paper"
     arm_names: tuple[str, ...] | None = None  # None: the recipe's (paper: its three; ensemble: every registered arm)
     recipe_changes: dict = field(default_factory=dict)  # fields of the recipe changed (an ablation), see recipes.CHANGEABLE
+    robot: str | None = None  # None: the built-in floating hand; else a robot from its model files (SceneSetup)
+    robots_dir: str | None = None
 
     def __post_init__(self) -> None:
+        if self.robot:
+            from activegrasp.sim.robot_models import check_robot
+
+            check_robot(self.robot, self.robots_dir)
         rec = get_recipe(self.recipe, self.recipe_changes)
         if self.strategy is None:
             object.__setattr__(self, "strategy", rec.strategy)
@@ -79,7 +85,7 @@ class ActiveConfig:
         """The world the queries are made in (the oracle's): the objects of ``objects_dir`` besides the built-in ones."""
         from activegrasp.pipeline.scene import SceneSetup
 
-        return SceneSetup(self.objects_dir)
+        return SceneSetup(self.objects_dir, robot=self.robot, robots_dir=self.robots_dir)
 
     def job(self, t: int) -> SceneJob:
         """The scene of query ``t``: object block ``t // object_every`` picks a random object."""

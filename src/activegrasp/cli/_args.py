@@ -84,6 +84,22 @@ def objects_dir(p: argparse.ArgumentParser) -> None:
     p.add_argument("--cache-dir", default=None, help="where convex decompositions are cached (default ~/.cache/activegrasp)")
 
 
+def robot(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--robot", default=None, metavar="NAME",
+                   help="grasp with a robot from its model files instead of the built-in floating hand: allegro-iiwa14 "
+                        "(the Allegro hand on a KUKA LBR iiwa 14, the paper's LBR4's successor; MuJoCo Menagerie's models)")
+    p.add_argument("--robots-dir", default=None, metavar="DIR",
+                   help="a folder of MuJoCo Menagerie's model folders (default: MENAGERIE_ROOT, else the mujoco-menagerie "
+                        "package, which downloads them on first use)")
+
+
+def robot_settings(args) -> dict:
+    """``robot``, ``robots_dir`` (absolute) of the commands' configs."""
+    from pathlib import Path
+
+    return {"robot": args.robot, "robots_dir": str(Path(args.robots_dir).resolve()) if args.robots_dir else None}
+
+
 def map_options(p: argparse.ArgumentParser) -> None:
     """The planner's options; one not given takes the model checkpoint's recorded setting (the recipe it was
     made with), else the default shown."""

@@ -43,6 +43,7 @@ def add_arguments(p) -> None:
     p.add_argument("--explore-offset", type=_args.finite_float, default=0.6)
     p.add_argument("--object-every", type=pi, default=5, help="queries per object before a new one (default 5)")
     _args.objects_dir(p)
+    _args.robot(p)
     _args.map_options(p)
     _args.device(p)
     _args.common(p, workers=True)
@@ -65,7 +66,7 @@ def run(args) -> dict:
                           full_update_every=args.full_update_every, epochs=args.epochs, lr=args.lr, batch_size=args.batch_size,
                           strategy=args.strategy, ucb_c=args.ucb_c, object_every=args.object_every, seed=args.seed,
                           objects_dir=objects_dir, arms=arms, map=_args.map_config(args, args.model), recipe=args.recipe, arm_names=arm_names,
-                          recipe_changes={"final_fit": args.final_fit} if args.final_fit else {})
+                          recipe_changes={"final_fit": args.final_fit} if args.final_fit else {}, **_args.robot_settings(args))
     with SimOracle(config.setup, workers=args.workers, cache_dir=args.cache_dir, backend=_args.backend(args)) as oracle:
         return run_active(config, args.model, args.data, args.out, oracle, quiet=args.quiet, device=args.device)
 

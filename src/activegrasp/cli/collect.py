@@ -18,6 +18,7 @@ def add_arguments(p) -> None:
     p.add_argument("--planner", default="heuristic", help="grasp planner (heuristic)")
     p.add_argument("--out", required=True, help="dataset file (.h5); an existing one is resumed, never overwritten")
     _args.objects_dir(p)
+    _args.robot(p)
     _args.common(p, workers=True)
 
 
@@ -34,5 +35,6 @@ def run(args) -> dict:
         planner=args.planner,
         seed=args.seed,
         objects_dir=str(Path(args.objects_dir).resolve()) if args.objects_dir else None,
+        **_args.robot_settings(args),
     )
     return collect(config, out, workers=args.workers, quiet=args.quiet, cache_dir=args.cache_dir, backend=_args.backend(args))

@@ -17,6 +17,7 @@ def add_arguments(p) -> None:
     p.add_argument("--poses-per-object", type=_args.count(10_000), default=5)
     p.add_argument("--out", default=None, help="write the full results (every scene) to this JSON file")
     _args.objects_dir(p)
+    _args.robot(p)
     _args.map_options(p)
     _args.device(p)
     _args.common(p, workers=True)
@@ -29,7 +30,7 @@ def run(args) -> dict:
                         planner="model" if args.model else "heuristic",
                         model_path=str(Path(args.model).resolve()) if args.model else None, seed=args.seed,
                         objects_dir=str(Path(args.objects_dir).resolve()) if args.objects_dir else None,
-                        map=_args.map_config(args, args.model))
+                        map=_args.map_config(args, args.model), **_args.robot_settings(args))
     r = evaluate(config, args.out, workers=args.workers, quiet=args.quiet, cache_dir=args.cache_dir,
                  backend=_args.backend(args), device=args.device)
     return {**r, "planner_from": args.planner_from}

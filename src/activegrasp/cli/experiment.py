@@ -44,6 +44,7 @@ def add_arguments(p) -> None:
                    help="an earlier part's folder of the same experiment and code: its heuristic data, heuristic evaluations "
                         "and (encoders shared) seed-0 initial model are copied from there instead of rebuilt")
     p.add_argument("--cache-dir", default=None, help="where convex decompositions are cached")
+    _args.robot(p)
     _args.device(p)
     _args.common(p, workers=True)
 
@@ -62,7 +63,8 @@ def run(args) -> dict:
     config = ExperimentConfig(scale=args.scale, seed=args.seed, seeds=args.seeds,
                               objects_dir=str(Path(args.objects_dir).resolve()) if args.objects_dir else None,
                               test_objects=test_objects, poses=args.poses, recipe=args.recipe, part=args.part, initial_sets=args.initial_sets,
-                              encoders=args.encoders, train_objects_dir=str(Path(args.train_objects_dir).resolve()) if args.train_objects_dir else None)
+                              encoders=args.encoders, train_objects_dir=str(Path(args.train_objects_dir).resolve()) if args.train_objects_dir else None,
+                              **_args.robot_settings(args))
     if args.parts is not None:
         from activegrasp.experiment.parts import run_parts
 

@@ -17,6 +17,7 @@ def add_arguments(p) -> None:
     p.add_argument("--execute", action="store_true", help="run the grasp trial in simulation and add the outcome")
     p.add_argument("--render", default=None, help="write a PNG of the planned grasp here")
     _args.objects_dir(p)
+    _args.robot(p)
     _args.map_options(p)
     _args.device(p)
     _args.common(p)
@@ -28,7 +29,7 @@ def run(args) -> dict:
     r = plan_grasp(args.model, object_name=args.object, scene_seed=args.scene_seed, cloud=args.cloud,
                    camera_pose=args.camera_pose, objects_dir=args.objects_dir, execute=args.execute,
                    render=args.render, seed=args.seed, map_config=_args.map_config(args, args.model), cache_dir=args.cache_dir,
-                   device=args.device)
+                   device=args.device, **_args.robot_settings(args))
     return {**r, "planner_from": args.planner_from}
 
 

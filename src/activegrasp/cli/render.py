@@ -13,6 +13,7 @@ def add_arguments(p) -> None:
     p.add_argument("--grasps", type=_args.count(100), default=2, help="grasp trials to picture (default 2)")
     p.add_argument("--out", required=True, help="output folder")
     _args.objects_dir(p)
+    _args.robot(p)
     _args.common(p, with_seed=False)
 
 
@@ -20,7 +21,7 @@ def run(args) -> dict:
     from activegrasp.pictures import render_scene
 
     return render_scene(args.object, args.scene_seed, args.out, n_grasps=args.grasps,
-                        objects_dir=args.objects_dir, cache_dir=args.cache_dir)
+                        objects_dir=args.objects_dir, cache_dir=args.cache_dir, **_args.robot_settings(args))
 
 
 def human(r: dict) -> str:

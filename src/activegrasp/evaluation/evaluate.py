@@ -28,6 +28,7 @@ from activegrasp.pipeline.rows import grasp_row, jsonable_row
 from activegrasp.pipeline.scene import SceneJob, SceneRunner, SceneSetup, scene_jobs
 from activegrasp.planning.config import MapConfig
 from activegrasp.planning.heuristic import HeuristicConfig, HeuristicPlanner
+from activegrasp.sim.robot_models import check_robot, robot_identity
 
 PLANNERS = ("heuristic", "model")
 RECORD_FIELDS = ("config", "world_T_palm", "palm_pos", "palm_quat", "joints", "feasible", "lift_height",
@@ -45,8 +46,12 @@ class EvalConfig:
     objects_dir: str | None = None
     map: MapConfig = field(default_factory=MapConfig)
     planner_seed: int = 0  # 0: the scene's own planner stream; else mixed into it (the same scenes, other starts)
+    robot: str | None = None  # None: the built-in floating hand; else a robot from its model files (SceneSetup)
+    robots_dir: str | None = None
 
     def __post_init__(self) -> None:
+        if self.robot:
+            check_robot(self.robot, self.robots_dir)
         if self.poses_per_object < 1:
             raise ParameterError("poses_per_object", f"must be a positive integer, got {self.poses_per_object}")
         if self.planner not in PLANNERS:
@@ -58,7 +63,7 @@ class EvalConfig:
 
     @property
     def setup(self) -> SceneSetup:
-        return SceneSetup(self.objects_dir)
+        return SceneSetup(self.objects_dir, robot=self.robot, robots_dir=self.robots_dir)
 
     def jobs(self) -> list[SceneJob]:
         return scene_jobs(self.objects, self.poses_per_object, self.seed)
@@ -100,8 +105,11 @@ class EvalWorker:
             rec.update({"success": False, "grasp_type": "", "p_success": None, "fault": ""})
             return rec
         p = attempts.preshape
-        row = jsonable_row(grasp_row(job.index, 0, p, self.scenes.execute(observed, p), attempts.time_s))
+        out = self.scenes.execute(observed, p)
+        row = jsonable_row(grasp_row(job.index, 0, p, out, attempts.time_s))
         rec.update({k: row[k] for k in RECORD_FIELDS})
+        if "arm_joints" in out.extras:  # the robot's: where its arm stood at the preshape, what of it touched
+            rec.update({k: out.extras[k] for k in ("arm_joints", "arm_contacts")})
         rec.update({"success": bool(row["label"]), "p_success": p.meta.get("p_success"), "planner": self.config.planner,
                     "bald": p.meta.get("bald"), "spread": p.meta.get("spread")})
         return rec
@@ -213,7 +221,7 @@ def evaluate(config: EvalConfig, out: str | Path | None = None, workers: int = 1
     summary = summarise(records)
     from activegrasp.provenance import provenance
 
-    result = {"config": dataclasses.asdict(config), "provenance": provenance(), **summary, "wall_time_s": time.perf_counter() - t0, "workers": workers,
+    result = {"config": robot_identity(dataclasses.asdict(config)), "provenance": provenance(), **summary, "wall_time_s": time.perf_counter() - t0, "workers": workers,
               "backend": backend.name}
     if out is not None:
         write_text_atomic(out, json.dumps({**result, "scenes": records}, indent=1))

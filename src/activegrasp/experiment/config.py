@@ -134,8 +134,14 @@ class ExperimentConfig:
     part: str | None = None  # None: the whole experiment; else one part of it (PARTS), merged later by `activegrasp report --merge`
     initial_sets: int | None = None  # heuristic sets of the initial model (default: the scale's; 1: the low-data setting)
     encoders: str = "shared"  # ENCODERS: seed 0's frozen encoder for every learning seed, or one of its own per seed
+    robot: str | None = None  # None: the built-in floating hand; else the robot every scene of the experiment is run with
+    robots_dir: str | None = None  # where its model files are (else MENAGERIE_ROOT or the mujoco-menagerie package)
 
     def __post_init__(self) -> None:
+        if self.robot:
+            from activegrasp.sim.robot_models import check_robot
+
+            check_robot(self.robot, self.robots_dir)
         if self.encoders not in ENCODERS:
             raise ParameterError("encoders", f"must be one of {', '.join(ENCODERS)}, got {self.encoders!r}")
         if self.part is not None:
@@ -181,8 +187,9 @@ class ExperimentConfig:
     def resolved(self) -> dict:
         """The experiment's identity: its settings, the objects folders by name and content digest (wherever they lie)."""
         from activegrasp.portable import identity_ref
+        from activegrasp.sim.robot_models import robot_identity
 
-        d = dataclasses.asdict(self)
+        d = robot_identity(dataclasses.asdict(self))  # the robot and its models by content; nothing for the floating hand
         d["seeds"] = self.n_seeds
         d["objects_dir"], d["train_objects_dir"] = identity_ref(self.objects_dir), identity_ref(self.train_objects_dir)
         return {**d, "sizes": dataclasses.asdict(self.sizes), "recipe_settings": dataclasses.asdict(self.recipe_settings)}

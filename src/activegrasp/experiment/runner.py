@@ -179,6 +179,7 @@ class _Experiment:
         overlap = sorted(set(self.train_objects) & {o for objs, _ in self.test_sets.values() for o in objs})
         if overlap:
             raise InputError(f"test objects {', '.join(overlap)} are in training")
+        self.world = {"robot": config.robot, "robots_dir": config.robots_dir}  # who grasps, in every stage that simulates
         self.recipe = config.recipe_settings
         # one planner for every model and evaluation of the experiment
         self.map_config = MapConfig(n_starts=self.sz.map_starts, max_iter=self.sz.map_iter, pessimism=self.recipe.pessimism,
@@ -230,7 +231,8 @@ class _Experiment:
 
         ec = EvalConfig(objects=tuple(objects), poses_per_object=poses, planner="heuristic" if model_path is None else "model",
                         model_path=model_path, seed=self.config.seed if scene_seed is None else scene_seed,
-                        objects_dir=objects_dir, map=map_config or self.map_config, planner_seed=planner_seed)
+                        objects_dir=objects_dir, map=map_config or self.map_config, planner_seed=planner_seed,
+                        **self.world)
         out.parent.mkdir(parents=True, exist_ok=True)
         return _eval_summary(evaluate(ec, out, device=self.rt.device, quiet=True,
                                       observations=str(observations or self.layout.observations),
@@ -249,6 +251,8 @@ class _Experiment:
 
         changes.setdefault("objects_dir", self.train_dir)
         changes.setdefault("recipe", self.config.recipe)
+        for setting, value in self.world.items():
+            changes.setdefault(setting, value)
         return ActiveConfig(objects=changes.pop("objects", self.train_objects), rounds=self.sz.rounds, queries_per_round=self.sz.queries_per_round,
                             full_update_every=self.sz.full_update_every, seed=self.seed_of(k), map=self.map_config, **changes)
 
@@ -299,7 +303,8 @@ class _Experiment:
         sets[0].parent.mkdir(exist_ok=True)
         for i, path in enumerate(sets):
             cfg = CollectConfig(objects=self.set_objects(i), scenes_per_object=self.sz.scenes_per_object, objects_dir=self.train_dir,
-                                grasps_per_scene=self.sz.grasps_per_scene, seed=child_seed(self.config.seed, 0x5E7, i) % (2**31))
+                                grasps_per_scene=self.sz.grasps_per_scene, seed=child_seed(self.config.seed, 0x5E7, i) % (2**31),
+                                **self.world)
             self.stage(self.layout.heuristic_stage(i), lambda cfg=cfg, path=path: _summary(collect(cfg, path, quiet=True, **self.rt.sim)),
                        files=lambda rec, path=path: [path.relative_to(self.layout.root)], kind="heuristic", set_index=i)
         return sets
@@ -541,7 +546,7 @@ class _Experiment:
             if problem:
                 return {"skipped": problem}
             figs, written = self.layout.figures, []
-            runner = SceneRunner(SceneSetup(), self.rt.cache_dir, str(self.layout.observations))
+            runner = SceneRunner(SceneSetup(**self.world), self.rt.cache_dir, str(self.layout.observations))
             mc = self.map_config
             planner = ModelPlanner(load_model(self.layout.model("active", 0))[0], mc)
             for job in scene_jobs(tuple(self.test_sets["builtin"][0]), 1, self.config.seed):

@@ -35,13 +35,17 @@ __all__ = ["ObservedScene", "SceneJob", "SceneRunner", "SceneSetup", "scene_jobs
 
 @dataclass(frozen=True)
 class SceneSetup:
-    """The world every scene is made in: objects, table, camera, perception and the trial."""
+    """The world every scene is made in: objects, table, camera, perception and the trial, and who grasps: the
+    built-in floating hand (``robot`` None) or a robot of :data:`activegrasp.sim.robot.ROBOTS` from its model files
+    (``robots_dir``, else ``MENAGERIE_ROOT`` or the ``mujoco-menagerie`` package)."""
 
     objects_dir: str | None = None
     scene: SceneConfig = field(default_factory=SceneConfig)
     camera: CameraConfig = field(default_factory=CameraConfig)
     perception: PerceptionConfig = field(default_factory=PerceptionConfig)
     trial: TrialConfig = field(default_factory=TrialConfig)
+    robot: str | None = None
+    robots_dir: str | None = None
 
     @property
     def camera_position(self) -> np.ndarray:
@@ -88,8 +92,15 @@ class SceneRunner:
     def world(self, name: str) -> tuple[SimWorld, GraspTrial]:
         """The compiled world of object ``name`` and its trial (built on first use)."""
         if name not in self._worlds:
-            w = SimWorld(self.registry.get(name), self.setup.scene)
-            self._worlds[name] = (w, GraspTrial(w, self.setup.trial))
+            if self.setup.robot:
+                from activegrasp.sim.arm_trial import ArmTrial
+                from activegrasp.sim.robot_scene import RobotWorld
+
+                w = RobotWorld(self.registry.get(name), self.setup.scene, self.setup.robot, self.setup.robots_dir)
+                self._worlds[name] = (w, ArmTrial(w, self.setup.trial))
+            else:
+                w = SimWorld(self.registry.get(name), self.setup.scene)
+                self._worlds[name] = (w, GraspTrial(w, self.setup.trial))
         return self._worlds[name]
 
     def observe(self, job: SceneJob) -> ObservedScene:

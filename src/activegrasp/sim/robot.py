@@ -28,6 +28,11 @@ class ArmDescription:
     nominal: tuple[float, ...]
     """A configuration clear of the table that IK starts from and the posture task pulls towards: the arm
     leaning over the table, elbow up, the palm facing down."""
+    armature: float = 0.1
+    """[kg m^2] each joint's reflected rotor inertia, which the file leaves out: with none, its stiff servos (kp 2000)
+    on the wrist's small inertia ring at the 2 ms step and shake grasps loose (9 of 107 executed heuristic grasps
+    held, 19 at 0.05-1.0 kg m^2, 21 on the floating wrist: benchmarks/results/arm_vs_floating.json). A harmonic-drive
+    joint of this size reflects about 0.1-1 kg m^2."""
 
 
 IIWA14 = ArmDescription(
@@ -68,6 +73,8 @@ def robot_spec(name: str = "allegro-iiwa14", robots_dir: str | os.PathLike | Non
     missing = [j for j in r.arm.joints if j not in {x.name for x in arm.joints}]
     if missing:
         raise InputError(f"{arm_path} has no joint {missing[0]!r}, which the {r.arm.name} arm description names")
+    for j in r.arm.joints:
+        arm.joint(j).armature = r.arm.armature
     site = next((s for s in arm.sites if s.name == r.arm.flange_site), None)
     if site is None:
         raise InputError(f"{arm_path} has no site {r.arm.flange_site!r} on its flange to attach the hand to; give "

@@ -319,3 +319,43 @@ def test_the_files_hand_on_the_floating_wrist_holds_its_pose_and_runs_the_floati
     obj = scene.world_T_object[:3, 3]
     out = FileHandTrial(world).run(scene, _palm_down(obj + [0.0, 0.0, 0.2]), np.zeros(16))
     assert out.feasible and not out.label and not out.fault
+
+
+@needs_models
+def test_the_joint_space_configuration_map_has_the_jacobian_of_its_finite_differences(kin):
+    from activegrasp.planning.joint_space import DIM, ArmConfigMap
+
+    T = np.eye(4)
+    T[:3, 3] = [0.02, -0.03, 0.65]
+    cmap = ArmConfigMap(kin, T)
+    rng = np.random.default_rng(0)
+    for _ in range(3):
+        x = np.concatenate([kin.nominal + rng.normal(0, 0.2, 7), rng.uniform(0, 0.5, 8)])
+        _, J = cmap(x[None])
+        fd = np.zeros_like(J[0])
+        for j in range(DIM):
+            e = np.zeros(DIM)
+            e[j] = 1e-6
+            fd[:, j] = (cmap((x + e)[None])[0][0] - cmap((x - e)[None])[0][0]) / 2e-6
+        assert np.abs(J[0] - fd).max() < 1e-5 * max(1.0, np.abs(fd).max())
+
+
+@needs_models
+def test_planning_in_the_arms_joints_gives_reachable_preshapes_of_the_models_objective(kin, tiny_model):
+    """The paper's planner: MAP over the arm's and the preshape's joints; every plan is the palm pose the arm's joints
+    put it at (so reachable by construction) and no start ends worse than it began."""
+    from activegrasp.models import load_model
+    from activegrasp.pipeline.scene import SceneRunner, SceneSetup, scene_jobs
+    from activegrasp.planning.config import MapConfig
+    from activegrasp.planning.joint_space import JointSpacePlanner
+
+    model, _ = load_model(tiny_model[0])
+    runner = SceneRunner(SceneSetup(robot="allegro-iiwa14", robots_dir=str(ROBOTS_DIR)))
+    planner = JointSpacePlanner(model, MapConfig(n_starts=4, max_iter=10), kin)
+    seen = runner.observe(scene_jobs(("mug",), 1, 0)[0])
+    p = planner.plan_one(seen.obs, 0)
+    for s in (p, *p.alternatives):
+        assert len(s.meta["arm_joints"]) == 7
+        T = kin.palm_pose(np.array(s.meta["arm_joints"]))
+        assert np.abs(T - s.world_T_palm).max() < 1e-6
+    assert p.meta["objective"] >= p.meta["best_start_objective"] - 1e-9

@@ -18,6 +18,9 @@ def add_arguments(p) -> None:
     p.add_argument("--out", default=None, help="write the full results (every scene) to this JSON file")
     _args.objects_dir(p)
     _args.robot(p)
+    p.add_argument("--plan-space", default="joints", choices=["joints", "palm"],
+                   help="with --robot: plan a model's grasps in the arm's joints (the paper's, default) or in the palm's "
+                        "pose, each plan then checked by the arm's IK")
     _args.map_options(p)
     _args.device(p)
     _args.common(p, workers=True)
@@ -30,7 +33,7 @@ def run(args) -> dict:
                         planner="model" if args.model else "heuristic",
                         model_path=str(Path(args.model).resolve()) if args.model else None, seed=args.seed,
                         objects_dir=str(Path(args.objects_dir).resolve()) if args.objects_dir else None,
-                        map=_args.map_config(args, args.model), **_args.robot_settings(args))
+                        map=_args.map_config(args, args.model), **_args.robot_settings(args), plan_space=args.plan_space)
     r = evaluate(config, args.out, workers=args.workers, quiet=args.quiet, cache_dir=args.cache_dir,
                  backend=_args.backend(args), device=args.device)
     return {**r, "planner_from": args.planner_from}

@@ -31,6 +31,7 @@ from activegrasp.planning.heuristic import HeuristicConfig, HeuristicPlanner
 from activegrasp.sim.robot_models import check_robot, robot_identity
 
 PLANNERS = ("heuristic", "model")
+PLAN_SPACES = ("joints", "palm")
 RECORD_FIELDS = ("config", "world_T_palm", "palm_pos", "palm_quat", "joints", "feasible", "lift_height",
                  "n_contacts", "contact_links", "slip", "unstable", "fault", "grasp_type", "planner")
 """The grasp-row fields kept in an evaluation record (beside its own)."""
@@ -48,10 +49,16 @@ class EvalConfig:
     planner_seed: int = 0  # 0: the scene's own planner stream; else mixed into it (the same scenes, other starts)
     robot: str | None = None  # None: the built-in floating hand; else a robot from its model files (SceneSetup)
     robots_dir: str | None = None
+    plan_space: str = "joints"
+    """With a robot, where a model's plans are optimised: ``joints`` (the paper's: the arm's 7 joints and the 8
+    preshape joints, planning/joint_space.py) or ``palm`` (the palm pose, as for the floating hand, each plan then
+    checked by the arm's IK and re-planned when unreachable)."""
 
     def __post_init__(self) -> None:
         if self.robot:
             check_robot(self.robot, self.robots_dir)
+        if self.plan_space not in PLAN_SPACES:
+            raise ParameterError("plan_space", f"must be one of {', '.join(PLAN_SPACES)}, got {self.plan_space!r}")
         if self.poses_per_object < 1:
             raise ParameterError("poses_per_object", f"must be a positive integer, got {self.poses_per_object}")
         if self.planner not in PLANNERS:
@@ -82,6 +89,10 @@ class EvalWorker:
 
             model, _ = load_model(config.model_path, device)
             self.planner = ModelPlanner(model, config.map)
+            if config.robot and config.plan_space == "joints":
+                from activegrasp.planning.joint_space import JointSpacePlanner
+
+                self.planner = JointSpacePlanner(model, config.map, self.scenes.kinematics())
         else:
             self.planner = HeuristicPlanner(HeuristicConfig(), camera_position=config.setup.camera_position,
                                             robot_base_xy=config.setup.scene.robot_base_xy)

@@ -103,6 +103,14 @@ class SceneRunner:
                 self._worlds[name] = (w, GraspTrial(w, self.setup.trial))
         return self._worlds[name]
 
+    def kinematics(self):
+        """The robot's :class:`~activegrasp.sim.robot.RobotKinematics` (FK, IK) for planners in its joints."""
+        if not hasattr(self, "_kin"):
+            from activegrasp.sim.robot import RobotKinematics
+
+            self._kin = RobotKinematics(self.setup.robot, self.setup.robots_dir)
+        return self._kin
+
     def observe(self, job: SceneJob) -> ObservedScene:
         """Place and settle the object, capture the depth view, perceive the object."""
         world, trial = self.world(job.object_name)

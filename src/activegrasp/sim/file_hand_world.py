@@ -16,7 +16,7 @@ from activegrasp.sim.hand_description import HANDS
 from activegrasp.sim.objects import ObjectSpec
 from activegrasp.sim.robot import HAND_PREFIX, _actuate
 from activegrasp.sim.robot_models import load_spec, model_file
-from activegrasp.sim.robot_scene import _actuator_of, _is_under
+from activegrasp.sim.robot_scene import VISUAL_GROUP, _actuator_of, _is_under
 from activegrasp.sim.scene import SceneConfig, SimWorld, build_scene_xml
 from activegrasp.sim.trial import GraspTrial
 
@@ -79,6 +79,7 @@ class FileHandWorld(SimWorld):
         self.hand_actuators = np.array([_actuator_of(m, HAND_PREFIX + j) for j in desc.joints])
         self.body_T_site = np.eye(4)
         self.hand_prefix = HAND_PREFIX
+        self.picture_groups = (VISUAL_GROUP,)  # the hand's visual meshes in pictures
 
     def park_hand(self) -> None:
         super().park_hand()

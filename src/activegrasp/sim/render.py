@@ -43,7 +43,7 @@ class SceneRenderer:
         self._r = mujoco.Renderer(world.model, height, width)
         self.opt = mujoco.MjvOption()
         self.opt.geomgroup[:] = 0
-        for g in (TABLE_GROUP, OBJECT_SEEN_GROUP, HAND_GEOM_GROUP):
+        for g in (TABLE_GROUP, OBJECT_SEEN_GROUP, *getattr(world, "picture_groups", (HAND_GEOM_GROUP,))):
             self.opt.geomgroup[g] = 1
         self.opt.sitegroup[:] = 0
 
@@ -58,8 +58,9 @@ class SceneRenderer:
 
     def free_camera(self, lookat: np.ndarray, distance: float = 0.6, azimuth: float = 200.0, elevation: float = -25.0) -> mujoco.MjvCamera:
         cam = mujoco.MjvCamera()
-        cam.lookat[:] = lookat
-        cam.distance = distance
+        scale = getattr(self.world, "picture_scale", 1.0)  # a robot world steps back to show the arm too
+        cam.lookat[:] = np.asarray(lookat, dtype=float) + [0.0, 0.0, 0.15 * (scale - 1.0)]
+        cam.distance = distance * scale
         cam.azimuth = azimuth
         cam.elevation = elevation
         return cam

@@ -78,10 +78,13 @@ def check_robot(robot: str, robots_dir: str | None = None, download: bool = True
 def robot_identity(settings: dict) -> dict:
     """A config's settings as records hold them: ``robot`` and its models by name and content
     (``robot_models``: Menagerie's folders as ``NAME@sha256:...``) in place of where they were found
-    (``robots_dir``); both left out for the built-in floating hand, so its records stay as they were."""
+    (``robots_dir``), and where plans are optimised (``plan_space``); all left out for the built-in floating hand, so
+    its records stay as they were."""
     out = dict(settings)
-    robot, robots_dir = out.pop("robot", None), out.pop("robots_dir", None)
+    robot, robots_dir, space = out.pop("robot", None), out.pop("robots_dir", None), out.pop("plan_space", None)
     if robot:
         out["robot"] = robot
         out["robot_models"] = list(check_robot(robot, robots_dir))
+        if space is not None:
+            out["plan_space"] = space
     return out

@@ -18,6 +18,7 @@ from activegrasp.sim.robot import HAND_PREFIX, ROBOTS, RobotKinematics, robot_sp
 from activegrasp.sim.scene import SceneConfig, SimWorld, build_scene_xml
 
 ROBOT_PREFIX = "robot/"
+VISUAL_GROUP = 2  # Menagerie's visual meshes (its collision geoms are group 3)
 PARK = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
 """Where the arm waits while a scene settles: straight up, clear of the table and the object."""
 
@@ -68,6 +69,8 @@ class RobotWorld(SimWorld):
         self.hand_actuators = np.array([_actuator_of(m, ROBOT_PREFIX + HAND_PREFIX + j) for j in r.hand.joints])
         self.body_T_site = np.eye(4)
         self.hand_prefix = ROBOT_PREFIX + HAND_PREFIX  # the trial finds the hand's links and joints by it
+        self.picture_groups = (VISUAL_GROUP,)  # the robot's visual meshes in pictures
+        self.picture_scale = 2.0  # and the camera twice as far back: the hand and most of the arm
 
     def park_hand(self) -> None:
         """The arm straight up, the fingers open at zero (clipped to their limits), the controls holding them."""

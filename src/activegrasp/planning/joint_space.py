@@ -1,0 +1,211 @@
+"""Planning in the robot's joints, as the paper does: MAP inference over x = the arm's 7 joints and the hand's 8
+preshape joints, within their limits (bounded L-BFGS-B).
+
+The palm pose is the forward kinematics of the arm's joints (MuJoCo), put in the object frame as the 14-D
+configuration the networks take (:mod:`activegrasp.geometry.grasp`), so a model's inputs keep their meaning and any
+model plans on any robot. The objective's gradient reaches the arm's joints through the palm site's Jacobian
+(``mj_jacSite``) and the rates of the configuration's Euler angles; the palm-space planner's box around the object
+(where the networks have seen grasps) is kept as a penalty. Starts are the prior's samples mapped to joints by a
+batched damped least-squares IK on the same Jacobians (written here: mink solves one pose at a time in a Python loop,
+about 0.5 ms an iteration, and the starts are 16 poses at once that need only be close)."""
+
+from __future__ import annotations
+
+import time
+
+import mujoco
+import numpy as np
+import torch
+from scipy.optimize import minimize
+
+from activegrasp.geometry.grasp import CONFIG_DIM, PALM_R_GRASP, config_bounds, pose_from_config
+from activegrasp.geometry.transforms import invert_transform, matrix_to_euler_xyz
+from activegrasp.planning.map_inference import MapPlanner, MapResult, one_thread
+
+ARM_DOF = 7
+DIM = ARM_DOF + CONFIG_DIM - 6  # 7 arm joints + 8 preshape joints
+BOX_PENALTY = 1e3  # per m^2 outside the palm box: far larger than the objective's slopes
+START_IK_ITERS, START_IK_DAMPING = 30, 1e-3
+
+
+class ArmConfigMap:
+    """x (n, 15) -> the (n, 14) configurations in the object frame ``world_T_object`` and their (n, 14, 15) Jacobians."""
+
+    def __init__(self, kin, world_T_object: np.ndarray) -> None:
+        self.kin, self.m, self.d = kin, kin.model, kin.data
+        self.object_T_world = invert_transform(np.asarray(world_T_object, dtype=float))
+        self._jp, self._jr = np.zeros((3, self.m.nv)), np.zeros((3, self.m.nv))
+        self.arm_dof = np.array([self.m.jnt_dofadr[self.m.joint(j).id] for j in kin.robot.arm.joints])
+
+    def palm(self, q_arm: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """World palm position, rotation and the site's (3, 7) position and rotation Jacobians at arm joints ``q_arm``."""
+        m, d = self.m, self.d
+        d.qpos[self.kin.arm_qpos] = q_arm
+        mujoco.mj_kinematics(m, d)
+        mujoco.mj_comPos(m, d)
+        mujoco.mj_jacSite(m, d, self._jp, self._jr, self.kin.palm_site)
+        s = self.kin.palm_site
+        return d.site_xpos[s].copy(), d.site_xmat[s].reshape(3, 3).copy(), self._jp[:, self.arm_dof], self._jr[:, self.arm_dof]
+
+    def __call__(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        x = np.atleast_2d(x)
+        n = len(x)
+        c, jac = np.zeros((n, CONFIG_DIM)), np.zeros((n, CONFIG_DIM, DIM))
+        R_ow, t_ow = self.object_T_world[:3, :3], self.object_T_world[:3, 3]
+        self.d.qpos[:] = 0.0
+        for i in range(n):
+            p, R, jp, jr = self.palm(x[i, :ARM_DOF])
+            c[i, :3] = R_ow @ p + t_ow
+            rpy = matrix_to_euler_xyz(R_ow @ R @ PALM_R_GRASP)
+            c[i, 3:6] = rpy
+            c[i, 6:] = x[i, ARM_DOF:]
+            jac[i, :3, :ARM_DOF] = R_ow @ jp
+            jac[i, 3:6, :ARM_DOF] = _euler_rates(rpy) @ (R_ow @ jr)  # the grasp frame turns with the palm
+            jac[i, 6:, ARM_DOF:] = np.eye(DIM - ARM_DOF)
+        return c, jac
+
+
+def _euler_rates(rpy: np.ndarray) -> np.ndarray:
+    """(3, 3) map from an angular velocity (static frame) to the rates of static-frame x-y-z Euler angles
+    (R = Rz(yaw) Ry(pitch) Rx(roll)); singular at pitch +-pi/2, where neither planner puts a grasp."""
+    _, b, g = rpy
+    cb, sb, cg, sg = np.cos(b), np.sin(b), np.cos(g), np.sin(g)
+    cb = cb if abs(cb) > 1e-6 else 1e-6
+    E = np.array([[cg * cb, -sg, 0.0], [sg * cb, cg, 0.0], [-sb, 0.0, 1.0]])  # columns: the three axes turned about
+    return np.linalg.inv(E)
+
+
+def starts_from_configs(cmap: ArmConfigMap, configs: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+    """(n, 15) joint starts for (n, 14) configurations: the arm's joints by batched damped least squares from its
+    nominal pose towards each palm pose (clipped to the limits; the closest reached), the preshape joints as given."""
+    kin = cmap.kin
+    world_T_object = invert_transform(cmap.object_T_world)
+    targets = []
+    for c in configs:
+        object_T_palm, _ = pose_from_config(c)
+        targets.append(world_T_object @ object_T_palm)
+    x = np.zeros((len(configs), DIM))
+    x[:, ARM_DOF:] = configs[:, 6:]
+    cmap.d.qpos[:] = 0.0
+    for i, T in enumerate(targets):
+        q = kin.nominal.copy()
+        for _ in range(START_IK_ITERS):
+            p, R, jp, jr = cmap.palm(q)
+            err = np.concatenate([T[:3, 3] - p, _rotation_error(T[:3, :3], R)])
+            if np.linalg.norm(err[:3]) < 1e-4 and np.linalg.norm(err[3:]) < 1e-3:
+                break
+            J = np.vstack([jp, jr])
+            dq = J.T @ np.linalg.solve(J @ J.T + START_IK_DAMPING * np.eye(6), err)
+            q = np.clip(q + dq, lo[:ARM_DOF], hi[:ARM_DOF])
+        x[i, :ARM_DOF] = q
+    return np.clip(x, lo, hi)
+
+
+def _rotation_error(R_target: np.ndarray, R: np.ndarray) -> np.ndarray:
+    """The world-frame rotation vector that turns ``R`` into ``R_target``."""
+    from scipy.spatial.transform import Rotation
+
+    return Rotation.from_matrix(R_target @ R.T).as_rotvec()
+
+
+class JointSpaceMap:
+    """The MAP planner in a robot's joints: ``plan(obj, size, world_T_object, seed)`` -> a :class:`MapResult` whose
+    ``q`` are the 14-D configurations of the optimised joints (for the networks and the preshape) and ``arm_q`` their
+    arm joints, ranked best first."""
+
+    def __init__(self, planner: MapPlanner, kin) -> None:
+        self.planner, self.kin = planner, kin
+
+    def bounds(self, size: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        lo14, hi14 = config_bounds(size, self.planner.config.position_margin)
+        lo = np.concatenate([self.kin.arm_lower, lo14[6:]])
+        hi = np.concatenate([self.kin.arm_upper, hi14[6:]])
+        return lo, hi
+
+    def plan(self, obj: torch.Tensor, size: np.ndarray, world_T_object: np.ndarray, seed: int = 0,
+             objective=None) -> MapResult:
+        t0 = time.perf_counter()
+        c = self.planner.config
+        objective = objective or self.planner.objective
+        cmap = ArmConfigMap(self.kin, world_T_object)
+        lo, hi = self.bounds(size)
+        box_lo, box_hi = (b[:3] for b in config_bounds(size, c.position_margin))
+        configs = self.planner.prior_starts(obj, c.n_starts, seed)
+        obj64 = obj.detach().to("cpu", torch.float64)
+        with one_thread():
+            x0 = starts_from_configs(cmap, configs, lo, hi)
+            at = objective.bind(obj64) if hasattr(objective, "bind") else (lambda q: objective(q, obj64))
+            fast = objective.bind_numpy(obj64) if hasattr(objective, "bind_numpy") else None
+            n, n_eval = len(x0), 0
+
+            def value_grad_c(cfg: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+                if fast is not None:
+                    return fast(cfg)
+                q = torch.from_numpy(cfg).requires_grad_(True)
+                v = at(q).value
+                (g,) = torch.autograd.grad(v.sum(), q)
+                return v.detach().numpy(), g.numpy()
+
+            def box(cfg: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+                over = np.maximum(cfg[:, :3] - box_hi, 0.0) - np.maximum(box_lo - cfg[:, :3], 0.0)
+                g = np.zeros_like(cfg)
+                g[:, :3] = -2.0 * BOX_PENALTY * over
+                return -BOX_PENALTY * (over * over).sum(1), g
+
+            def f(flat: np.ndarray) -> tuple[float, np.ndarray]:
+                nonlocal n_eval
+                n_eval += 1
+                cfg, jac = cmap(flat.reshape(n, DIM))
+                v, g = value_grad_c(cfg)
+                bv, bg = box(cfg)
+                gx = np.einsum("nij,ni->nj", jac, g + bg)
+                return -float((v + bv).sum()), -gx.reshape(-1)
+
+            def total(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+                cfg, _ = cmap(x)
+                with torch.no_grad():
+                    v = at(torch.from_numpy(cfg)).value.numpy()
+                return v + box(cfg)[0], cfg
+
+            start_val, _ = total(x0)
+            res = minimize(f, x0.reshape(-1), jac=True, method="L-BFGS-B",
+                           bounds=list(zip(np.tile(lo, n), np.tile(hi, n), strict=True)),
+                           options={"maxiter": c.max_iter, "maxfun": 15000, "ftol": 1e-9 / n, "gtol": 1e-6})
+            x = np.clip(res.x.reshape(n, DIM), lo, hi)
+            val, cfg = total(x)
+            worse = val < start_val
+            x[worse] = x0[worse]  # a start that did not improve keeps its initial value
+            val, cfg = total(x)
+            with torch.no_grad():
+                terms = at(torch.from_numpy(cfg)).terms
+        order = np.argsort(-val, kind="stable")
+        r = MapResult(q=cfg[order].copy(), value=val[order].copy(), terms={k: t.numpy()[order].copy() for k, t in terms.items()},
+                      start_value=start_val[order].copy(), n_evaluations=n_eval, time_s=time.perf_counter() - t0,
+                      message=str(res.message))
+        r.arm_q = x[order, :ARM_DOF].copy()
+        return r
+
+
+class JointSpacePlanner:
+    """:class:`~activegrasp.planning.model_planner.ModelPlanner`'s interface (``plan_one(obs, seed)``) planning in the
+    robot's joints; each preshape's ``meta["arm_joints"]`` holds the arm's joints it was planned at."""
+
+    name = "model"
+
+    def __init__(self, model, config, kin) -> None:
+        from activegrasp.planning.model_planner import ObjectFeatures
+
+        self.model = model
+        self.map = MapPlanner(model, config)
+        self.joints = JointSpaceMap(self.map, kin)
+        self.object_features = ObjectFeatures(model)
+
+    def plan_one(self, obs, seed: int):
+        from activegrasp.planning.model_planner import preshapes_from_result
+
+        r = self.joints.plan(self.object_features(obs), obs.size, obs.world_T_object, seed)
+        p = preshapes_from_result(obs, r, self.name)
+        for k, s in enumerate((p, *p.alternatives)):
+            s.meta["arm_joints"] = [float(v) for v in r.arm_q[k]]
+            s.meta["planned_in"] = "joints"
+        return p

@@ -4,7 +4,9 @@ checked by the arm's IK and re-planned when it cannot be reached (the IK route);
 hand. Success, planning failures, the share of planned grasps the arm can execute, and planning time, paired per
 object (robot - floating, joints - palm).
 
-    python benchmarks/arm_planning.py --model M.pt --robots-dir ../shared/robots [--objects test] [--poses 5]
+    python benchmarks/arm_planning.py --model M.pt --robots-dir ../shared/robots [--objects train --limit 60 --seed 7]
+
+Choose on training objects in scenes no training saw (another scene seed); the test sets report.
 """
 
 from __future__ import annotations
@@ -26,6 +28,7 @@ def main() -> None:
     ap.add_argument("--robots-dir", default=None)
     ap.add_argument("--objects", default="test", help="a built-in set (test, novel)")
     ap.add_argument("--poses", type=int, default=5)
+    ap.add_argument("--limit", type=int, default=None, help="this many objects of the set, a seeded choice (default all)")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--workers", type=int, default=1)
     ap.add_argument("--out", default=str(ROOT / "benchmarks" / "results" / "arm_planning.json"))
@@ -41,6 +44,8 @@ def main() -> None:
     planner = {k: v for k, v in (recorded.get("planner") or {}).items() if k in PLANNER_FIELDS}
     mc = MapConfig(**planner)
     objects = tuple(ObjectRegistry.default().names(args.objects))
+    if args.limit:
+        objects = tuple(sorted(np.random.default_rng(args.seed).choice(objects, args.limit, replace=False)))
     robot = {"robot": "allegro-iiwa14", "robots_dir": str(Path(args.robots_dir).resolve()) if args.robots_dir else None}
     ways = {"floating": {}, "robot_joints": {**robot, "plan_space": "joints"}, "robot_palm": {**robot, "plan_space": "palm"}}
     results, by_key = {}, {}
@@ -68,7 +73,7 @@ def main() -> None:
     for k, v in paired.items():
         print(f"{k}: {100 * v['difference']:+.1f} points [{100 * v['ci95'][0]:+.1f}, {100 * v['ci95'][1]:+.1f}], "
               f"p {v['p_value']:.3f}: {v['verdict']}")
-    write(args.out, {"model": args.model, "objects": args.objects, "poses": args.poses, "seed": args.seed,
+    write(args.out, {"model": args.model, "objects": args.objects, "objects_used": list(objects), "poses": args.poses, "seed": args.seed,
                      "planner": planner, "ways": results,
                      "paired": {k: {x: v[x] for x in ("difference", "ci95", "p_value", "verdict", "n_pairs", "n_objects",
                                                       "wins", "losses")} for k, v in paired.items()}})

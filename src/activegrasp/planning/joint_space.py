@@ -19,13 +19,14 @@ import torch
 from scipy.optimize import minimize
 
 from activegrasp.geometry.grasp import CONFIG_DIM, PALM_R_GRASP, config_bounds, pose_from_config
-from activegrasp.geometry.transforms import invert_transform, matrix_to_euler_xyz
+from activegrasp.geometry.transforms import invert_transform
 from activegrasp.planning.map_inference import MapPlanner, MapResult, one_thread
 
 ARM_DOF = 7
 DIM = ARM_DOF + CONFIG_DIM - 6  # 7 arm joints + 8 preshape joints
 BOX_PENALTY = 1e3  # per m^2 outside the palm box: far larger than the objective's slopes
 START_IK_ITERS, START_IK_DAMPING = 30, 1e-3
+START_TOLERANCE = (1e-3, 1e-2)  # [m], [rad]: a start need only be near its sample; the optimiser takes it from there
 
 
 class ArmConfigMap:
@@ -50,29 +51,41 @@ class ArmConfigMap:
     def __call__(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         x = np.atleast_2d(x)
         n = len(x)
-        c, jac = np.zeros((n, CONFIG_DIM)), np.zeros((n, CONFIG_DIM, DIM))
-        R_ow, t_ow = self.object_T_world[:3, :3], self.object_T_world[:3, 3]
+        p, R = np.zeros((n, 3)), np.zeros((n, 3, 3))
+        jp, jr = np.zeros((n, 3, ARM_DOF)), np.zeros((n, 3, ARM_DOF))
         self.d.qpos[:] = 0.0
-        for i in range(n):
-            p, R, jp, jr = self.palm(x[i, :ARM_DOF])
-            c[i, :3] = R_ow @ p + t_ow
-            rpy = matrix_to_euler_xyz(R_ow @ R @ PALM_R_GRASP)
-            c[i, 3:6] = rpy
-            c[i, 6:] = x[i, ARM_DOF:]
-            jac[i, :3, :ARM_DOF] = R_ow @ jp
-            jac[i, 3:6, :ARM_DOF] = _euler_rates(rpy) @ (R_ow @ jr)  # the grasp frame turns with the palm
-            jac[i, 6:, ARM_DOF:] = np.eye(DIM - ARM_DOF)
+        for i in range(n):  # MuJoCo's FK and Jacobian, one arm configuration at a time
+            p[i], R[i], jp[i], jr[i] = self.palm(x[i, :ARM_DOF])
+        R_ow, t_ow = self.object_T_world[:3, :3], self.object_T_world[:3, 3]
+        c, jac = np.zeros((n, CONFIG_DIM)), np.zeros((n, CONFIG_DIM, DIM))
+        c[:, :3] = p @ R_ow.T + t_ow
+        rpy = euler_xyz(R_ow @ R @ PALM_R_GRASP)  # the grasp frame turns with the palm
+        c[:, 3:6] = rpy
+        c[:, 6:] = x[:, ARM_DOF:]
+        jac[:, :3, :ARM_DOF] = R_ow @ jp
+        jac[:, 3:6, :ARM_DOF] = euler_rates(rpy, R_ow @ jr)
+        jac[:, 6:, ARM_DOF:] = np.eye(DIM - ARM_DOF)
         return c, jac
 
 
-def _euler_rates(rpy: np.ndarray) -> np.ndarray:
-    """(3, 3) map from an angular velocity (static frame) to the rates of static-frame x-y-z Euler angles
-    (R = Rz(yaw) Ry(pitch) Rx(roll)); singular at pitch +-pi/2, where neither planner puts a grasp."""
-    _, b, g = rpy
-    cb, sb, cg, sg = np.cos(b), np.sin(b), np.cos(g), np.sin(g)
-    cb = cb if abs(cb) > 1e-6 else 1e-6
-    E = np.array([[cg * cb, -sg, 0.0], [sg * cb, cg, 0.0], [-sb, 0.0, 1.0]])  # columns: the three axes turned about
-    return np.linalg.inv(E)
+def euler_xyz(R: np.ndarray) -> np.ndarray:
+    """(n, 3, 3) rotations -> (n, 3) static-frame x-y-z Euler angles (R = Rz(yaw) Ry(pitch) Rx(roll)), as
+    :func:`~activegrasp.geometry.transforms.matrix_to_euler_xyz` gives them away from gimbal lock, in closed form
+    (SciPy's Rotation was 45 % of a plan's time)."""
+    pitch = np.arcsin(np.clip(-R[:, 2, 0], -1.0, 1.0))
+    return np.stack([np.arctan2(R[:, 2, 1], R[:, 2, 2]), pitch, np.arctan2(R[:, 1, 0], R[:, 0, 0])], axis=1)
+
+
+def euler_rates(rpy: np.ndarray, omega: np.ndarray) -> np.ndarray:
+    """The rates of static-frame x-y-z Euler angles ``rpy`` (n, 3) for (n, 3, k) angular velocities (static frame):
+    omega = roll' Rz Ry x + pitch' Rz y + yaw' z, solved; singular at pitch +-pi/2, where neither planner puts a grasp."""
+    _, b, g = rpy.T
+    cb = np.cos(b)
+    cb = np.where(np.abs(cb) > 1e-6, cb, 1e-6)
+    sb, cg, sg = np.sin(b), np.cos(g), np.sin(g)
+    wx, wy, wz = omega[:, 0], omega[:, 1], omega[:, 2]
+    roll = (cg[:, None] * wx + sg[:, None] * wy) / cb[:, None]
+    return np.stack([roll, -sg[:, None] * wx + cg[:, None] * wy, wz + sb[:, None] * roll], axis=1)
 
 
 def starts_from_configs(cmap: ArmConfigMap, configs: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
@@ -92,7 +105,7 @@ def starts_from_configs(cmap: ArmConfigMap, configs: np.ndarray, lo: np.ndarray,
         for _ in range(START_IK_ITERS):
             p, R, jp, jr = cmap.palm(q)
             err = np.concatenate([T[:3, 3] - p, _rotation_error(T[:3, :3], R)])
-            if np.linalg.norm(err[:3]) < 1e-4 and np.linalg.norm(err[3:]) < 1e-3:
+            if np.linalg.norm(err[:3]) < START_TOLERANCE[0] and np.linalg.norm(err[3:]) < START_TOLERANCE[1]:
                 break
             J = np.vstack([jp, jr])
             dq = J.T @ np.linalg.solve(J @ J.T + START_IK_DAMPING * np.eye(6), err)
@@ -102,10 +115,20 @@ def starts_from_configs(cmap: ArmConfigMap, configs: np.ndarray, lo: np.ndarray,
 
 
 def _rotation_error(R_target: np.ndarray, R: np.ndarray) -> np.ndarray:
-    """The world-frame rotation vector that turns ``R`` into ``R_target``."""
-    from scipy.spatial.transform import Rotation
-
-    return Rotation.from_matrix(R_target @ R.T).as_rotvec()
+    """The world-frame rotation vector that turns ``R`` into ``R_target`` (the log map in closed form)."""
+    E = R_target @ R.T
+    cos = np.clip((np.trace(E) - 1.0) / 2.0, -1.0, 1.0)
+    axis = np.array([E[2, 1] - E[1, 2], E[0, 2] - E[2, 0], E[1, 0] - E[0, 1]])
+    angle = np.arccos(cos)
+    if angle < 1e-9:
+        return 0.5 * axis
+    s = np.sin(angle)
+    if s < 1e-6:  # a half turn: the axis from the symmetric part
+        w = np.sqrt(np.maximum((np.diag(E) + 1.0) / 2.0, 0.0))
+        k = int(np.argmax(w))
+        v = E[:, k] + E[k, :]
+        return angle * v / np.linalg.norm(v)
+    return angle * axis / (2.0 * s)
 
 
 class JointSpaceMap:

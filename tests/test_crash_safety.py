@@ -260,3 +260,23 @@ def test_experiment_killed_at_random_moments(tiny_experiment, tmp_path, seed):
     assert all(stages[k] == v for k, v in finished.items()), (moments, sorted(finished))
     r = last_json(run(*EXPERIMENT, "--out", str(out), "--json"))  # finished: nothing is redone
     assert set(r["stages"]) == set(json.loads((ref / "stages.json").read_text()))
+
+
+ROBOTS_DIR = Path(__file__).resolve().parents[2] / "shared" / "robots"
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(not (ROBOTS_DIR / "wonik_allegro" / "right_hand.xml").is_file(), reason="no robot models in ../shared/robots")
+def test_robot_world_experiment_killed_at_random_moments(tmp_path, monkeypatch):
+    """The tiny experiment in the robot world (--robot): killed twice at random moments and resumed, the same
+    records as an uninterrupted run."""
+    monkeypatch.delenv("MENAGERIE_ROOT", raising=False)
+    robot = [*EXPERIMENT, "--robot", "allegro-iiwa14", "--robots-dir", str(ROBOTS_DIR)]
+    ref = tmp_path / "ref"
+    t_ref = _timed(*robot, "--out", str(ref))
+    out = tmp_path / "killed"
+    finished: dict = {}
+    moments = _kill_and_resume([*robot, "--out", str(out)], out, t_ref, 300, finished, kills=2)
+    assert _same_experiment(ref, out) > 30, moments
+    meta = json.loads((out / "experiment.json").read_text())["config"]
+    assert meta["robot"] == "allegro-iiwa14" and len(meta["robot_models"]) == 2 and "robots_dir" not in meta

@@ -29,6 +29,8 @@ from activegrasp.sim.scene import SceneConfig
 from activegrasp.sim.trial import TrialConfig
 
 PLANNERS = ("heuristic",)
+UNREACHABLE = ("keep", "redraw")
+REDRAW_POOL = 4  # with "redraw": a scene's grasps are the first reachable of this many times as many heuristic draws
 
 
 @dataclass(frozen=True)
@@ -48,10 +50,18 @@ class CollectConfig:
     heuristic: HeuristicConfig = field(default_factory=HeuristicConfig)
     robot: str | None = None  # None: the built-in floating hand; else a robot from its model files (SceneSetup)
     robots_dir: str | None = None
+    unreachable: str = "keep"
+    """With a robot, what the heuristic does with a grasp the arm cannot execute (out of reach, or the arm meeting the
+    table or the object): ``keep`` it, a failure labelled with its reason, or ``redraw`` it (the scene's grasps are the
+    first the arm can execute of ``REDRAW_POOL`` times as many draws, the rest filled with those it cannot)."""
 
     def __post_init__(self) -> None:
         if self.robot:
             check_robot(self.robot, self.robots_dir)
+        if self.unreachable not in UNREACHABLE:
+            raise ParameterError("unreachable", f"must be one of {', '.join(UNREACHABLE)}, got {self.unreachable!r}")
+        if self.unreachable != "keep" and not self.robot:
+            raise ParameterError("unreachable", "re-draws what a robot's arm cannot execute: give --robot too")
         if self.scenes_per_object < 1:
             raise ParameterError("scenes_per_object", f"must be a positive integer, got {self.scenes_per_object}")
         if self.grasps_per_scene < 1:
@@ -69,7 +79,10 @@ class CollectConfig:
         return scene_jobs(self.objects, self.scenes_per_object, self.seed)
 
     def to_json(self) -> dict:
-        d = robot_identity(dataclasses.asdict(self))
+        d = dataclasses.asdict(self)
+        if d["unreachable"] == "keep":
+            d.pop("unreachable")  # the default: a dataset's settings as before
+        d = robot_identity(d)
         d["objects_resolved"] = list(d.pop("objects"))
         return d
 
@@ -94,7 +107,13 @@ class CollectWorker:
         if on_observed:
             on_observed(observed, full)
         t0 = time.perf_counter()
-        preshapes = self.planner.plan(observed.obs, self.config.grasps_per_scene, observed.streams.planner)
+        n = self.config.grasps_per_scene
+        if self.config.unreachable == "redraw":
+            pool = self.planner.plan(observed.obs, REDRAW_POOL * n, observed.streams.planner)
+            arm_ok = [not _arm_reason(self.scenes.check(observed, p)) for p in pool]
+            preshapes = ([p for p, ok in zip(pool, arm_ok, strict=True) if ok] + [p for p, ok in zip(pool, arm_ok, strict=True) if not ok])[:n]
+        else:
+            preshapes = self.planner.plan(observed.obs, n, observed.streams.planner)
         t_plan = (time.perf_counter() - t0) / max(1, len(preshapes))
         grasps = []
         for k, p in enumerate(preshapes):
@@ -102,6 +121,11 @@ class CollectWorker:
             out = self.scenes.execute(observed, p, on_moment=hook)
             grasps.append(grasp_row(job.index, k, p, out, t_plan))
         return scene_row(observed, full), grasps
+
+
+def _arm_reason(reason: str) -> bool:
+    """A reason the arm, not the hand, cannot execute a grasp: out of reach, or its links meeting the world."""
+    return reason.startswith("unreachable") or "_arm_collides_" in reason
 
 
 def collect(config: CollectConfig, out: str | Path, workers: int = 1, quiet: bool = False,

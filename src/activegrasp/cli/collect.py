@@ -19,6 +19,9 @@ def add_arguments(p) -> None:
     p.add_argument("--out", required=True, help="dataset file (.h5); an existing one is resumed, never overwritten")
     _args.objects_dir(p)
     _args.robot(p)
+    p.add_argument("--unreachable", default="keep", choices=["keep", "redraw"],
+                   help="with --robot: keep a heuristic grasp the arm cannot execute as a failure (default) or draw "
+                        "another in its place")
     _args.common(p, workers=True)
 
 
@@ -36,5 +39,6 @@ def run(args) -> dict:
         seed=args.seed,
         objects_dir=str(Path(args.objects_dir).resolve()) if args.objects_dir else None,
         **_args.robot_settings(args),
+        unreachable=args.unreachable,
     )
     return collect(config, out, workers=args.workers, quiet=args.quiet, cache_dir=args.cache_dir, backend=_args.backend(args))

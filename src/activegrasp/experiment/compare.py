@@ -74,7 +74,7 @@ class _Run:
     def summary(self) -> dict:
         seeds = sorted({key[0] for sets in self.models.values() for sc in sets.values() for key in sc if key[0] is not None})
         return {"folder": str(self.root), "recipe": self.config.get("recipe"), "scale": self.config.get("scale"),
-                "seeds": seeds}
+                "seeds": seeds, "robot": self.config.get("robot")}
 
 
 def _order(name: str) -> tuple:
@@ -150,12 +150,16 @@ def _pp(d: dict | None) -> str:
     return f"{100 * d['difference']:+.1f} [{100 * ci[0]:+.1f}, {100 * ci[1]:+.1f}]"
 
 
+def _world(run: dict) -> str:
+    return f"robot `{run['robot']}`" if run.get("robot") else "the floating hand"
+
+
 def markdown(res: dict) -> str:
     a, b = res["a"], res["b"]
     sets = sorted({s for r in res["rows"].values() for s in r["sets"]})
     md = [MD_HEAD, "",
-          f"A = `{a['folder']}` (recipe `{a['recipe']}`, seeds {a['seeds']}); B = `{b['folder']}` (recipe `{b['recipe']}`, "
-          f"seeds {b['seeds']}). The same scenes ({res['n_scenes_checked']} scene seeds checked equal); each row on the seeds "
+          f"A = `{a['folder']}` (recipe `{a['recipe']}`, {_world(a)}, seeds {a['seeds']}); B = `{b['folder']}` (recipe "
+          f"`{b['recipe']}`, {_world(b)}, seeds {b['seeds']}). The same scenes ({res['n_scenes_checked']} scene seeds checked equal); each row on the seeds "
           "both hold. A − B in points, paired per scene, [95 % interval over objects x seeds], the sign-flip test over "
           "objects; survives = interval excludes 0 and p < 0.05.", "",
           "| model | A | B | A − B pooled | p | verdict | seeds | " + " | ".join(f"A − B {s}" for s in sets) + " |",

@@ -22,6 +22,7 @@ from activegrasp.experiment.report.results import (
     _success_section,
     _summary_box,
 )
+from activegrasp.experiment.report.robot import reachability_section
 from activegrasp.experiment.report.runs import (
     _bandit_section,
     _pictures_section,
@@ -105,6 +106,7 @@ def _write_report(out: Path) -> dict:
     for set_name, by_method in evals.items():
         _success_section(rep, set_name, by_method)
     _pooled_section(rep, evals)
+    reachability_section(rep, evals)
     _label_section(rep, evals)
     _variance_section(rep, evals)
     _sweep_section(rep, evals)

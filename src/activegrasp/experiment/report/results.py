@@ -42,8 +42,9 @@ def _statistics_intro(rep: _Report) -> None:
     recipe = exp.get("recipe_settings") or {}
     present = _seeds_present(rep)
     seeds = f"{exp['seeds']} learning seed(s)" if present in (0, exp["seeds"]) else f"{present} of {exp['seeds']} learning seeds"
+    world = f", robot `{exp['robot']}`" if exp.get("robot") else ""
     rep.md += [f"# activegrasp experiment: scale `{exp['scale']}`, recipe `{exp.get('recipe', 'paper')}`, seed {exp['seed']}, "
-               f"{seeds}", "",
+               f"{seeds}{world}", "",
                f"**Recipe `{exp.get('recipe', 'paper')}`:** {recipe.get('description', '')}. Every model of this experiment "
                "is trained and planned with these settings. " + _other_recipe(exp.get("recipe", "paper")), "",
                "Simulated reproduction of Lu, Van der Merwe and Hermans (IROS 2020). The paper's numbers are from a real "

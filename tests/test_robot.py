@@ -359,3 +359,26 @@ def test_planning_in_the_arms_joints_gives_reachable_preshapes_of_the_models_obj
         T = kin.palm_pose(np.array(s.meta["arm_joints"]))
         assert np.abs(T - s.world_T_palm).max() < 1e-6
     assert p.meta["objective"] >= p.meta["best_start_objective"] - 1e-9
+
+
+@needs_models
+def test_the_active_learners_arms_plan_in_the_robots_joints(kin, tiny_model):
+    """With a robot (ActiveConfig.plan_space joints), the optimising arms' queries are planned in its joints: the
+    query's pose is one the arm reaches; without the object's world pose they plan as before, in the palm's pose."""
+    from activegrasp.active.arms import QueryArms
+    from activegrasp.geometry.grasp import pose_from_config
+    from activegrasp.models import load_model
+    from activegrasp.pipeline.scene import SceneRunner, SceneSetup, scene_jobs
+    from activegrasp.planning.config import MapConfig
+    from activegrasp.planning.model_planner import ObjectFeatures
+
+    model, _ = load_model(tiny_model[0])
+    arms = QueryArms(model, MapConfig(n_starts=4, max_iter=10), kin=kin)
+    seen = SceneRunner(SceneSetup()).observe(scene_jobs(("mug",), 1, 0)[0])
+    obj = ObjectFeatures(model)(seen.obs)
+    for arm in ("max_success", "max_uncertainty"):
+        q = arms.query(arm, obj, seen.obs.size, 3, seen.obs.world_T_object)
+        T = seen.obs.world_T_object @ pose_from_config(q.q)[0]
+        assert kin.solve(T).converged
+    palm = arms.query("max_success", obj, seen.obs.size, 3)
+    assert QueryArms(model, MapConfig(n_starts=4, max_iter=10)).query("max_success", obj, seen.obs.size, 3).q.tolist() == palm.q.tolist()

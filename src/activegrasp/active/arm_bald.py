@@ -66,8 +66,8 @@ class Bald:
         self.arms = arms
         self.objective = BaldObjective(arms.model)
 
-    def query(self, obj: torch.Tensor, size: np.ndarray, seed: int) -> Query:
+    def query(self, obj: torch.Tensor, size: np.ndarray, seed: int, world_T_object=None) -> Query:
         t0 = time.perf_counter()
         with one_thread():
-            r = self.arms.map.plan(obj, size, seed, self.objective)
+            r = self.arms.plan(obj, size, seed, self.objective, world_T_object=world_T_object)
         return result_query(self.name, r, float(r.value[0]), time.perf_counter() - t0)

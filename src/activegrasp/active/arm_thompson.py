@@ -56,10 +56,10 @@ class Thompson:
         self.arms = arms
         self.objective = MemberObjective(arms.model, arms.map.config.prior_weight)
 
-    def query(self, obj: torch.Tensor, size: np.ndarray, seed: int) -> Query:
+    def query(self, obj: torch.Tensor, size: np.ndarray, seed: int, world_T_object=None) -> Query:
         t0 = time.perf_counter()
         self.objective.member = int(np.random.default_rng(seed).integers(self.arms.model.n_members))
-        r = self.arms.map.plan(obj, size, seed, self.objective)
+        r = self.arms.plan(obj, size, seed, self.objective, world_T_object=world_T_object)
         q = result_query(self.name, r, float(r.value[0]), time.perf_counter() - t0)
         q.extra["member"] = self.objective.member
         return q

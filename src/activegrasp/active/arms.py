@@ -156,10 +156,10 @@ class MaxSuccess:
     def __init__(self, arms: QueryArms) -> None:
         self.arms = arms
 
-    def query(self, obj: torch.Tensor, size: np.ndarray, seed: int) -> Query:
+    def query(self, obj: torch.Tensor, size: np.ndarray, seed: int, world_T_object=None) -> Query:
         t0 = time.perf_counter()
         a = self.arms
-        r = a.map.plan(obj, size, seed, a.success_objective)
+        r = a.plan(obj, size, seed, a.success_objective, world_T_object=world_T_object)
         value = float(r.value[0])
         return result_query(self.name, r, squash(value, a.config.squash_base) + a.config.success_offset, time.perf_counter() - t0)
 
@@ -171,10 +171,10 @@ class MaxUncertainty:
         self.arms = arms
         self.objective = UncertaintyObjective(arms.model)
 
-    def query(self, obj: torch.Tensor, size: np.ndarray, seed: int) -> Query:
+    def query(self, obj: torch.Tensor, size: np.ndarray, seed: int, world_T_object=None) -> Query:
         t0 = time.perf_counter()
         a = self.arms
-        r = a.map.plan(obj, size, seed, self.objective, a.config.uncertainty_max_evaluations)
+        r = a.plan(obj, size, seed, self.objective, a.config.uncertainty_max_evaluations, world_T_object)
         value = float(r.value[0])
         return result_query(self.name, r, value + a.config.uncertainty_offset, time.perf_counter() - t0)
 
@@ -185,7 +185,8 @@ class Explore:
     def __init__(self, arms: QueryArms) -> None:
         self.arms = arms
 
-    def query(self, obj: torch.Tensor, size: np.ndarray, seed: int) -> Query:
+    def query(self, obj: torch.Tensor, size: np.ndarray, seed: int, world_T_object=None) -> Query:
+        """Prior samples in the palm's pose in every world (a robot's IK then checks the one labelled)."""
         t0 = time.perf_counter()
         a, cfg = self.arms, self.arms.config
         lo, hi = a.map.bounds(size)
@@ -204,10 +205,18 @@ class Explore:
 class QueryArms:
     """Every arm of the registry over one model (always its current weights), made when first played."""
 
-    def __init__(self, model: GraspModel, map_config: MapConfig | None = None, config: ArmConfig | None = None) -> None:
+    def __init__(self, model: GraspModel, map_config: MapConfig | None = None, config: ArmConfig | None = None,
+                 kin=None) -> None:
+        """``kin``: a robot's :class:`~activegrasp.sim.robot.RobotKinematics`: the optimising arms then plan in its
+        joints (planning/joint_space.py) wherever a query names the object's pose in the world."""
         self.model = model
         self.config = config or ArmConfig()
         self.map = MapPlanner(model, map_config)
+        self.joints = None
+        if kin is not None:
+            from activegrasp.planning.joint_space import JointSpaceMap
+
+            self.joints = JointSpaceMap(self.map, kin)
         self.success_objective = self.map.objective  # the planner's own objective (its pessimism too)
         self._arms: dict[str, object] = {}
 
@@ -220,9 +229,20 @@ class QueryArms:
             self._arms[name] = registry.load(name)(self)
         return self._arms[name]
 
-    def query(self, arm: str, obj: torch.Tensor, size: np.ndarray, seed: int) -> Query:
-        """Plan the query of ``arm`` for the object input ``obj`` (1, F) of size ``size`` (3,) [m]."""
-        return self.arm(arm).query(obj, size, seed)
+    def plan(self, obj: torch.Tensor, size: np.ndarray, seed: int, objective, max_evaluations: int | None = None,
+             world_T_object=None):
+        """An arm's optimisation of ``objective``: in the robot's joints when there is a robot and the object's
+        world pose is given, else in the 14-D configuration."""
+        if self.joints is not None and world_T_object is not None:
+            return self.joints.plan(obj, size, world_T_object, seed, objective, max_evaluations)
+        return self.map.plan(obj, size, seed, objective, max_evaluations)
+
+    def query(self, arm: str, obj: torch.Tensor, size: np.ndarray, seed: int, world_T_object=None) -> Query:
+        """Plan the query of ``arm`` for the object input ``obj`` (1, F) of size ``size`` (3,) [m] (and, with a
+        robot, the object's pose in the world)."""
+        if world_T_object is None:  # (an arm registered before robots takes the three)
+            return self.arm(arm).query(obj, size, seed)
+        return self.arm(arm).query(obj, size, seed, world_T_object)
 
     def fallback(self, query: Query, obj: torch.Tensor, size: np.ndarray, seed: int, n: int) -> Query:
         """The query of an arm whose plans all collide, from ``n`` prior samples (clipped into the bounds)

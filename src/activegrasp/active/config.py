@@ -44,12 +44,15 @@ class ActiveConfig:
     recipe_changes: dict = field(default_factory=dict)  # fields of the recipe changed (an ablation), see recipes.CHANGEABLE
     robot: str | None = None  # None: the built-in floating hand; else a robot from its model files (SceneSetup)
     robots_dir: str | None = None
+    plan_space: str = "joints"  # with a robot: the optimising arms plan in its joints, or in the palm's pose ("palm")
 
     def __post_init__(self) -> None:
         if self.robot:
             from activegrasp.sim.robot_models import check_robot
 
             check_robot(self.robot, self.robots_dir)
+        if self.plan_space not in ("joints", "palm"):
+            raise ParameterError("plan_space", f"must be joints or palm, got {self.plan_space!r}")
         rec = get_recipe(self.recipe, self.recipe_changes)
         if self.strategy is None:
             object.__setattr__(self, "strategy", rec.strategy)

@@ -76,7 +76,8 @@ class Judge:
                     continue
                 obs = s[1]
                 obj = features(obs)
-                plans.append((obs, obj, arms.query("max_success", obj, obs.size, job.streams.planner % (2**31))))
+                plans.append((obs, obj, arms.query("max_success", obj, obs.size, job.streams.planner % (2**31),
+                                                   None if arms.joints is None else obs.world_T_object)))
         live = [i for i, p in enumerate(plans) if p is not None]
         lists = []
         for i in live:

@@ -76,7 +76,7 @@ def run_active(config: ActiveConfig, model_path: str | Path, data_paths: list[st
 def _active_round(config: ActiveConfig, run: ActiveJournal, oracle: Oracle, ahead: ObservationsAhead, r: int, quiet: bool,
                   plan_in_workers: bool) -> None:
     """Round ``r`` of Algorithm 1."""
-    arms, features = QueryArms(run.model, config.map, config.arms), ObjectFeatures(run.model)
+    arms, features = QueryArms(run.model, config.map, config.arms, _kinematics(config)), ObjectFeatures(run.model)
     todo = run.queries_left(r)
     jobs = [config.job(t) for t in todo]
     with run.times("perception"):  # the scenes settle in simulation, then the camera sees them
@@ -130,6 +130,20 @@ class _Pick:
     arm: str
 
 
+def _kinematics(config: ActiveConfig):
+    """The robot's kinematics when the queries are planned in its joints (``plan_space`` joints), else None."""
+    if not config.robot or config.plan_space != "joints":
+        return None
+    from activegrasp.sim.robot import RobotKinematics
+
+    return RobotKinematics(config.robot, config.robots_dir)
+
+
+def _pose(arms: QueryArms, obs):
+    """The object's perceived pose in the world for arms that plan in a robot's joints, else None."""
+    return None if arms.joints is None else obs.world_T_object
+
+
 def _plan(oracle: Oracle, run: ActiveJournal, arms: QueryArms, features, requests: list, in_workers: bool) -> list:
     """The queries of ``requests`` (arm, observation, job): in the oracle's workers where it has them and
     ``in_workers`` (a query whose worker died is planned here), else here one after another."""
@@ -138,12 +152,13 @@ def _plan(oracle: Oracle, run: ActiveJournal, arms: QueryArms, features, request
     with run.times("planning"):
         if in_workers and len(requests) > 1 and getattr(oracle, "parallel", False) and hasattr(oracle, "plan"):
             heads = Heads.of(run.model, run.config.map, run.config.arms)
-            out = oracle.plan(heads, [PlanRequest(arm, features(obs).numpy(), obs.size, job.streams.planner % (2**31))
-                                      for arm, obs, job in requests])
+            out = oracle.plan(heads, [PlanRequest(arm, features(obs).numpy(), obs.size, job.streams.planner % (2**31),
+                                                  _pose(arms, obs)) for arm, obs, job in requests])
         else:
             out = [None] * len(requests)
         return [q if q is not None and not isinstance(q, WorkerDied) else
-                arms.query(arm, features(obs), obs.size, job.streams.planner % (2**31)) for q, (arm, obs, job) in zip(out, requests, strict=True)]
+                arms.query(arm, features(obs), obs.size, job.streams.planner % (2**31), _pose(arms, obs))
+                for q, (arm, obs, job) in zip(out, requests, strict=True)]
 
 
 def _label_round(oracle: Oracle, planned: list, arms: QueryArms, features, earlier: dict, run: ActiveJournal) -> tuple[list, dict]:
@@ -173,7 +188,8 @@ def _label_round(oracle: Oracle, planned: list, arms: QueryArms, features, earli
             tries.setdefault(planned[i][0], {"replanned": True, "fallback": False})
             t, job, srow, obs, query, order, scores, counts = planned[i]
             with run.times("planning"):
-                again = arms.query(query.arm, features(obs), obs.size, (job.streams.planner + attempt * REPLAN_STRIDE) % (2**31))
+                again = arms.query(query.arm, features(obs), obs.size, (job.streams.planner + attempt * REPLAN_STRIDE) % (2**31),
+                                   _pose(arms, obs))
             again.time_s += query.time_s
             order = _candidate_order(again, earlier.setdefault(t // config.object_every, []), run.model, rec,
                                      job.streams.planner + attempt * REPLAN_STRIDE + SOFTRANK_STREAM)

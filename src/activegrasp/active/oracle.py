@@ -63,7 +63,7 @@ class ActiveWorker:
             if self.planner is None:
                 from activegrasp.active.worker_planning import WorkerPlanner
 
-                self.planner = WorkerPlanner()
+                self.planner = WorkerPlanner(self.scenes.kinematics() if self.scenes.setup.robot else None)
             return self.planner.plan(job, task[2])
         if kind == "observe":
             observed = self.scenes.observe(job)

@@ -51,12 +51,14 @@ class PlanRequest:
     obj: np.ndarray
     size: np.ndarray
     seed: int
+    world_T_object: np.ndarray | None = None  # with a robot whose joints the arms plan in
 
 
 class WorkerPlanner:
     """The worker's side: the arms over the model of the last heads it was sent."""
 
-    def __init__(self) -> None:
+    def __init__(self, kin=None) -> None:
+        self.kin = kin  # the robot's kinematics, for queries that name the object's world pose
         self._key: str | None = None
         self._arms: QueryArms | None = None
 
@@ -67,5 +69,5 @@ class WorkerPlanner:
             missing, unexpected = model.load_state_dict(state, strict=False)
             if unexpected or any(not k.startswith(ENCODER_PREFIX) for k in missing):
                 raise ValueError(f"heads do not fit the model: missing {missing[:3]}, unexpected {unexpected[:3]}")
-            self._arms, self._key = QueryArms(model, heads.map, heads.arms), heads.key
-        return self._arms.query(request.arm, torch.from_numpy(request.obj), request.size, request.seed)
+            self._arms, self._key = QueryArms(model, heads.map, heads.arms, self.kin), heads.key
+        return self._arms.query(request.arm, torch.from_numpy(request.obj), request.size, request.seed, request.world_T_object)

@@ -146,7 +146,7 @@ class JointSpaceMap:
         return lo, hi
 
     def plan(self, obj: torch.Tensor, size: np.ndarray, world_T_object: np.ndarray, seed: int = 0,
-             objective=None) -> MapResult:
+             objective=None, max_evaluations: int | None = None) -> MapResult:
         t0 = time.perf_counter()
         c = self.planner.config
         objective = objective or self.planner.objective
@@ -193,7 +193,7 @@ class JointSpaceMap:
             start_val, _ = total(x0)
             res = minimize(f, x0.reshape(-1), jac=True, method="L-BFGS-B",
                            bounds=list(zip(np.tile(lo, n), np.tile(hi, n), strict=True)),
-                           options={"maxiter": c.max_iter, "maxfun": 15000, "ftol": 1e-9 / n, "gtol": 1e-6})
+                           options={"maxiter": c.max_iter, "maxfun": max_evaluations or 15000, "ftol": 1e-9 / n, "gtol": 1e-6})
             x = np.clip(res.x.reshape(n, DIM), lo, hi)
             val, cfg = total(x)
             worse = val < start_val

@@ -6,14 +6,13 @@ configuration the networks take (:mod:`activegrasp.geometry.grasp`), so a model'
 model plans on any robot. The objective's gradient reaches the arm's joints through the palm site's Jacobian
 (``mj_jacSite``) and the rates of the configuration's Euler angles; the palm-space planner's box around the object
 (where the networks have seen grasps) is kept as a penalty. Starts are the prior's samples mapped to joints by a
-batched damped least-squares IK on the same Jacobians (written here: mink solves one pose at a time in a Python loop,
-about 0.5 ms an iteration, and the starts are 16 poses at once that need only be close)."""
+damped least-squares IK on the same Jacobians (:meth:`~activegrasp.sim.robot.RobotKinematics.dls`, to 1 mm: a start
+need only be near its sample)."""
 
 from __future__ import annotations
 
 import time
 
-import mujoco
 import numpy as np
 import torch
 from scipy.optimize import minimize
@@ -33,29 +32,16 @@ class ArmConfigMap:
     """x (n, 15) -> the (n, 14) configurations in the object frame ``world_T_object`` and their (n, 14, 15) Jacobians."""
 
     def __init__(self, kin, world_T_object: np.ndarray) -> None:
-        self.kin, self.m, self.d = kin, kin.model, kin.data
+        self.kin = kin
         self.object_T_world = invert_transform(np.asarray(world_T_object, dtype=float))
-        self._jp, self._jr = np.zeros((3, self.m.nv)), np.zeros((3, self.m.nv))
-        self.arm_dof = np.array([self.m.jnt_dofadr[self.m.joint(j).id] for j in kin.robot.arm.joints])
-
-    def palm(self, q_arm: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """World palm position, rotation and the site's (3, 7) position and rotation Jacobians at arm joints ``q_arm``."""
-        m, d = self.m, self.d
-        d.qpos[self.kin.arm_qpos] = q_arm
-        mujoco.mj_kinematics(m, d)
-        mujoco.mj_comPos(m, d)
-        mujoco.mj_jacSite(m, d, self._jp, self._jr, self.kin.palm_site)
-        s = self.kin.palm_site
-        return d.site_xpos[s].copy(), d.site_xmat[s].reshape(3, 3).copy(), self._jp[:, self.arm_dof], self._jr[:, self.arm_dof]
 
     def __call__(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         x = np.atleast_2d(x)
         n = len(x)
         p, R = np.zeros((n, 3)), np.zeros((n, 3, 3))
         jp, jr = np.zeros((n, 3, ARM_DOF)), np.zeros((n, 3, ARM_DOF))
-        self.d.qpos[:] = 0.0
         for i in range(n):  # MuJoCo's FK and Jacobian, one arm configuration at a time
-            p[i], R[i], jp[i], jr[i] = self.palm(x[i, :ARM_DOF])
+            p[i], R[i], jp[i], jr[i] = self.kin.palm_jacobian(x[i, :ARM_DOF])
         R_ow, t_ow = self.object_T_world[:3, :3], self.object_T_world[:3, 3]
         c, jac = np.zeros((n, CONFIG_DIM)), np.zeros((n, CONFIG_DIM, DIM))
         c[:, :3] = p @ R_ow.T + t_ow
@@ -99,36 +85,9 @@ def starts_from_configs(cmap: ArmConfigMap, configs: np.ndarray, lo: np.ndarray,
         targets.append(world_T_object @ object_T_palm)
     x = np.zeros((len(configs), DIM))
     x[:, ARM_DOF:] = configs[:, 6:]
-    cmap.d.qpos[:] = 0.0
     for i, T in enumerate(targets):
-        q = kin.nominal.copy()
-        for _ in range(START_IK_ITERS):
-            p, R, jp, jr = cmap.palm(q)
-            err = np.concatenate([T[:3, 3] - p, _rotation_error(T[:3, :3], R)])
-            if np.linalg.norm(err[:3]) < START_TOLERANCE[0] and np.linalg.norm(err[3:]) < START_TOLERANCE[1]:
-                break
-            J = np.vstack([jp, jr])
-            dq = J.T @ np.linalg.solve(J @ J.T + START_IK_DAMPING * np.eye(6), err)
-            q = np.clip(q + dq, lo[:ARM_DOF], hi[:ARM_DOF])
-        x[i, :ARM_DOF] = q
+        x[i, :ARM_DOF] = kin.dls(T, kin.nominal, START_IK_ITERS, *START_TOLERANCE, damping=START_IK_DAMPING).q
     return np.clip(x, lo, hi)
-
-
-def _rotation_error(R_target: np.ndarray, R: np.ndarray) -> np.ndarray:
-    """The world-frame rotation vector that turns ``R`` into ``R_target`` (the log map in closed form)."""
-    E = R_target @ R.T
-    cos = np.clip((np.trace(E) - 1.0) / 2.0, -1.0, 1.0)
-    axis = np.array([E[2, 1] - E[1, 2], E[0, 2] - E[2, 0], E[1, 0] - E[0, 1]])
-    angle = np.arccos(cos)
-    if angle < 1e-9:
-        return 0.5 * axis
-    s = np.sin(angle)
-    if s < 1e-6:  # a half turn: the axis from the symmetric part
-        w = np.sqrt(np.maximum((np.diag(E) + 1.0) / 2.0, 0.0))
-        k = int(np.argmax(w))
-        v = E[:, k] + E[k, :]
-        return angle * v / np.linalg.norm(v)
-    return angle * axis / (2.0 * s)
 
 
 class JointSpaceMap:

@@ -143,6 +143,8 @@ class RobotKinematics:
         lo, hi = m.jnt_range[[m.joint(j).id for j in self.robot.arm.joints]].T
         self.arm_lower, self.arm_upper = lo.copy(), hi.copy()
         self.nominal = np.array(self.robot.arm.nominal)
+        self.arm_dof = np.array([m.jnt_dofadr[m.joint(j).id] for j in self.robot.arm.joints])
+        self._jp, self._jr = np.zeros((3, m.nv)), np.zeros((3, m.nv))
 
     def set(self, q_arm: np.ndarray, q_hand: np.ndarray | None = None) -> None:
         import mujoco
@@ -160,6 +162,39 @@ class RobotKinematics:
         T[:3, :3] = self.data.site_xmat[self.palm_site].reshape(3, 3)
         T[:3, 3] = self.data.site_xpos[self.palm_site]
         return T
+
+    def palm_jacobian(self, q_arm: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """The palm's world position (3,), rotation (3, 3) and its site's (3, 7) position and rotation Jacobians in
+        the arm's joints at ``q_arm`` (the hand's joints at 0: they do not move the palm)."""
+        import mujoco
+
+        m, d = self.model, self.data
+        d.qpos[:] = 0.0
+        d.qpos[self.arm_qpos] = q_arm
+        mujoco.mj_kinematics(m, d)
+        mujoco.mj_comPos(m, d)
+        mujoco.mj_jacSite(m, d, self._jp, self._jr, self.palm_site)
+        s = self.palm_site
+        return (d.site_xpos[s].copy(), d.site_xmat[s].reshape(3, 3).copy(), self._jp[:, self.arm_dof].copy(),
+                self._jr[:, self.arm_dof].copy())
+
+    def dls(self, world_T_palm: np.ndarray, q_start: np.ndarray | None = None, max_iters: int = 60,
+            pos_tol: float = 1e-4, rot_tol: float = 1e-3, damping: float = 1e-3) -> IKResult:
+        """Damped least squares on MuJoCo's site Jacobian, each step clipped to the joint limits: about 40 us an
+        iteration against mink's 0.5 ms (a QP in Python each), and the same answer where no limit binds; :meth:`ik`
+        takes mink's where it does not converge."""
+        q = (self.nominal if q_start is None else np.asarray(q_start, dtype=float)).copy()
+        T = np.asarray(world_T_palm, dtype=float)
+        err, used = np.full(6, np.inf), 0
+        for used in range(1, max_iters + 1):  # noqa: B007 - the count is the result's
+            p, R, jp, jr = self.palm_jacobian(q)
+            err = np.concatenate([T[:3, 3] - p, rotation_error(T[:3, :3], R)])
+            if np.linalg.norm(err[:3]) < pos_tol and np.linalg.norm(err[3:]) < rot_tol:
+                break
+            J = np.vstack([jp, jr])
+            q = np.clip(q + J.T @ np.linalg.solve(J @ J.T + damping * np.eye(6), err), self.arm_lower, self.arm_upper)
+        pe, re = float(np.linalg.norm(err[:3])), float(np.linalg.norm(err[3:]))
+        return IKResult(q, pe < pos_tol and re < rot_tol, pe, re, used)
 
     def solve(self, world_T_palm: np.ndarray, q_start: np.ndarray | None = None, restarts: int = 8) -> IKResult:
         """IK from ``q_start`` (default the nominal pose), then from the nominal pose with the elbow the other way,
@@ -181,8 +216,16 @@ class RobotKinematics:
     def ik(self, world_T_palm: np.ndarray, q_start: np.ndarray | None = None, max_iters: int = 60,
            pos_tol: float = 1e-4, rot_tol: float = 1e-3) -> IKResult:
         """Arm joints that put the palm at ``world_T_palm``, within the joint limits, from ``q_start`` (default the
-        nominal pose): ``mink``'s differential IK (frame task on the palm site, a light posture task towards the
-        start, configuration limits, solver daqp)."""
+        nominal pose): :meth:`dls` first, then, where it does not converge, ``mink``'s differential IK (frame task on
+        the palm site, a light posture task towards the start, configuration limits, solver daqp)."""
+        fast = self.dls(world_T_palm, q_start, max_iters, pos_tol, rot_tol)
+        if fast.converged:
+            return fast
+        return self.mink_ik(world_T_palm, q_start, max_iters, pos_tol, rot_tol)
+
+    def mink_ik(self, world_T_palm: np.ndarray, q_start: np.ndarray | None = None, max_iters: int = 60,
+                pos_tol: float = 1e-4, rot_tol: float = 1e-3) -> IKResult:
+        """``mink``'s differential IK alone (see :meth:`ik`)."""
         import mink
 
         cfg = mink.Configuration(self.model)
@@ -205,3 +248,20 @@ class RobotKinematics:
         q = cfg.q[self.arm_qpos].copy()
         pe, re = float(np.linalg.norm(err[:3])), float(np.linalg.norm(err[3:]))
         return IKResult(q, pe < pos_tol and re < rot_tol, pe, re, used)
+
+
+def rotation_error(R_target: np.ndarray, R: np.ndarray) -> np.ndarray:
+    """The world-frame rotation vector that turns ``R`` into ``R_target`` (the log map in closed form)."""
+    E = R_target @ R.T
+    cos = np.clip((np.trace(E) - 1.0) / 2.0, -1.0, 1.0)
+    axis = np.array([E[2, 1] - E[1, 2], E[0, 2] - E[2, 0], E[1, 0] - E[0, 1]])
+    angle = np.arccos(cos)
+    if angle < 1e-9:
+        return 0.5 * axis
+    s = np.sin(angle)
+    if s < 1e-6:  # a half turn: the axis from the symmetric part
+        w = np.sqrt(np.maximum((np.diag(E) + 1.0) / 2.0, 0.0))
+        k = int(np.argmax(w))
+        v = E[:, k] + E[k, :]
+        return angle * v / np.linalg.norm(v)
+    return angle * axis / (2.0 * s)

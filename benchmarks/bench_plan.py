@@ -25,6 +25,28 @@ from activegrasp.planning.model_planner import ModelPlanner
 from activegrasp.sim.catalogue import ObjectRegistry
 
 
+def _joint_space(ens, observations, args) -> dict:
+    """One plan (``plan_one``: features, starts, MAP) in the robot's joints against one in the palm's pose, the same
+    model (the ensemble's lower bound, kappa 1), scenes and seeds, on one thread."""
+    from activegrasp.planning.joint_space import JointSpacePlanner
+    from activegrasp.sim.robot import RobotKinematics
+
+    mc = MapConfig(n_starts=args.starts, max_iter=args.max_iter, pessimism=1.0)
+    kin = RobotKinematics(robots_dir=args.robots_dir, download=False)
+    out = {}
+    for name, planner in (("palm", ModelPlanner(ens, mc)), ("joints", JointSpacePlanner(ens, mc, kin))):
+        planner.plan_one(observations[0], seed=10_000)
+        ts = []
+        for k, obs in enumerate(observations):
+            t0 = time.perf_counter()
+            planner.plan_one(obs, seed=k)
+            ts.append(time.perf_counter() - t0)
+        out[name] = {"median_s": round(float(np.median(ts)), 4), "p90_s": round(float(np.percentile(ts, 90)), 4)}
+    out["joints_over_palm"] = round(out["joints"]["median_s"] / out["palm"]["median_s"], 2)
+    out["target_joints_median_s"] = 0.1
+    return out
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--model", default=None, help="model file (default: a small one trained once, cached)")
@@ -33,6 +55,8 @@ def main() -> None:
     ap.add_argument("--ensemble-model", default=None, help="an ensemble model file (default: 5 members on the small model's encoder)")
     ap.add_argument("--starts", type=int, default=MapConfig().n_starts)
     ap.add_argument("--max-iter", type=int, default=MapConfig().max_iter)
+    ap.add_argument("--robots-dir", default=None, help="MuJoCo Menagerie's folders: adds planning in the robot's joints "
+                    "(the 5-member ensemble's lower bound, one thread) against the palm's pose on the same scenes")
     ap.add_argument("--out", default="benchmarks/results/bench_plan.json")
     args = ap.parse_args()
     model, _ = load_model(bench_model(args.model))
@@ -103,6 +127,8 @@ def main() -> None:
         "map_one_thread_by_gradient": gradients,
         "target_ensemble": "K = 5 under 2x K = 1 and under 0.08 s on one core",
     }
+    if args.robots_dir:
+        res["robot_joints"] = _joint_space(ens, observations, args)
     write(args.out, res)
 
 

@@ -50,14 +50,21 @@ class CollectConfig:
     heuristic: HeuristicConfig = field(default_factory=HeuristicConfig)
     robot: str | None = None  # None: the built-in floating hand; else a robot from its model files (SceneSetup)
     robots_dir: str | None = None
-    unreachable: str = "keep"
+    unreachable: str | None = None
     """With a robot, what the heuristic does with a grasp the arm cannot execute (out of reach, or the arm meeting the
     table or the object): ``keep`` it, a failure labelled with its reason, or ``redraw`` it (the scene's grasps are the
-    first the arm can execute of ``REDRAW_POOL`` times as many draws, the rest filled with those it cannot)."""
+    first the arm can execute of ``REDRAW_POOL`` times as many draws, the rest filled with those it cannot). None: the
+    robot world re-draws, the floating hand keeps (it has no arm). Measured (benchmarks/results/arm_heuristic.json):
+    the model of re-drawn data +6.7 points [-6.7, +20.0] on held-out scenes of 60 training objects, not separated;
+    re-drawing gives 43 % more executed grasps (1,229 against 857 of 1,512) and 29 % more successful ones for 15 %
+    more collection time, and what the kept ones teach (where the arm cannot go) the joint-space planner has by
+    construction."""
 
     def __post_init__(self) -> None:
         if self.robot:
             check_robot(self.robot, self.robots_dir)
+        if self.unreachable is None:
+            object.__setattr__(self, "unreachable", "redraw" if self.robot else "keep")
         if self.unreachable not in UNREACHABLE:
             raise ParameterError("unreachable", f"must be one of {', '.join(UNREACHABLE)}, got {self.unreachable!r}")
         if self.unreachable != "keep" and not self.robot:

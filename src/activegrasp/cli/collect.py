@@ -19,9 +19,9 @@ def add_arguments(p) -> None:
     p.add_argument("--out", required=True, help="dataset file (.h5); an existing one is resumed, never overwritten")
     _args.objects_dir(p)
     _args.robot(p)
-    p.add_argument("--unreachable", default="keep", choices=["keep", "redraw"],
-                   help="with --robot: keep a heuristic grasp the arm cannot execute as a failure (default) or draw "
-                        "another in its place")
+    p.add_argument("--unreachable", default=None, choices=["keep", "redraw"],
+                   help="with --robot: draw another heuristic grasp in place of one the arm cannot execute (default), or "
+                        "keep it as a failure")
     _args.common(p, workers=True)
 
 

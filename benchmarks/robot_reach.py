@@ -1,6 +1,6 @@
 """How much of the floating hand's grasps the paper's robot can reach: the palm poses of the checked-in evaluations
 (the heuristic's and a learned model's planned grasps, every test set, the experiment's scenes) solved for the arm's
-joints by ``RobotKinematics.solve`` (mink's differential IK, restarts), from the robot's base placement. Prints and
+joints by ``RobotKinematics.solve`` (damped least squares, then mink's differential IK; restarts), from the robot's base placement. Prints and
 writes the share reached per planner and grasp family, the IK's time and the FK round trip's error.
 
     python benchmarks/robot_reach.py --robots-dir ../shared/robots [--every 2] [--out benchmarks/results/robot_reach.json]

@@ -24,7 +24,7 @@ from activegrasp.pipeline.rows import grasp_row, lost_scene_row, scene_row
 from activegrasp.pipeline.scene import SceneJob, SceneRunner, SceneSetup, scene_jobs
 from activegrasp.planning.heuristic import HeuristicConfig, HeuristicPlanner
 from activegrasp.sim.camera import CameraConfig
-from activegrasp.sim.robot_models import check_robot, robot_identity
+from activegrasp.sim.robot_identity import check_robot, robot_identity
 from activegrasp.sim.scene import SceneConfig
 from activegrasp.sim.trial import TrialConfig
 

@@ -93,7 +93,7 @@ def plan_grasp(model_path: str, object_name: str | None = None, scene_seed: int 
     if robot is not None and cloud is not None:
         raise InputError("--robot plans in a simulated scene (--object NAME); a --cloud's scene has the floating hand")
     if robot is not None:
-        from activegrasp.sim.robot_models import check_robot
+        from activegrasp.sim.robot_identity import check_robot
 
         check_robot(robot, robots_dir)
     if render is not None:

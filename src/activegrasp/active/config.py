@@ -48,7 +48,7 @@ class ActiveConfig:
 
     def __post_init__(self) -> None:
         if self.robot:
-            from activegrasp.sim.robot_models import check_robot
+            from activegrasp.sim.robot_identity import check_robot
 
             check_robot(self.robot, self.robots_dir)
         if self.plan_space not in ("joints", "palm"):

@@ -334,7 +334,7 @@ def _start_run(config: ActiveConfig, model_path, data_paths: list[str], out, dev
         both = sorted(held & set(config.objects))
         raise ParameterError("objects", f"holds {len(both)} of the initial model's held-out objects ({', '.join(both[:3])}"
                                         f"{', ...' if len(both) > 3 else ''}), on which judge_scenes judges: query the others")
-    from activegrasp.sim.robot_models import robot_identity
+    from activegrasp.sim.robot_identity import robot_identity
 
     identity = {**marks, "config": json.loads(json.dumps(robot_identity(dataclasses.asdict(config)))),
                 "initial_model_weights": model_hash(init_model),  # the weights, not the file's timings

@@ -28,7 +28,7 @@ from activegrasp.pipeline.rows import grasp_row, jsonable_row
 from activegrasp.pipeline.scene import SceneJob, SceneRunner, SceneSetup, scene_jobs
 from activegrasp.planning.config import MapConfig
 from activegrasp.planning.heuristic import HeuristicConfig, HeuristicPlanner
-from activegrasp.sim.robot_models import check_robot, robot_identity
+from activegrasp.sim.robot_identity import check_robot, robot_identity
 
 PLANNERS = ("heuristic", "model")
 PLAN_SPACES = ("joints", "palm")

@@ -139,7 +139,7 @@ class ExperimentConfig:
 
     def __post_init__(self) -> None:
         if self.robot:
-            from activegrasp.sim.robot_models import check_robot
+            from activegrasp.sim.robot_identity import check_robot
 
             check_robot(self.robot, self.robots_dir)
         if self.encoders not in ENCODERS:
@@ -187,7 +187,7 @@ class ExperimentConfig:
     def resolved(self) -> dict:
         """The experiment's identity: its settings, the objects folders by name and content digest (wherever they lie)."""
         from activegrasp.portable import identity_ref
-        from activegrasp.sim.robot_models import robot_identity
+        from activegrasp.sim.robot_identity import robot_identity
 
         d = robot_identity(dataclasses.asdict(self))  # the robot and its models by content; nothing for the floating hand
         d["seeds"] = self.n_seeds

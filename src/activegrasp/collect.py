@@ -55,10 +55,10 @@ class CollectConfig:
     table or the object): ``keep`` it, a failure labelled with its reason, or ``redraw`` it (the scene's grasps are the
     first the arm can execute of ``REDRAW_POOL`` times as many draws, the rest filled with those it cannot). None: the
     robot world re-draws, the floating hand keeps (it has no arm). Measured (benchmarks/results/arm_heuristic.json):
-    the model of re-drawn data +6.7 points [-6.7, +20.0] on held-out scenes of 60 training objects, not separated;
-    re-drawing gives 43 % more executed grasps (1,229 against 857 of 1,512) and 29 % more successful ones for 15 %
-    more collection time, and what the kept ones teach (where the arm cannot go) the joint-space planner has by
-    construction."""
+    the model of re-drawn data +6.7 points [-5.0, +20.0] on held-out scenes of 60 training objects, not separated
+    (+6.7 [-6.7, +20.0] with the IK before); re-drawing gives 46 % more executed grasps (1,224 against 837 of 1,512)
+    and 36 % more successful ones, for 2.4 times the collection time (the arm's check of four times as many draws),
+    and what the kept ones teach (where the arm cannot go) the joint-space planner has by construction."""
 
     def __post_init__(self) -> None:
         if self.robot:

@@ -382,3 +382,16 @@ def test_the_active_learners_arms_plan_in_the_robots_joints(kin, tiny_model):
         assert kin.solve(T).converged
     palm = arms.query("max_success", obj, seen.obs.size, 3)
     assert QueryArms(model, MapConfig(n_starts=4, max_iter=10)).query("max_success", obj, seen.obs.size, 3).q.tolist() == palm.q.tolist()
+
+
+def test_the_rotation_error_is_the_log_map_near_zero_and_at_half_turns():
+    from scipy.spatial.transform import Rotation
+
+    from activegrasp.sim.robot import rotation_error
+
+    a, b = Rotation.random(100, random_state=1).as_matrix(), Rotation.random(100, random_state=2).as_matrix()
+    assert max(np.abs(rotation_error(x, y) - Rotation.from_matrix(x @ y.T).as_rotvec()).max() for x, y in zip(a, b)) < 1e-9
+    for angle in (1e-9, 0.1, np.pi - 1e-8, np.pi):
+        for axis in ([0.3, -0.5, 0.8], [1.0, 0.0, 0.0], [0.0, -1.0, 1e-3]):
+            v = np.asarray(axis) / np.linalg.norm(axis) * angle  # at a half turn the axis' sign is free
+            assert np.abs(np.abs(rotation_error(Rotation.from_rotvec(v).as_matrix(), np.eye(3))) - np.abs(v)).max() < 1e-6

@@ -183,16 +183,26 @@ class RobotKinematics:
         """Damped least squares on MuJoCo's site Jacobian, each step clipped to the joint limits: about 40 us an
         iteration against mink's 0.5 ms (a QP in Python each), and the same answer where no limit binds; :meth:`ik`
         takes mink's where it does not converge."""
+        import mujoco
+
+        m, d, s = self.model, self.data, self.palm_site
         q = (self.nominal if q_start is None else np.asarray(q_start, dtype=float)).copy()
         T = np.asarray(world_T_palm, dtype=float)
-        err, used = np.full(6, np.inf), 0
+        target, R_target = T[:3, 3], T[:3, :3]
+        J, err, reg = np.empty((6, len(q))), np.full(6, np.inf), damping * np.eye(6)
+        d.qpos[:] = 0.0
+        used = 0
         for used in range(1, max_iters + 1):  # noqa: B007 - the count is the result's
-            p, R, jp, jr = self.palm_jacobian(q)
-            err = np.concatenate([T[:3, 3] - p, rotation_error(T[:3, :3], R)])
-            if np.linalg.norm(err[:3]) < pos_tol and np.linalg.norm(err[3:]) < rot_tol:
+            d.qpos[self.arm_qpos] = q
+            mujoco.mj_kinematics(m, d)
+            mujoco.mj_comPos(m, d)
+            mujoco.mj_jacSite(m, d, self._jp, self._jr, s)
+            err[:3] = target - d.site_xpos[s]
+            err[3:] = rotation_error(R_target, d.site_xmat[s].reshape(3, 3))
+            if err[:3] @ err[:3] < pos_tol * pos_tol and err[3:] @ err[3:] < rot_tol * rot_tol:
                 break
-            J = np.vstack([jp, jr])
-            q = np.clip(q + J.T @ np.linalg.solve(J @ J.T + damping * np.eye(6), err), self.arm_lower, self.arm_upper)
+            J[:3], J[3:] = self._jp[:, self.arm_dof], self._jr[:, self.arm_dof]
+            q = np.minimum(np.maximum(q + J.T @ np.linalg.solve(J @ J.T + reg, err), self.arm_lower), self.arm_upper)
         pe, re = float(np.linalg.norm(err[:3])), float(np.linalg.norm(err[3:]))
         return IKResult(q, pe < pos_tol and re < rot_tol, pe, re, used)
 
@@ -251,17 +261,15 @@ class RobotKinematics:
 
 
 def rotation_error(R_target: np.ndarray, R: np.ndarray) -> np.ndarray:
-    """The world-frame rotation vector that turns ``R`` into ``R_target`` (the log map in closed form)."""
+    """The world-frame rotation vector that turns ``R`` into ``R_target`` (the log map in closed form: the angle from
+    its sine and cosine, stable near 0; near a half turn the axis from the symmetric part)."""
     E = R_target @ R.T
-    cos = np.clip((np.trace(E) - 1.0) / 2.0, -1.0, 1.0)
-    axis = np.array([E[2, 1] - E[1, 2], E[0, 2] - E[2, 0], E[1, 0] - E[0, 1]])
-    angle = np.arccos(cos)
-    if angle < 1e-9:
-        return 0.5 * axis
-    s = np.sin(angle)
-    if s < 1e-6:  # a half turn: the axis from the symmetric part
-        w = np.sqrt(np.maximum((np.diag(E) + 1.0) / 2.0, 0.0))
-        k = int(np.argmax(w))
-        v = E[:, k] + E[k, :]
+    w = 0.5 * np.array([E[2, 1] - E[1, 2], E[0, 2] - E[2, 0], E[1, 0] - E[0, 1]])
+    sin, cos = float(np.sqrt(w @ w)), 0.5 * (E[0, 0] + E[1, 1] + E[2, 2] - 1.0)
+    angle = float(np.arctan2(sin, cos))
+    if sin < 1e-6 and cos < 0.0:  # a half turn: E + I = 2 a a^T, its largest column along the axis a
+        k = int(np.argmax(np.diag(E)))
+        v = E[:, k].copy()
+        v[k] += 1.0
         return angle * v / np.linalg.norm(v)
-    return angle * axis / (2.0 * s)
+    return w if sin < 1e-12 else w * (angle / sin)

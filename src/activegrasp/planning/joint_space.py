@@ -75,8 +75,8 @@ def euler_rates(rpy: np.ndarray, omega: np.ndarray) -> np.ndarray:
 
 
 def starts_from_configs(cmap: ArmConfigMap, configs: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
-    """(n, 15) joint starts for (n, 14) configurations: the arm's joints by batched damped least squares from its
-    nominal pose towards each palm pose (clipped to the limits; the closest reached), the preshape joints as given."""
+    """(n, 15) joint starts for (n, 14) configurations: the arm's joints by damped least squares from its nominal pose
+    towards each palm pose (clipped to the limits; the closest reached), the preshape joints as given."""
     kin = cmap.kin
     world_T_object = invert_transform(cmap.object_T_world)
     targets = []
@@ -156,16 +156,15 @@ class JointSpaceMap:
             x = np.clip(res.x.reshape(n, DIM), lo, hi)
             val, cfg = total(x)
             worse = val < start_val
-            x[worse] = x0[worse]  # a start that did not improve keeps its initial value
-            val, cfg = total(x)
+            if worse.any():  # a start that did not improve keeps its initial value
+                x[worse] = x0[worse]
+                val, cfg = total(x)
             with torch.no_grad():
                 terms = at(torch.from_numpy(cfg)).terms
         order = np.argsort(-val, kind="stable")
-        r = MapResult(q=cfg[order].copy(), value=val[order].copy(), terms={k: t.numpy()[order].copy() for k, t in terms.items()},
-                      start_value=start_val[order].copy(), n_evaluations=n_eval, time_s=time.perf_counter() - t0,
-                      message=str(res.message))
-        r.arm_q = x[order, :ARM_DOF].copy()
-        return r
+        return MapResult(q=cfg[order].copy(), value=val[order].copy(), terms={k: t.numpy()[order].copy() for k, t in terms.items()},
+                         start_value=start_val[order].copy(), n_evaluations=n_eval, time_s=time.perf_counter() - t0,
+                         message=str(res.message), arm_q=x[order, :ARM_DOF].copy())
 
 
 class JointSpacePlanner:

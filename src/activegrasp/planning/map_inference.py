@@ -151,6 +151,7 @@ class MapResult:
     n_evaluations: int
     time_s: float
     message: str = ""  # why L-BFGS-B stopped (SciPy's message)
+    arm_q: np.ndarray | None = None  # (n_starts, 7) a robot's arm joints, same order (planned in its joints only)
 
     @property
     def best(self) -> np.ndarray:

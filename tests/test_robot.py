@@ -390,7 +390,7 @@ def test_the_rotation_error_is_the_log_map_near_zero_and_at_half_turns():
     from activegrasp.sim.robot import rotation_error
 
     a, b = Rotation.random(100, random_state=1).as_matrix(), Rotation.random(100, random_state=2).as_matrix()
-    assert max(np.abs(rotation_error(x, y) - Rotation.from_matrix(x @ y.T).as_rotvec()).max() for x, y in zip(a, b)) < 1e-9
+    assert max(np.abs(rotation_error(x, y) - Rotation.from_matrix(x @ y.T).as_rotvec()).max() for x, y in zip(a, b, strict=True)) < 1e-9
     for angle in (1e-9, 0.1, np.pi - 1e-8, np.pi):
         for axis in ([0.3, -0.5, 0.8], [1.0, 0.0, 0.0], [0.0, -1.0, 1e-3]):
             v = np.asarray(axis) / np.linalg.norm(axis) * angle  # at a half turn the axis' sign is free

@@ -311,6 +311,8 @@ def _cases() -> list[tuple[str, str, list[str]]]:
         add("active", flag, COUNT_BAD[:4])
     add("active", "--lr", FLOAT_POS_BAD[:4])
     add("active", "--strategy", ["bogus"])
+    add("active", "--plan-ahead", ["yes", ""])
+    raw("active", "--plan-ahead on with --recipe paper", [*BASE["active"], "--recipe", "paper", "--plan-ahead", "on"])
     add("active", "--ucb-c", FLOAT_NONNEG_BAD)
     add("active", "--squash-base", ["0", "1", "-2", "nan", "inf"])
     for flag in ("--success-offset", "--uncertainty-offset", "--explore-offset"):

@@ -4,6 +4,7 @@ stored (arm, reward) history, the logs, the checkpoints and the summary."""
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 import hashlib
 import json
@@ -83,6 +84,7 @@ class ActiveJournal:
         self.prior_data = self.info["config"].get("prior_data", "success")
         self.probe = _probe(config, self.heur[0], self.heur[2])
         self.times, self.store_dir = PartTimes(), encoder_store(self.run, self.init_model)
+        self._held: tuple[int, GraspModel] | None = None  # (round, the model that plans it) with plan_ahead
 
     def __enter__(self) -> ActiveJournal:
         self.store = GraspStore.open(self.run.file("active.h5"), self.identity)
@@ -134,6 +136,22 @@ class ActiveJournal:
             scene_obj_all = self.feats.of(rows["scene_voxel"][kept], rows["scene_size"][kept])
             self.scene_obj = {int(i): scene_obj_all[j : j + 1] for j, i in enumerate(kept)}
 
+    def planning_model(self, r: int) -> GraspModel:
+        """The model that plans round ``r``: the current one, or (recipe ``plan_ahead``) the one before the last update,
+        held since that update began (:meth:`hold_for_next`) or, where the run resumes, the checkpoint before the last."""
+        if not self.rec.plan_ahead or r == 0:
+            return self.model
+        if self._held is None or self._held[0] != r:
+            j = r - 1  # round r was (or would have been) planned while update r - 1 ran, on the model before it
+            self._held = (r, load_model(self.run.checkpoint(j), self.device)[0] if j else load_model(self.model_path, self.device)[0])
+        return self._held[1]
+
+    def hold_for_next(self, r: int) -> GraspModel:
+        """A copy of the current model, before round ``r - 1``'s update changes it: the model that plans round ``r``
+        (recipe ``plan_ahead``)."""
+        self._held = (r, copy.deepcopy(self.model))
+        return self._held[1]
+
     def rounds_left(self) -> range:
         return range(self.k, self.config.rounds)
 
@@ -155,16 +173,16 @@ class ActiveJournal:
             self.bandit.update(arm, query.reward)
 
     def record_round(self, r: int, todo: list[int], lost: dict, planned: list, outcomes: list, features,
-                     tries: dict[int, dict] | None = None) -> None:
+                     tries: dict[int, dict] | None = None, planner: GraspModel | None = None) -> None:
         """Store round ``r``'s queries and their labels in query order (so the store and the log are the same for
         any worker count), log each decision, and pay the round's delayed rewards. ``tries``: query -> its re-plans
         and fallback, logged in ``tries.jsonl`` before the queries are stored, so that a round killed before its
-        update counts them when it resumes."""
+        update counts them when it resumes. ``planner``: the model that planned them (None: the current one)."""
         config, store, M = self.config, self.store, self.config.queries_per_round
         if tries:
             with open(self.run.file("tries.jsonl"), "a") as log:
                 log.writelines(json.dumps({"round": r, "query": t, **tries[t]}) + "\n" for t in sorted(tries))
-        mhash = model_hash(self.model)
+        mhash = model_hash(self.model if planner is None else planner)
         by_query = {item[0]: (item, out_) for item, out_ in zip(planned, outcomes, strict=True)}
         seen = {t: features(by_query[t][0][3]) for t in todo if t not in lost}  # each scene's object input, once
         paid = self._gain_rewards(r, todo, lost, by_query, seen) if self.rec.reward == "judge-gain" else {}

@@ -33,7 +33,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from activegrasp.active.ahead import ObservationsAhead
+from activegrasp.active.ahead import Ahead, ObservationsAhead
 from activegrasp.active.arms import QueryArms
 from activegrasp.active.config import ActiveConfig
 from activegrasp.active.journal import ActiveJournal, _preshape, _standardised
@@ -61,29 +61,66 @@ def run_active(config: ActiveConfig, model_path: str | Path, data_paths: list[st
     checkpoints) is :class:`ActiveJournal`'s. ``observe_ahead``: a parallel oracle observes the next round's
     scenes during this round's update (:mod:`activegrasp.active.ahead`); ``plan_in_workers``: with rewards paid
     with the labels, its workers plan the round's queries side by side (:mod:`activegrasp.active.worker_planning`).
-    The records are the same either way."""
+    The records are the same either way. The recipe's ``plan_ahead`` (another algorithm, other records) plans
+    the next round during this round's update, with the model before it."""
     t_start = time.perf_counter()
-    ahead = ObservationsAhead(oracle, observe_ahead)
+    ahead = ObservationsAhead(oracle, observe_ahead and not config.recipe_settings.plan_ahead)
+    plans = Ahead()  # plan_ahead: the next round's picks and plans, made during this round's update
     with ActiveJournal(config, model_path, data_paths, out, resolve_device(device)) as run:
         try:
             for r in run.rounds_left():
-                _active_round(config, run, oracle, ahead, r, quiet, plan_in_workers)
+                _active_round(config, run, oracle, ahead, plans, r, quiet, plan_in_workers)
         finally:
             ahead.close()
+            plans.close()
     return run.finish(t_start)
 
 
-def _active_round(config: ActiveConfig, run: ActiveJournal, oracle: Oracle, ahead: ObservationsAhead, r: int, quiet: bool,
-                  plan_in_workers: bool) -> None:
+def _active_round(config: ActiveConfig, run: ActiveJournal, oracle: Oracle, ahead: ObservationsAhead, plans: Ahead, r: int,
+                  quiet: bool, plan_in_workers: bool) -> None:
     """Round ``r`` of Algorithm 1."""
-    arms, features = QueryArms(run.model, config.map, config.arms, _kinematics(config)), ObjectFeatures(run.model)
+    planner = run.planning_model(r)  # the current model (plan_ahead: the one before the last update)
+    arms, features = QueryArms(planner, config.map, config.arms, _kinematics(config)), ObjectFeatures(planner)
     todo = run.queries_left(r)
+    picked_lost = plans.take(r)  # plan_ahead: planned during the last update
+    if picked_lost is None:
+        picked_lost = _pick_and_plan(config, run, oracle, ahead, arms, features, todo, plan_in_workers)
+    picked, lost = picked_lost
+    planned, earlier = [], run.earlier_queries(r)
+    for x in picked:
+        order = _candidate_order(x.query, earlier.setdefault(x.t // config.object_every, []), planner, run.rec,
+                                 x.job.streams.planner + SOFTRANK_STREAM)
+        planned.append((x.t, x.job, x.srow, x.obs, x.query, order, x.scores, x.counts))
+    outcomes, tries = _label_round(oracle, planned, arms, features, earlier, run)  # the simulated robot labels
+    full = (r + 1) % config.full_update_every == 0
+    if full and run.judge is not None:  # the planner's grasps on held-out objects, before the full update they judge
+        run.judge.judge(r, oracle, arms, features, run.times, run.rec.n_candidates)
+    M, last = config.queries_per_round, r + 1 == config.rounds
+    if not last and not run.rec.plan_ahead:  # the next round's scenes, seen by the workers while the driver learns
+        ahead.start([config.job(t) for t in range((r + 1) * M, (r + 2) * M)])
+    run.record_round(r, todo, lost, planned, outcomes, features, tries, planner)
+    if not last and run.rec.plan_ahead:  # the next round picked and planned with the model before this update, during it
+        nxt = run.hold_for_next(r + 1)
+        arms_n, features_n = QueryArms(nxt, config.map, config.arms, _kinematics(config)), ObjectFeatures(nxt)
+        todo_n = list(range((r + 1) * M, (r + 2) * M))
+        plans.start(r + 1, lambda: _pick_and_plan(config, run, oracle, None, arms_n, features_n, todo_n, plan_in_workers),
+                    name=f"plan-round-{r + 1}")
+    run.update(r, full=full)  # the heads; every K-th on all data
+    if not quiet:
+        print(f"round {r + 1}/{config.rounds}: {run.bandit.summary()}", file=sys.stderr, flush=True)
+
+
+def _pick_and_plan(config: ActiveConfig, run: ActiveJournal, oracle: Oracle, ahead: ObservationsAhead | None, arms: QueryArms,
+                   features, todo: list[int], plan_in_workers: bool) -> tuple[list, dict]:
+    """The queries ``todo`` of a round: their scenes seen (observed ahead where they were), an arm picked for each,
+    each planned by its arm. Returns the picks (:class:`_Pick`, in query order) and the queries whose scene was lost
+    with its worker (query -> job)."""
     jobs = [config.job(t) for t in todo]
     with run.times("perception"):  # the scenes settle in simulation, then the camera sees them
-        seen = ahead.take(jobs)
+        seen = ahead.take(jobs) if ahead is not None else None
         if seen is None:
             seen = oracle.observe(jobs) if jobs else []
-    picked, lost, earlier = [], {}, run.earlier_queries(r)
+    picked, lost = [], {}
     for t, job, seen_t in zip(todo, jobs, seen, strict=True):
         if isinstance(seen_t, WorkerDied):  # its scene killed the worker twice: recorded, no arm pulled
             lost[t] = job
@@ -98,22 +135,7 @@ def _active_round(config: ActiveConfig, run: ActiveJournal, oracle: Oracle, ahea
         for item, q in zip(picked, _plan(oracle, run, arms, features, [(x.arm, x.obs, x.job) for x in picked], plan_in_workers),
                            strict=True):
             item.query = q
-    planned = []
-    for x in picked:
-        order = _candidate_order(x.query, earlier.setdefault(x.t // config.object_every, []), run.model, run.rec,
-                                 x.job.streams.planner + SOFTRANK_STREAM)
-        planned.append((x.t, x.job, x.srow, x.obs, x.query, order, x.scores, x.counts))
-    outcomes, tries = _label_round(oracle, planned, arms, features, earlier, run)  # the simulated robot labels
-    full = (r + 1) % config.full_update_every == 0
-    if full and run.judge is not None:  # the planner's grasps on held-out objects, before the full update they judge
-        run.judge.judge(r, oracle, arms, features, run.times, run.rec.n_candidates)
-    if r + 1 < config.rounds:  # the next round's scenes, seen by the workers while the driver learns
-        M = config.queries_per_round
-        ahead.start([config.job(t) for t in range((r + 1) * M, (r + 2) * M)])
-    run.record_round(r, todo, lost, planned, outcomes, features, tries)
-    run.update(r, full=full)  # the heads; every K-th on all data
-    if not quiet:
-        print(f"round {r + 1}/{config.rounds}: {run.bandit.summary()}", file=sys.stderr, flush=True)
+    return picked, lost
 
 
 @dataclass
@@ -151,7 +173,7 @@ def _plan(oracle: Oracle, run: ActiveJournal, arms: QueryArms, features, request
 
     with run.times("planning"):
         if in_workers and len(requests) > 1 and getattr(oracle, "parallel", False) and hasattr(oracle, "plan"):
-            heads = Heads.of(run.model, run.config.map, run.config.arms)
+            heads = Heads.of(arms.model, run.config.map, run.config.arms)
             out = oracle.plan(heads, [PlanRequest(arm, features(obs).numpy(), obs.size, job.streams.planner % (2**31),
                                                   _pose(arms, obs)) for arm, obs, job in requests])
         else:
@@ -191,7 +213,7 @@ def _label_round(oracle: Oracle, planned: list, arms: QueryArms, features, earli
                 again = arms.query(query.arm, features(obs), obs.size, (job.streams.planner + attempt * REPLAN_STRIDE) % (2**31),
                                    _pose(arms, obs))
             again.time_s += query.time_s
-            order = _candidate_order(again, earlier.setdefault(t // config.object_every, []), run.model, rec,
+            order = _candidate_order(again, earlier.setdefault(t // config.object_every, []), arms.model, rec,
                                      job.streams.planner + attempt * REPLAN_STRIDE + SOFTRANK_STREAM)
             planned[i] = (t, job, srow, obs, again, order, scores, counts)
         relabel(redo)

@@ -93,6 +93,8 @@ class ActiveRecipe:
     strategy: str = "ucb"  # the query strategy of a run that names none (activegrasp.active.registry.strategies)
     final_fit: str = "online"  # the run's final model: the last round's heads ("online"), or a model fitted from scratch as the
     # initial model was, on its data plus the run's labels ("fresh"; the rounds' heads still steer the queries)
+    plan_ahead: bool = False  # round r + 1 planned with the model before round r's update, while that update runs
+    # (activegrasp.active.ahead); needs rewards paid with the labels and no judge
 
     def __post_init__(self) -> None:
         if self.full_schedule not in FULL_SCHEDULES:
@@ -113,6 +115,9 @@ class ActiveRecipe:
             raise ParameterError("reward", "judge-gain pays each label its gain on the judge set: set judge_scenes > 0")
         if self.judge_scenes and self.full_schedule == "constant":
             raise ParameterError("judge_scenes", "judges full updates with epochs to choose from (step or finetune), not constant")
+        if self.plan_ahead and (self.reward != "surprise" or self.judge_scenes):
+            raise ParameterError("plan_ahead", "plans a round before the last update has run: it needs rewards paid with the "
+                                               f"labels (reward surprise, not {self.reward!r}) and no judge (judge_scenes 0)")
         if not 0.0 <= self.query_share < 1.0:
             raise ParameterError("query_share", f"must be in [0, 1), got {self.query_share}")
         for k in ("max_query_weight",):
@@ -167,7 +172,7 @@ def recipes_help() -> str:
     return ", ".join(f"{n} ({'default, ' if n == DEFAULT else ''}{SUMMARIES[n]})" for n in names)
 CHANGEABLE = ("round_epochs", "round_lr", "replay", "full_schedule", "full_epochs", "full_lr", "patience", "query_share",
               "max_query_weight", "replans", "learn_infeasible", "on_policy", "common_draws", "min_distance", "n_candidates",
-              "fallback_samples", "full_start", "softrank", "judge_scenes", "judge_selects", "reward", "final_fit")
+              "fallback_samples", "full_start", "softrank", "judge_scenes", "judge_selects", "reward", "final_fit", "plan_ahead")
 """The fields an ablation may change (``ActiveConfig.recipe_changes``): one change of the recipe at a time."""
 
 

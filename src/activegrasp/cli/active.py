@@ -31,6 +31,9 @@ def add_arguments(p) -> None:
                    help="the final model: the last round's heads (online, every recipe's default) or fitted from scratch as "
                         "--model was (its settings, seed, encoder, held-out objects) on --data plus the run's labels (fresh: "
                         "what the queries are worth as data, against passive models fitted the same way)")
+    p.add_argument("--plan-ahead", default=None, choices=["on", "off"],
+                   help="plan round r + 1 with the model before round r's update, while that update runs (both cores busy; "
+                        "rewards paid with the labels only, so not --recipe paper); default: the recipe's")
     p.add_argument("--arms", default=None, help="comma-separated arms (default: the recipe's); registered: "
                                                 + ", ".join(registry.names()))
     p.add_argument("--strategy", default=None, choices=list(registry.strategies()),
@@ -66,9 +69,16 @@ def run(args) -> dict:
                           full_update_every=args.full_update_every, epochs=args.epochs, lr=args.lr, batch_size=args.batch_size,
                           strategy=args.strategy, ucb_c=args.ucb_c, object_every=args.object_every, seed=args.seed,
                           objects_dir=objects_dir, arms=arms, map=_args.map_config(args, args.model), recipe=args.recipe, arm_names=arm_names,
-                          recipe_changes={"final_fit": args.final_fit} if args.final_fit else {}, **_args.robot_settings(args))
+                          recipe_changes=_recipe_changes(args), **_args.robot_settings(args))
     with SimOracle(config.setup, workers=args.workers, cache_dir=args.cache_dir, backend=_args.backend(args)) as oracle:
         return run_active(config, args.model, args.data, args.out, oracle, quiet=args.quiet, device=args.device)
+
+
+def _recipe_changes(args) -> dict:
+    changes = {"final_fit": args.final_fit} if args.final_fit else {}
+    if args.plan_ahead is not None:
+        changes["plan_ahead"] = args.plan_ahead == "on"
+    return changes
 
 
 def human(r: dict) -> str:

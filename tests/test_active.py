@@ -249,7 +249,7 @@ def test_algorithm_1_with_a_fake_oracle(tiny_model, tiny_dataset, tmp_path):
     assert [x["arm"] for x in log[:3]] == list(ARMS)  # UCB plays each arm once first
     with h5py.File(run_dir / "active.h5", "r") as f:
         g = f["grasps"]
-        assert f.attrs["format_version"] == 3
+        assert f.attrs["format_version"] == 4
         assert [a.decode() for a in g["arm"][:]] == [x["arm"] for x in log]
         assert list(g["round"][:]) == [0] * 4 + [1] * 4 + [2] * 4 and list(g["query"][:]) == list(range(12))
         hashes = [h.decode() for h in g["model_hash"][:]]

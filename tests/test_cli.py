@@ -33,7 +33,7 @@ def test_collect_then_info(tmp_path):
     info = last_json(run("info", str(out), "--json"))
     for k in ("format_version", "n_scenes", "n_grasps", "n_success", "n_infeasible", "objects"):
         assert k in info
-    assert info["format_version"] == 3 and set(info["objects"]) == {"can_02", "mug"}
+    assert info["format_version"] == 4 and set(info["objects"]) == {"can_02", "mug"}
     human = run("info", str(out)).stdout
     assert "2 scenes, 4 grasps" in human
 

@@ -48,13 +48,15 @@ def test_dataset_schema_and_summary(one_worker):
         assert summary["n_infeasible"] == int((f["grasps"]["feasible"][:] == 0).sum())
     assert set(summary["objects"]) == set(SMALL["objects"])
     with h5py.File(out, "r") as f:
-        assert f.attrs["format"] == "activegrasp.grasps" and f.attrs["format_version"] == 3
+        assert f.attrs["format"] == "activegrasp.grasps" and f.attrs["format_version"] == 4
         cfg = json.loads(f.attrs["config"])
         assert cfg["seed"] == 7 and cfg["objects_resolved"] == list(SMALL["objects"])
         s, g = f["scenes"], f["grasps"]
         assert s["voxel"].shape == (6, 32, 32, 32) and s["full_voxel"].shape == (6, 32, 32, 32)
         assert g["config"].shape == (12, 14) and g["joints"].shape == (12, 16) and g["world_T_palm"].shape == (12, 4, 4)
         assert np.all(s["voxel"][:].reshape(6, -1).sum(1) > 0)
+        # the floating hand has no arm: its columns say so
+        assert np.all(g["reachable"][:] == -1) and np.isnan(g["arm_joints"][:]).all() and not any(g["arm_contacts"][:])
         # grasp rows point at their scene; the per-scene seed is stored
         assert np.array_equal(g["scene_row"][:], np.repeat(np.arange(6), 2))
         assert len(set(s["seed"][:].tolist())) == 6
@@ -159,6 +161,28 @@ def test_version_1_datasets_are_read_in_todays_conventions(one_worker, tmp_path)
     np.testing.assert_allclose(got["config"], want["config"], atol=1e-9)
     assert list(got["arm"]) == [""] * len(got["arm"]) and np.all(got["round"] == -1)
     with pytest.raises(DatasetError, match="version 1"):
+        GraspStore.open(old, json.loads(h5py.File(ref, "r").attrs["config"]))
+
+
+def test_version_3_datasets_read_with_no_arm(one_worker, tmp_path):
+    """A version-3 file (before the arm columns) reads as a floating hand's; it is never extended."""
+    from activegrasp.data.store import ARM_DEFAULTS, GraspStore, open_for_reading, read_table
+
+    ref, _ = one_worker
+    old = tmp_path / "v3.h5"
+    old.write_bytes(ref.read_bytes())
+    with h5py.File(old, "a") as f:
+        f.attrs["format_version"] = 3
+        for k in ARM_DEFAULTS:
+            del f["grasps"][k]
+    with open_for_reading(ref) as f:
+        want = read_table(f, "grasps")
+    with open_for_reading(old) as f:
+        got = read_table(f, "grasps")
+    assert set(got) == set(want) and np.array_equal(got["label"], want["label"])
+    assert np.all(got["reachable"] == -1) and got["arm_joints"].shape == (len(got["label"]), 7)
+    assert np.isnan(got["arm_joints"]).all() and list(got["arm_contacts"]) == [""] * len(got["label"])
+    with pytest.raises(DatasetError, match="version 3"):
         GraspStore.open(old, json.loads(h5py.File(ref, "r").attrs["config"]))
 
 

@@ -52,7 +52,7 @@ def test_a_scene_that_kills_its_worker_is_recorded_as_lost_and_the_rest_is_uncha
     again = last_json(_run(*COLLECT, "--out", str(out), "--workers", "2", "--json"))
     assert again["scenes_this_run"] == 0  # recorded: a resumed run does not try it again
     with h5py.File(ref, "r") as a:
-        assert a.attrs["format_version"] == 3
+        assert a.attrs["format_version"] == 4
 
 
 @pytest.mark.slow  # 40 s; the scene-level kill below runs by default (the same pool recovery, one level up)

@@ -263,7 +263,15 @@ def test_robot_world_records_name_the_robot_and_its_models_and_refuse_the_floati
     assert s["n_grasps"] == 2
     with h5py.File(out) as f:
         stored = json.loads(f.attrs["config"])
-        reasons = [r.decode() for r in f["grasps"]["infeasible_reason"][:]]
+        g = f["grasps"]
+        reasons = [r.decode() for r in g["infeasible_reason"][:]]
+        reachable, arm_q, arm_contacts = g["reachable"][:], g["arm_joints"][:], [c.decode() for c in g["arm_contacts"][:]]
+    # every trial says whether the arm could execute it; a reachable one stores the 7 joints it stood at
+    assert set(reachable.tolist()) <= {0, 1} and arm_q.shape == (2, 7)
+    for ok, q, why in zip(reachable, arm_q, reasons, strict=True):
+        assert (not ok) or (np.isfinite(q).all() and not why.startswith("unreachable"))
+        assert ok or why != ""
+    assert all(c == "" or c.startswith("arm_") for c in arm_contacts)
     assert stored["robot"] == "allegro-iiwa14" and "robots_dir" not in stored
     assert [m.split("@")[0] for m in stored["robot_models"]] == ["kuka_iiwa_14", "wonik_allegro"]
     assert all(r == "" or r.startswith(("unreachable_", "preshape_", "approach_")) for r in reasons)

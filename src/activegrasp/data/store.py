@@ -1,7 +1,7 @@
 """Versioned HDF5 grasp datasets (h5py), written append-only in SWMR mode.
 
-Layout (format ``activegrasp.grasps`` version 3). Older versions are read in today's conventions:
-version 2 has no ``fault`` columns (a grasp's reads "unstable" where ``unstable`` is set, else "");
+Layout (format ``activegrasp.grasps`` version 4). Older versions are read in today's conventions:
+version 3 has no arm columns (they read as "no arm": -1, NaN, ""); version 2 also has no ``fault`` columns (a grasp's reads "unstable" where ``unstable`` is set, else "");
 version 1 also has Euler angles of the palm frame itself in ``config`` (recomputed from
 ``world_T_palm``) and no active-learning columns (they read as "no arm", -1 and NaN)::
 
@@ -10,7 +10,7 @@ version 1 also has Euler angles of the palm frame itself in ``config`` (recomput
     /scenes/*    one row per scene: object, seed, poses, size vector, voxel grids, timings, and
                  grasp_start / grasp_count into /grasps
     /grasps/*    one row per grasp trial: 14-D object-frame configuration, world palm pose, all 16
-                 joints, the outcome, the planner, timings
+                 joints, the outcome, the planner, timings, the active-learning fields and the robot's arm
     /commit      [n_scenes, n_grasps] committed so far
 
 A scene is committed by appending its grasp rows, then its scene row, flushing, then advancing
@@ -33,8 +33,8 @@ import numpy as np
 from activegrasp.errors import DatasetError
 
 FORMAT_NAME = "activegrasp.grasps"
-FORMAT_VERSION = 3
-READABLE_VERSIONS = (1, 2, 3)
+FORMAT_VERSION = 4
+READABLE_VERSIONS = (1, 2, 3, 4)
 GRID = (32, 32, 32)
 
 
@@ -103,10 +103,17 @@ GRASP_COLUMNS = (
     Column("log_prior", "f8"),
     Column("p_success", "f8"),
     Column("model_hash", "S16"),
+    # the robot's arm (the robot world; the floating hand has none): whether the arm could execute the grasp (1, 0;
+    # -1 no arm), its 7 joints at the preshape (NaN: no arm, or no way found), the arm links' contacts (comma-separated)
+    Column("reachable", "i1"),
+    Column("arm_joints", "f8", (7,)),
+    Column("arm_contacts", "S96"),
 )
 ACTIVE_DEFAULTS = {"arm": "", "round": -1, "query": -1, "reward": float("nan"), "objective": float("nan"),
                    "log_p_success": float("nan"), "log_prior": float("nan"), "p_success": float("nan"), "model_hash": ""}
 """What the active-learning columns hold for a grasp that no active query made."""
+ARM_DEFAULTS = {"reachable": -1, "arm_joints": np.full(7, np.nan), "arm_contacts": ""}
+"""What the arm columns hold for a grasp of the floating hand (or one that never ran)."""
 TIMING_COLUMNS = {"settle_time", "perception_time", "plan_time", "trial_time", "physics_time"}
 """Wall-clock columns: they differ between runs; everything else is reproducible from the seed."""
 
@@ -424,6 +431,9 @@ def _read_table(f: h5py.File, group: str) -> dict[str, np.ndarray]:
             a = a.astype(str)
         out[name] = a
     version = int(f.attrs["format_version"])
+    if version < 4 and group == "grasps":
+        for k, v in ARM_DEFAULTS.items():
+            out[k] = np.full((n, *np.shape(v)), v)
     if version < 3:
         out["fault"] = np.where(out["unstable"].astype(bool), "unstable", "") if group == "grasps" else np.full(n, "")
     if group == "grasps" and version == 1:

@@ -8,7 +8,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from activegrasp.data.store import ACTIVE_DEFAULTS
+from activegrasp.data.store import ACTIVE_DEFAULTS, ARM_DEFAULTS
 from activegrasp.geometry.transforms import matrix_to_quat_wxyz
 from activegrasp.types import Preshape
 
@@ -47,7 +47,7 @@ def lost_scene_row(job, object_set: str, fault: str = "worker_died") -> dict:
 
 def lost_grasp_row(scene_index: int, grasp_index: int, fault: str = "worker_died", active: dict | None = None) -> dict:
     """The row of a grasp trial that could not run (its process died): a failure with NaN pose."""
-    return {**ACTIVE_DEFAULTS, **(active or {}),
+    return {**ACTIVE_DEFAULTS, **ARM_DEFAULTS, **(active or {}),
         "scene_row": -1, "scene_index": scene_index, "grasp_index": grasp_index,
         "config": np.full(14, np.nan), "world_T_palm": np.full((4, 4), np.nan), "palm_pos": np.full(3, np.nan),
         "palm_quat": np.full(4, np.nan), "joints": np.full(16, np.nan), "label": 0, "feasible": 0,
@@ -62,7 +62,7 @@ def grasp_row(scene_index: int, grasp_index: int, preshape: Preshape, outcome: T
     """One grasp trial's row (``scene_row`` is set by the store's writer). ``active`` holds the
     active-learning fields of a query (arm, round, query, reward, objective terms, model hash)."""
     p, out = preshape, outcome
-    return {**ACTIVE_DEFAULTS, **(active or {}),
+    return {**ACTIVE_DEFAULTS, **_arm_fields(out.extras), **(active or {}),
         "scene_row": -1, "scene_index": scene_index, "grasp_index": grasp_index,
         "config": p.config, "world_T_palm": p.world_T_palm, "palm_pos": p.world_T_palm[:3, 3],
         "palm_quat": matrix_to_quat_wxyz(p.world_T_palm[:3, :3]), "joints": p.joints,
@@ -73,6 +73,16 @@ def grasp_row(scene_index: int, grasp_index: int, preshape: Preshape, outcome: T
         "face": p.meta.get("face", ""), "plan_time": plan_time, "trial_time": out.wall_time,
         "physics_time": out.physics_time,
     }
+
+
+def _arm_fields(extras: dict) -> dict:
+    """The arm columns from a trial on the arm (:mod:`activegrasp.sim.arm_trial`'s extras); the floating hand's defaults."""
+    if "reachable" not in extras:
+        return dict(ARM_DEFAULTS)
+    q = np.asarray(extras.get("arm_joints") or [], dtype=float)
+    contacts = ",".join(dict.fromkeys(extras.get("arm_contacts") or []))
+    return {"reachable": int(bool(extras["reachable"])), "arm_joints": q if q.shape == (7,) else np.full(7, np.nan),
+            "arm_contacts": contacts if len(contacts) <= 96 else contacts[:93] + "..."}
 
 
 def jsonable_row(row: dict) -> dict:

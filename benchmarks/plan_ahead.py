@@ -15,7 +15,7 @@ with the records' where it is, to show the two are the same run).
 over objects x seeds (:func:`activegrasp.metrics.paired_difference`), the verdict (*level*: no difference
 survives and every mean difference is within ±2 points) and the wall time saved.
 
-    python benchmarks/plan_ahead.py run --experiment runs/ah_s0 --seed 0 [--ways chain,ahead]
+    python benchmarks/plan_ahead.py run --experiment runs/ah_s0 --seed 0 [--objects-dir DIR] [--ways chain,ahead]
         [--chain-records benchmarks/results/decisive_default] --out benchmarks/results/plan_ahead/seed_0.json
     python benchmarks/plan_ahead.py pool benchmarks/results/plan_ahead/seed_*.json --out benchmarks/results/plan_ahead.json
 """
@@ -37,15 +37,21 @@ WAYS = {"chain": {}, "ahead": {"plan_ahead": True}}
 LEVEL = 0.02  # the issue's bound on every mean difference for "level"
 
 
-def _experiment(root: Path, workers: int):
+def _experiment(root: Path, workers: int, objects_dir: str | None):
+    """The part's experiment; an objects folder it names by reference is ``objects_dir`` (checked by its digest)."""
     from activegrasp.experiment.config import ExperimentConfig
     from activegrasp.experiment.runner import _Experiment
+    from activegrasp.portable import folder_ref, is_ref
     from activegrasp.runtime import Runtime
 
     stored = json.loads((root / "experiment.json").read_text())["config"]
     fields = {f.name for f in dataclasses.fields(ExperimentConfig)}
-    config = ExperimentConfig(**{k: (tuple(v) if isinstance(v, list) else v) for k, v in stored.items() if k in fields})
-    return _Experiment(config, root, Runtime(workers).resolved())
+    c = {k: (tuple(v) if isinstance(v, list) else v) for k, v in stored.items() if k in fields}
+    if is_ref(c.get("objects_dir")):
+        if not objects_dir or folder_ref(objects_dir) != c["objects_dir"]:
+            raise SystemExit(f"--experiment {root} was run on the objects folder {c['objects_dir']}: give it with --objects-dir")
+        c["objects_dir"] = objects_dir
+    return _Experiment(ExperimentConfig(**c), root, Runtime(workers).resolved())
 
 
 def _scenes(path: Path) -> dict[str, int]:
@@ -86,7 +92,7 @@ def run(args) -> None:
     from activegrasp.active import SimOracle, run_active
 
     root, k = Path(args.experiment), args.seed
-    exp = _experiment(root, args.workers)
+    exp = _experiment(root, args.workers, args.objects_dir)
     ways = [w.strip() for w in args.ways.split(",")]
     if not ways or any(w not in WAYS for w in ways):
         raise SystemExit(f"--ways {args.ways!r}: give some of {', '.join(WAYS)}, comma-separated")
@@ -178,6 +184,7 @@ def main() -> None:
     r.add_argument("--seed", type=int, default=0)
     r.add_argument("--ways", default="chain,ahead")
     r.add_argument("--chain-records", default=None, help="a merged experiment of these settings (its seed's chain evaluations)")
+    r.add_argument("--objects-dir", default=None, help="the objects folder the part names by reference")
     r.add_argument("--workers", type=int, default=2)
     r.add_argument("--work", default=None, help="where the run folders go (default: a new folder beside --experiment)")
     r.add_argument("--out", required=True)

@@ -379,3 +379,18 @@ def test_a_batch_commit_writes_what_scene_by_scene_commits_write(one_worker, tmp
         store.append_scenes(rows[:2], grasps[:2])
         store.append_scenes(rows[2:], grasps[2:])
     _same_data(tmp_path / "one_by_one.h5", tmp_path / "batch.h5")
+
+
+def test_redraw_takes_the_first_reachable_draws_in_order_and_checks_no_more_than_it_needs():
+    from activegrasp.collect import _first_reachable
+
+    checked = []
+
+    def reachable(p):
+        checked.append(p)
+        return p % 3 != 0  # 0, 3, 6, ... out of reach
+
+    assert _first_reachable(list(range(12)), 4, reachable) == [1, 2, 4, 5]
+    assert checked == [0, 1, 2, 3, 4, 5]  # stops at the fourth reachable draw
+    # too few reachable: all of them, then the unreachable in order to make up n
+    assert _first_reachable([0, 3, 4, 6, 9], 3, reachable) == [4, 0, 3]

@@ -117,8 +117,7 @@ class CollectWorker:
         n = self.config.grasps_per_scene
         if self.config.unreachable == "redraw":
             pool = self.planner.plan(observed.obs, REDRAW_POOL * n, observed.streams.planner)
-            arm_ok = [not _arm_reason(self.scenes.check(observed, p)) for p in pool]
-            preshapes = ([p for p, ok in zip(pool, arm_ok, strict=True) if ok] + [p for p, ok in zip(pool, arm_ok, strict=True) if not ok])[:n]
+            preshapes = _first_reachable(pool, n, lambda p: not _arm_reason(self.scenes.check(observed, p)))
         else:
             preshapes = self.planner.plan(observed.obs, n, observed.streams.planner)
         t_plan = (time.perf_counter() - t0) / max(1, len(preshapes))
@@ -128,6 +127,19 @@ class CollectWorker:
             out = self.scenes.execute(observed, p, on_moment=hook)
             grasps.append(grasp_row(job.index, k, p, out, t_plan))
         return scene_row(observed, full), grasps
+
+
+def _first_reachable(pool: list, n: int, reachable) -> list:
+    """The first ``n`` of ``pool`` that ``reachable`` accepts, in order, then the rest in order to make up ``n``.
+
+    Checked lazily: a pool whose first ``n`` draws are reachable costs ``n`` checks, not ``len(pool)``.
+    """
+    ok, not_ok = [], []
+    for p in pool:
+        if len(ok) == n:
+            break
+        (ok if reachable(p) else not_ok).append(p)
+    return (ok + not_ok)[:n]
 
 
 def _arm_reason(reason: str) -> bool:

@@ -9,7 +9,7 @@ import signal
 import subprocess
 import sys
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import h5py
 import numpy as np
@@ -180,6 +180,7 @@ class FakeOutcome:
     grasp_type: str = "side"
     physics_time: float = 0.0
     wall_time: float = 0.0
+    extras: dict = field(default_factory=dict)
 
 
 COLLIDE_X = 0.0

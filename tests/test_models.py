@@ -132,12 +132,14 @@ def test_empty_and_foreign_datasets_are_refused(tmp_path, tiny_dataset):
         pass
     with pytest.raises(DatasetError, match="no grasps"):
         load_grasp_data([tmp_path / "empty.h5"])
-    v2 = tmp_path / "v2.h5"
-    v2.write_bytes(tiny_dataset.read_bytes())
-    with h5py.File(v2, "a") as f:
-        f.attrs["format_version"] = 4
-    with pytest.raises(DatasetError, match="version 4"):
-        load_grasp_data([tiny_dataset, v2])
+    from activegrasp.data.store import FORMAT_VERSION
+
+    future = tmp_path / "future.h5"  # a version this code does not know
+    future.write_bytes(tiny_dataset.read_bytes())
+    with h5py.File(future, "a") as f:
+        f.attrs["format_version"] = FORMAT_VERSION + 1
+    with pytest.raises(DatasetError, match=f"version {FORMAT_VERSION + 1}"):
+        load_grasp_data([tiny_dataset, future])
 
 
 def test_metrics_against_definitions():

@@ -94,7 +94,8 @@ class ActiveRecipe:
     final_fit: str = "online"  # the run's final model: the last round's heads ("online"), or a model fitted from scratch as the
     # initial model was, on its data plus the run's labels ("fresh"; the rounds' heads still steer the queries)
     plan_ahead: bool = False  # round r + 1 planned with the model before round r's update, while that update runs
-    # (activegrasp.active.ahead); needs rewards paid with the labels and no judge
+    # (activegrasp.active.ahead); needs rewards paid with the labels and no judge. Off in every recipe: measured at
+    # paper scale, not level and slower on two cores (docs/benchmarks.md, "Planning a round ahead")
 
     def __post_init__(self) -> None:
         if self.full_schedule not in FULL_SCHEDULES:

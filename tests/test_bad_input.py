@@ -288,6 +288,7 @@ def _cases() -> list[tuple[str, str, list[str]]]:
     raw("evaluate", "--planner", ["evaluate", "--planner", "bogus", "--objects", "mug"])
     raw("evaluate", "--model+--planner", ["evaluate", "--planner", "heuristic", "--model", "{d}/model.pt", "--objects", "mug"])
     raw("evaluate", "<none>", ["evaluate", "--objects", "mug"])
+    add("evaluate", "--extra-tests", ["wobble", "shake,shake", "", "six_direction,none"])
     # plan
     add("plan", "--object", ["no_such_object", ""])
     add("plan", "--scene-seed", SEED_BAD)

@@ -317,6 +317,11 @@ def test_evaluate_compares_planners_on_identical_scenes(tiny_model, tmp_path):
         assert o["n_objects"] == 2 and 0 <= o["ci95_objects"][0] <= o["success_rate"] <= o["ci95_objects"][1] <= 1
         assert 0 < o["effective_n"] <= o["n"]
         assert r["provenance"]["package_version"] and len(r["provenance"]["git_commit"] or "x" * 40) == 40
+        # the field's other tests label the same trials: never a success our lift test does not give
+        for t in ("six_direction", "shake"):
+            assert o[f"success_{t}"]["successes"] == sum(s[t] for s in scenes) <= o["successes"]
+            assert all(s["success"] or not s[t] for s in scenes)
+        assert all(s["push_failed"] == "" for s in scenes if s["six_direction"])
     assert m["overall"]["mean_predicted_success"] is not None
 
 

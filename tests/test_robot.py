@@ -202,8 +202,9 @@ def test_the_trial_on_the_arm_moves_along_the_approach_closes_lifts_and_records_
     far = trial.run(scene, _palm_down(obj + [1.5, 0.0, 0.2]), np.zeros(16))
     assert not far.feasible and not far.label and far.infeasible_reason == "unreachable_approach"
     assert far.extras["reachable"] is False and far.extras["arm_joints"] == []
-    with pytest.raises(InputError, match="shake"):
-        ArmTrial(world, TrialConfig(hold_test="shake"))
+    for cfg in (TrialConfig(hold_test="shake"), TrialConfig(extra_tests=("shake",))):
+        with pytest.raises(InputError, match="shake"):
+            ArmTrial(world, cfg)
 
 
 COMMANDS = {

@@ -280,6 +280,50 @@ def test_the_stricter_hold_tests_drop_a_marginal_pinch_and_keep_a_firm_one():
     assert all(GraspTrial(world, TrialConfig(hold_test=h)).run(scene, T, j).label for h in ("static", "shake", "2g"))
 
 
+def test_the_second_labels_drop_a_marginal_pinch_and_keep_a_firm_one():
+    """The extra tests label the same trial after its hold: the marginal pinch that the stricter holds drop fails
+    the six pushes (slid out by more than 10 cm) and the shake; the firm one holds under both, barely moved."""
+    cfg = TrialConfig(extra_tests=("six_direction", "shake"))
+    world, scene, T, j = _pinch(0.15, 0.5)
+    marginal = GraspTrial(world, cfg).run(scene, T, j)
+    assert marginal.label and not marginal.extras["six_direction"] and not marginal.extras["shake"]
+    assert marginal.extras["push_moved"] >= cfg.push_limit
+    world, scene, T, j = _pinch(0.12, 0.7)
+    firm = GraspTrial(world, cfg).run(scene, T, j)
+    assert firm.label and firm.extras["six_direction"] and firm.extras["shake"]
+    assert firm.extras["push_moved"] < 0.5 * cfg.push_limit and firm.extras["push_failed"] == ""
+
+
+def test_the_second_labels_leave_the_trial_and_the_world_as_they_were(can_world):
+    world, scene = can_world
+    T, j = power_grasp(world.obj.extents)
+    base = GraspTrial(world).run(scene, T, j)
+    after = world.data.qpos.copy()
+    tested = GraspTrial(world, TrialConfig(extra_tests=("six_direction", "shake"))).run(scene, T, j)
+    assert tested.extras["shake"]  # (the 690 g can slides out of this power grasp pushed by its weight along +x)
+    assert tested.extras["push_failed"] == "+x" and not tested.extras["six_direction"]
+    a, b = base.as_dict(), tested.as_dict()
+    for k in ("physics_time", "wall_time"):
+        a.pop(k), b.pop(k)
+    assert a == b  # our label and every measured quantity: the same trial
+    np.testing.assert_array_equal(world.data.qpos, after)  # left where the hold ended
+    assert not world.data.xfrc_applied.any() and world.model.opt.gravity[2] < -9
+    T[0, 3] -= 0.30  # the hand closes on air: fails the lift, holds under no test, is never pushed
+    missed = GraspTrial(world, TrialConfig(extra_tests=("six_direction",))).run(scene, T, j)
+    assert not missed.label and missed.extras["six_direction"] is False and np.isnan(missed.extras["push_moved"])
+
+
+def test_extra_test_names_are_checked_and_the_cli_knows_them_all():
+    from activegrasp.cli._args import extra_tests
+    from activegrasp.errors import InputError
+    from activegrasp.sim.trial import EXTRA_TESTS
+
+    for bad in (("wobble",), ("shake", "shake")):
+        with pytest.raises(InputError, match="extra_tests"):
+            TrialConfig(extra_tests=bad)
+    assert extra_tests(",".join(EXTRA_TESTS)) == EXTRA_TESTS and extra_tests("none") == ()
+
+
 def test_no_fingertip_ends_a_closing_phase_below_the_table(registry):
     """Palm-down grasps low over flat objects (fingers that reach the table while closing): a closing
     link stops on the table as on the object, so no hand point ends the close-and-squeeze phase more

@@ -50,6 +50,18 @@ positive_float = _checked(finite_float, lambda v: v > 0, "is not positive", "a p
 nonneg_float = _checked(finite_float, lambda v: v >= 0, "is negative", "a number >= 0")
 
 
+def extra_tests(text: str) -> tuple[str, ...]:
+    """``--extra-tests``: ``none`` or distinct names of :data:`activegrasp.sim.trial.EXTRA_TESTS`."""
+    names = ("six_direction", "shake")  # (argparse only here: the trial module's EXTRA_TESTS, checked in a test)
+    if text.strip() == "none":
+        return ()
+    parts = [t.strip() for t in text.split(",")]
+    bad = [t for t in parts if t not in names]
+    if bad or len(set(parts)) != len(parts):
+        raise argparse.ArgumentTypeError(f"{text!r} is not a list of distinct tests (expected none, or of: {', '.join(names)})")
+    return tuple(parts)
+
+
 def common(p: argparse.ArgumentParser, with_seed: bool = True, workers: bool = False) -> None:
     p.add_argument("--json", action="store_true", help="print the result summary as one JSON object (last line)")
     p.add_argument("--quiet", action="store_true", help="no progress bars")

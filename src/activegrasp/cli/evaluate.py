@@ -21,6 +21,9 @@ def add_arguments(p) -> None:
     p.add_argument("--plan-space", default="joints", choices=["joints", "palm"],
                    help="with --robot: plan a model's grasps in the arm's joints (the paper's, default) or in the palm's "
                         "pose, each plan then checked by the arm's IK")
+    p.add_argument("--extra-tests", default=None, type=_args.extra_tests,
+                   help="second labels of every executed grasp beside our lift test: a comma-separated list of "
+                        "six_direction (DexGraspBench's pushes), shake, or none (default: every one the world runs)")
     _args.map_options(p)
     _args.device(p)
     _args.common(p, workers=True)
@@ -33,7 +36,8 @@ def run(args) -> dict:
                         planner="model" if args.model else "heuristic",
                         model_path=str(Path(args.model).resolve()) if args.model else None, seed=args.seed,
                         objects_dir=str(Path(args.objects_dir).resolve()) if args.objects_dir else None,
-                        map=_args.map_config(args, args.model), **_args.robot_settings(args), plan_space=args.plan_space)
+                        map=_args.map_config(args, args.model), **_args.robot_settings(args), plan_space=args.plan_space,
+                        extra_tests=args.extra_tests)
     r = evaluate(config, args.out, workers=args.workers, quiet=args.quiet, cache_dir=args.cache_dir,
                  backend=_args.backend(args), device=args.device)
     return {**r, "planner_from": args.planner_from}
@@ -49,6 +53,11 @@ def human(r: dict) -> str:
     for name, b in [*r["objects"].items(), ("ALL", r["overall"])]:
         lines.append(f"{name:24s} {fmt(b):>24s}   {fmt(b['side']):>24s}   {fmt(b['overhead']):>24s}  {b['planning_failures']}")
     o = r["overall"]
+    for t, what in (("six_direction", "the six-direction test (DexGraspBench's pushes)"), ("shake", "the shake test")):
+        if f"success_{t}" in o:
+            b = o[f"success_{t}"]
+            lines.append(f"under {what}: {b['success_rate']:.1%} [{b['ci95_objects'][0]:.0%}, {b['ci95_objects'][1]:.0%}] "
+                         f"({b['successes']}/{b['n']}; our lift test {o['successes']})")
     if o["n"]:
         deff = "-" if o["design_effect"] is None else f"{o['design_effect']:.1f}"
         lines.append(f"over objects: {o['success_rate']:.1%} [{o['ci95_objects'][0]:.0%}, {o['ci95_objects'][1]:.0%}] "

@@ -29,6 +29,7 @@ from activegrasp.pipeline.scene import SceneJob, SceneRunner, SceneSetup, scene_
 from activegrasp.planning.config import MapConfig
 from activegrasp.planning.heuristic import HeuristicConfig, HeuristicPlanner
 from activegrasp.sim.robot_identity import check_robot, robot_identity
+from activegrasp.sim.trial import EXTRA_TESTS, TrialConfig
 
 PLANNERS = ("heuristic", "model")
 PLAN_SPACES = ("joints", "palm")
@@ -53,6 +54,10 @@ class EvalConfig:
     """With a robot, where a model's plans are optimised: ``joints`` (the paper's: the arm's 7 joints and the 8
     preshape joints, planning/joint_space.py) or ``palm`` (the palm pose, as for the floating hand, each plan then
     checked by the arm's IK and re-planned when unreachable)."""
+    extra_tests: tuple[str, ...] | None = None
+    """Second labels of every executed grasp (:data:`activegrasp.sim.trial.EXTRA_TESTS`), reported beside our lift
+    test's: None, every one the world runs (the floating hand: ``six_direction`` and ``shake``; a robot:
+    ``six_direction``); ``()`` none."""
 
     def __post_init__(self) -> None:
         if self.robot:
@@ -67,10 +72,26 @@ class EvalConfig:
             raise ParameterError("model_path", "is needed to evaluate a model")
         if not self.objects:
             raise ParameterError("objects", "selects no object")
+        if self.extra_tests is not None:
+            bad = [t for t in self.extra_tests if t not in self.world_tests]
+            if bad:
+                raise ParameterError("extra_tests", f"names {', '.join(bad)}; this world runs: "
+                                     f"{', '.join(self.world_tests) or 'none'}")
+
+    @property
+    def world_tests(self) -> tuple[str, ...]:
+        """The extra tests the world runs (the robot does not shake yet)."""
+        return tuple(t for t in EXTRA_TESTS if not (self.robot and t == "shake"))
+
+    @property
+    def tests(self) -> tuple[str, ...]:
+        """The extra tests every executed grasp gets."""
+        return self.world_tests if self.extra_tests is None else tuple(self.extra_tests)
 
     @property
     def setup(self) -> SceneSetup:
-        return SceneSetup(self.objects_dir, robot=self.robot, robots_dir=self.robots_dir)
+        return SceneSetup(self.objects_dir, trial=TrialConfig(extra_tests=self.tests), robot=self.robot,
+                          robots_dir=self.robots_dir)
 
     def jobs(self) -> list[SceneJob]:
         return scene_jobs(self.objects, self.poses_per_object, self.seed)
@@ -113,7 +134,8 @@ class EvalWorker:
                "planner": self.config.planner, "n_attempts": attempts.n_attempts, "rejected": attempts.reasons,
                "plan_time_s": attempts.time_s, "planning_failure": attempts.preshape is None}
         if attempts.preshape is None:
-            rec.update({"success": False, "grasp_type": "", "p_success": None, "fault": ""})
+            rec.update({"success": False, "grasp_type": "", "p_success": None, "fault": "",
+                        **{t: False for t in self.config.tests}})
             return rec
         p = attempts.preshape
         out = self.scenes.execute(observed, p)
@@ -122,13 +144,14 @@ class EvalWorker:
         if "arm_joints" in out.extras:  # the robot's: where its arm stood at the preshape, what of it touched
             rec.update({k: out.extras[k] for k in ("arm_joints", "arm_contacts")})
         rec.update({"success": bool(row["label"]), "p_success": p.meta.get("p_success"), "planner": self.config.planner,
-                    "bald": p.meta.get("bald"), "spread": p.meta.get("spread")})
+                    "bald": p.meta.get("bald"), "spread": p.meta.get("spread"),
+                    **{k: out.extras[k] for k in (*self.config.tests, "push_moved", "push_failed") if k in out.extras}})
         return rec
 
 
-def _rate(records: list[dict]) -> dict:
+def _rate(records: list[dict], key: str = "success") -> dict:
     n = len(records)
-    k = sum(r["success"] for r in records)
+    k = sum(bool(r[key]) for r in records)
     lo, hi = wilson_interval(k, n)
     return {"n": n, "successes": k, "success_rate": k / n if n else None, "ci95": [lo, hi]}
 
@@ -168,6 +191,9 @@ def summarise(records: list[dict]) -> dict:
         b["observed_success_executed"] = (float(np.mean([r["success"] for r in rs if not r["planning_failure"]]))
                                           if any(not r["planning_failure"] for r in rs) else None)
         b["planned_calibration"] = planned_calibration(rs)
+        for t in EXTRA_TESTS:  # success under the field's other tests, where they ran
+            if rs and all(t in r for r in rs):
+                b[f"success_{t}"] = _rate(rs, t)
         return b
 
     times = np.array([r["plan_time_s"] for r in records])
@@ -175,6 +201,10 @@ def summarise(records: list[dict]) -> dict:
     # the poses of one object are not independent trials: the overall rate's interval resamples objects
     clustered = cluster_rate([r["success"] for r in records], [r["object"] for r in records])
     overall.update({k: clustered[k] for k in ("ci95_objects", "design_effect", "effective_n", "n_objects")})
+    for t in EXTRA_TESTS:
+        if f"success_{t}" in overall:
+            c = cluster_rate([r[t] for r in records], [r["object"] for r in records])
+            overall[f"success_{t}"]["ci95_objects"] = c["ci95_objects"]
     per_object = {o: block([r for r in records if r["object"] == o]) for o in dict.fromkeys(r["object"] for r in records)}
     thumb = np.array([r["config"][12] for r in records if r.get("config") is not None])
     return {
@@ -225,7 +255,7 @@ def evaluate(config: EvalConfig, out: str | Path | None = None, workers: int = 1
                 rec = {"object": job.object_name, "pose": job.scene_in_object, "scene_seed": job.seed,
                        "planner": config.planner, "n_attempts": 0, "rejected": [], "plan_time_s": 0.0,
                        "planning_failure": False, "success": False, "grasp_type": "", "p_success": None,
-                       "fault": "worker_died"}
+                       "fault": "worker_died", **{t: False for t in config.tests}}
             records.append(rec)
             bar.update(1)
     bar.close()

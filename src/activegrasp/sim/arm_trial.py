@@ -26,8 +26,9 @@ class ArmTrial(GraspTrial):
 
     def __init__(self, world: RobotWorld, config: TrialConfig | None = None) -> None:
         config = config or TrialConfig()
-        if config.hold_test == "shake":
-            raise InputError("hold_test 'shake' is not built for the robot yet; use 'static' or '2g'")
+        if config.hold_test == "shake" or "shake" in config.extra_tests:
+            raise InputError("the shake test is not built for the robot yet; use hold_test 'static' or '2g' and the "
+                             "extra test 'six_direction'")
         super().__init__(world, config)
         self.plan: ArmPlan | None = None
 

@@ -46,6 +46,14 @@ HAND_LINKS = ("palm",) + tuple(f"{f}_{link}" for f in ("ff", "mf", "rf", "th") f
 
 HOLD_TESTS = ("static", "shake", "2g")
 SHAKE_AMPLITUDE, SHAKE_HZ = 0.02, 2.0
+EXTRA_TESTS = ("six_direction", "shake")
+"""Second labels of the same trial, each from the state its hold ended in (``TrialConfig.extra_tests``):
+``six_direction`` (DexGraspBench's test: gravity off, a force of the object's weight along +x, -x, +y, -y, +z, -z
+in turn, ``push_time`` each; the grasp holds if the object's centre of mass moves less than ``push_limit`` under
+every one) and ``shake`` (the palm oscillates ``SHAKE_AMPLITUDE`` at ``SHAKE_HZ`` sideways for ``hold_time``,
+then the success rule). A grasp that fails the lift holds under neither."""
+PUSH_DIRECTIONS = np.array([[1.0, 0, 0], [-1, 0, 0], [0, 1, 0], [0, -1, 0], [0, 0, 1], [0, 0, -1]])
+PUSH_NAMES = ("+x", "-x", "+y", "-y", "+z", "-z")
 
 
 @dataclass(frozen=True)
@@ -75,10 +83,14 @@ class TrialConfig:
     """How the lifted object is held before the success test: ``static`` (the paper's), ``shake``
     (the palm oscillates 2 cm at 2 Hz sideways for the hold time) or ``2g`` (the object's weight is
     doubled by a downward force for the hold time). Stricter variants, for checking labels."""
+    extra_tests: tuple[str, ...] = ()
+    """Second labels of the lifted grasp (:data:`EXTRA_TESTS`), in ``TrialOutcome.extras``; the label is ours."""
+    push_time: float = 1.0
+    push_limit: float = 0.10
 
     def __post_init__(self) -> None:
         for k, v in asdict(self).items():
-            if k not in ("approach_checks", "hold_test") and not (v >= 0):
+            if k not in ("approach_checks", "hold_test", "extra_tests") and not (v >= 0):
                 raise InputError(f"trial config {k} must be >= 0, got {v}")
         if self.success_lift > self.lift_height:
             raise InputError("success_lift cannot exceed lift_height")
@@ -86,6 +98,10 @@ class TrialConfig:
             raise InputError(f"trial config sim_time_budget must be > 0, got {self.sim_time_budget}")
         if self.hold_test not in HOLD_TESTS:
             raise InputError(f"trial config hold_test must be one of {', '.join(HOLD_TESTS)}, got {self.hold_test!r}")
+        bad = [t for t in self.extra_tests if t not in EXTRA_TESTS]
+        if bad or len(set(self.extra_tests)) != len(self.extra_tests):
+            raise InputError(f"trial config extra_tests must be distinct names of {', '.join(EXTRA_TESTS)}, got "
+                             f"{', '.join(self.extra_tests)}")
 
 
 @dataclass
@@ -381,6 +397,7 @@ class GraspTrial:
         rise = float(d.xipos[w.object_body][2]) - obj_z0 if not unstable else 0.0
         slip = float(np.linalg.norm(self._palm_T_object()[:3, 3] - palm_T_obj_closed[:3, 3])) if not unstable else 0.0
         label = success_rule(cfg, rise, bodies.size > 0, fault)
+        extras = self._extra_labels(label, obj_z0, sideways) if cfg.extra_tests else {}
         return TrialOutcome(
             label=bool(label),
             feasible=True,
@@ -394,9 +411,72 @@ class GraspTrial:
             unstable=unstable,
             fault=fault,
             grasp_type=gtype,
-            physics_time=phys,
+            physics_time=phys + extras.pop("physics_time", 0.0),
             wall_time=time.perf_counter() - t_start,
+            extras=extras,
         )
+
+    def _extra_labels(self, held: bool, obj_z0: float, sideways) -> dict:
+        """The second labels (``config.extra_tests``) of the lifted grasp, each run from the state the hold ended in
+        (which the world is left in), ``push_moved``: the largest displacement of the six pushes [m] (NaN when
+        not pushed) and ``push_failed``: the first push it did not hold ('' none); a grasp that did not hold the lift
+        holds under none."""
+        cfg, w = self.config, self.world
+        m, d = w.model, w.data
+        out: dict = {t: False for t in cfg.extra_tests}
+        if "six_direction" in cfg.extra_tests:
+            out["push_moved"], out["push_failed"] = float("nan"), ""
+        if not held:
+            return out
+        kind = mujoco.mjtState.mjSTATE_INTEGRATION
+        state = np.empty(mujoco.mj_stateSize(m, kind))
+        mujoco.mj_getState(m, d, state, kind)
+        n_sub = max(1, int(round(cfg.control_dt / m.opt.timestep)))
+        t0 = time.perf_counter()
+        for test in cfg.extra_tests:
+            mujoco.mj_setState(m, d, state, kind)
+            if test == "six_direction":
+                out["push_moved"], out["push_failed"] = self._pushes(state, kind, n_sub)
+                out["six_direction"] = not out["push_failed"]
+            else:
+                for k in range(int(round(cfg.hold_time / (n_sub * m.opt.timestep)))):
+                    sideways(SHAKE_AMPLITUDE * np.sin(2 * np.pi * SHAKE_HZ * (k + 1) * n_sub * m.opt.timestep))
+                    mujoco.mj_step(m, d, n_sub)
+                bodies, pen, _ = self._hand_contacts()
+                ok = np.all(np.isfinite(d.qpos)) and pen <= cfg.unstable_penetration
+                out["shake"] = bool(ok and success_rule(cfg, float(d.xipos[w.object_body][2]) - obj_z0, bodies.size > 0))
+        mujoco.mj_setState(m, d, state, kind)
+        out["physics_time"] = time.perf_counter() - t0
+        return out
+
+    def _pushes(self, state: np.ndarray, kind, n_sub: int) -> tuple[float, str]:
+        """(the largest displacement [m], the push it did not hold or ''): gravity off, the object's weight along each
+        direction of :data:`PUSH_DIRECTIONS` for ``push_time``, each from ``state``; stops at the first push that moves
+        it ``push_limit``."""
+        cfg, w = self.config, self.world
+        m, d = w.model, w.data
+        body = w.object_body
+        weight = float(m.body_subtreemass[body]) * float(np.linalg.norm(m.opt.gravity))
+        gravity = m.opt.gravity.copy()
+        chunk = 5
+        n = max(1, int(round(cfg.push_time / (chunk * n_sub * m.opt.timestep))))
+        moved = 0.0
+        try:
+            m.opt.gravity[:] = 0.0
+            for direction, name in zip(PUSH_DIRECTIONS, PUSH_NAMES, strict=True):
+                mujoco.mj_setState(m, d, state, kind)
+                p0 = d.xipos[body].copy()
+                d.xfrc_applied[body, :3] = weight * direction
+                for _ in range(n):
+                    mujoco.mj_step(m, d, chunk * n_sub)
+                    x = float(np.linalg.norm(d.xipos[body] - p0))
+                    if not np.isfinite(x) or x >= cfg.push_limit:
+                        return max(moved, x if np.isfinite(x) else float("inf")), name
+                    moved = max(moved, x)
+        finally:
+            m.opt.gravity[:] = gravity
+            d.xfrc_applied[body] = 0.0
+        return moved, ""
 
     def _place(self, world_T_palm: np.ndarray, joints16: np.ndarray) -> tuple[float, float]:
         """Put the hand at the preshape (its approach was checked free); returns the physics wall time and the

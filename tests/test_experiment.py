@@ -342,3 +342,20 @@ def test_the_report_opens_with_the_short_answers_of_its_records(tiny_experiment)
     assert {"per_object", "failures", "calibration"} <= set(data)
     f = data["failures"]["pooled"]["active"]
     assert f["n"] == f["successes"] + sum(f["reasons"].values())
+
+
+def test_the_report_shows_success_under_the_fields_other_tests(tiny_experiment):
+    """Every evaluation's trials carry the six-direction and shake labels; the report pools them per method, never
+    above our lift test's rate, and its numbers are the scenes' counts."""
+    out, _, _ = tiny_experiment
+    rep = json.loads((out / "report.json").read_text())
+    assert "## Success under the field's other tests" in (out / "report.md").read_text()
+    assert set(rep["hold_tests"]) == {"heuristic", "initial", "passive", "active", "control"}
+    for method, row in rep["hold_tests"].items():
+        name = method if method == "heuristic" else f"{method}_s0"
+        scenes = [s for set_name in ("builtin", "novel")
+                  for s in json.loads((out / "eval" / set_name / f"{name}.json").read_text())["scenes"]]
+        assert row["success"]["n"] == len(scenes) > 0, method
+        for t in ("success", "six_direction", "shake"):
+            assert row[t]["success_rate"] == pytest.approx(sum(bool(s[t]) for s in scenes) / len(scenes)), (method, t)
+            assert row[t]["success_rate"] <= row["success"]["success_rate"]

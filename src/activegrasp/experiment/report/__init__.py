@@ -13,6 +13,7 @@ from activegrasp.errors import InputError
 from activegrasp.experiment.config import EXPERIMENT_FORMAT_VERSION
 from activegrasp.experiment.report.answers import answers_markdown
 from activegrasp.experiment.report.base import _LOADED, METHOD_COLOURS, _load, _Report
+from activegrasp.experiment.report.hold_tests import hold_tests_section
 from activegrasp.experiment.report.results import (
     PAPER_HEADLINE,
     _label_section,
@@ -107,6 +108,7 @@ def _write_report(out: Path) -> dict:
         _success_section(rep, set_name, by_method)
     _pooled_section(rep, evals)
     reachability_section(rep, evals)
+    hold_tests_section(rep, evals)
     _label_section(rep, evals)
     _variance_section(rep, evals)
     _sweep_section(rep, evals)

@@ -284,6 +284,19 @@ def test_robot_world_records_name_the_robot_and_its_models_and_refuse_the_floati
 
 
 @needs_models
+def test_the_robot_worlds_evaluations_push_but_do_not_shake():
+    from activegrasp.errors import ParameterError
+    from activegrasp.evaluation.evaluate import EvalConfig
+
+    kw = {"objects": ("mug",), "poses_per_object": 1, "planner": "heuristic", "robot": "allegro-iiwa14",
+          "robots_dir": str(ROBOTS_DIR)}
+    assert EvalConfig(**kw).tests == ("six_direction",) and EvalConfig(**kw).setup.trial.extra_tests == ("six_direction",)
+    assert EvalConfig(**{**kw, "robot": None}).tests == ("six_direction", "shake")
+    with pytest.raises(ParameterError, match="shake"):
+        EvalConfig(**kw, extra_tests=("shake",))
+
+
+@needs_models
 def test_a_merge_refuses_robot_world_parts_beside_floating_ones(tmp_path):
     from activegrasp.experiment.config import (
         EXPERIMENT_FORMAT,

@@ -11,6 +11,7 @@ the active learner see the same scene for the same seed, whatever the worker cou
 from __future__ import annotations
 
 import time
+from collections import OrderedDict
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
@@ -29,6 +30,10 @@ from activegrasp.sim.catalogue import ObjectRegistry
 from activegrasp.sim.scene import SceneConfig, SettledScene, SimWorld
 from activegrasp.sim.trial import GraspTrial, TrialConfig, TrialOutcome
 from activegrasp.types import Preshape
+
+ROBOT_WORLDS_KEPT = 32
+"""Robot worlds a process keeps (the last used): each holds the robot's meshes (16 MB) and its arena, so one per
+training object grew a worker past 10 GB; a world is rebuilt in about 0.1 s, and jobs come object by object."""
 
 __all__ = ["ObservedScene", "SceneJob", "SceneRunner", "SceneSetup", "scene_jobs"]
 
@@ -87,11 +92,16 @@ class SceneRunner:
         self.registry = ObjectRegistry.default(setup.objects_dir, cache_dir=cache_dir)
         self.camera = DepthCamera(setup.camera)
         self.observations = None if observations is None else ObservationCache(observations, setup)
-        self._worlds: dict[str, tuple[SimWorld, GraspTrial]] = {}
+        self._worlds: OrderedDict[str, tuple[SimWorld, GraspTrial]] = OrderedDict()
 
     def world(self, name: str) -> tuple[SimWorld, GraspTrial]:
-        """The compiled world of object ``name`` and its trial (built on first use)."""
-        if name not in self._worlds:
+        """The compiled world of object ``name`` and its trial (built on first use; a robot's, the last
+        ``ROBOT_WORLDS_KEPT`` used)."""
+        if name in self._worlds:
+            self._worlds.move_to_end(name)
+        else:
+            if self.setup.robot and len(self._worlds) >= ROBOT_WORLDS_KEPT:
+                self._worlds.popitem(last=False)
             if self.setup.robot:
                 from activegrasp.sim.arm_trial import ArmTrial
                 from activegrasp.sim.robot_scene import RobotWorld
@@ -106,9 +116,9 @@ class SceneRunner:
     def kinematics(self):
         """The robot's :class:`~activegrasp.sim.robot.RobotKinematics` (FK, IK) for planners in its joints."""
         if not hasattr(self, "_kin"):
-            from activegrasp.sim.robot import RobotKinematics
+            from activegrasp.sim.robot import shared_kinematics
 
-            self._kin = RobotKinematics(self.setup.robot, self.setup.robots_dir)
+            self._kin = shared_kinematics(self.setup.robot, self.setup.robots_dir)
         return self._kin
 
     def observe(self, job: SceneJob) -> ObservedScene:

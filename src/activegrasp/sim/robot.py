@@ -5,6 +5,7 @@ base beside the table on the robot's side. Forward kinematics of the palm and in
 
 from __future__ import annotations
 
+import functools
 import os
 from dataclasses import dataclass, field
 
@@ -108,6 +109,13 @@ def _actuate(hand, desc: HandDescription) -> None:
             g.solref = list(desc.solref)
             g.condim = desc.condim
             g.contype, g.conaffinity = 2, 1  # the hand's links touch the world, not each other (as the built-in hand)
+
+
+@functools.lru_cache(maxsize=4)
+def shared_kinematics(name: str = "allegro-iiwa14", robots_dir: str | None = None, download: bool = True) -> RobotKinematics:
+    """One :class:`RobotKinematics` per robot and process, for every world and planner of it: its model does not
+    depend on the object, and a copy per object's world (16 MB of meshes each) filled a worker's memory."""
+    return RobotKinematics(name, robots_dir, download)
 
 
 @dataclass

@@ -14,7 +14,7 @@ import numpy as np
 
 from activegrasp.errors import SimulationError
 from activegrasp.sim.objects import ObjectSpec
-from activegrasp.sim.robot import HAND_PREFIX, ROBOTS, RobotKinematics, robot_spec
+from activegrasp.sim.robot import HAND_PREFIX, ROBOTS, robot_spec, shared_kinematics
 from activegrasp.sim.scene import SceneConfig, SimWorld, build_scene_xml
 
 ROBOT_PREFIX = "robot/"
@@ -44,7 +44,7 @@ class RobotWorld(SimWorld):
         except ValueError as exc:
             raise SimulationError(f"cannot build the robot world for {obj.name!r}: {exc}") from exc
         self.data = mujoco.MjData(self.model)
-        self.kin = RobotKinematics(robot, None if robots_dir is None else str(robots_dir), download)
+        self.kin = shared_kinematics(robot, None if robots_dir is None else str(robots_dir), download)
         m, r = self.model, self.robot
         self.object_body = m.body("object").id
         self.table_geom, self.floor_geom = m.geom("table").id, m.geom("floor").id

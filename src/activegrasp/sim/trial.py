@@ -285,7 +285,9 @@ class GraspTrial:
                 mujoco.mj_forward(m, d)
                 on_moment("infeasible", w)
             w.restore(scene)
-            return TrialOutcome(label=False, feasible=False, infeasible_reason=reason, grasp_type=gtype, wall_time=time.perf_counter() - t_start)
+            extras = self._extra_labels(False, 0.0, None) if cfg.extra_tests else {}  # holds under none: said so
+            return TrialOutcome(label=False, feasible=False, infeasible_reason=reason, grasp_type=gtype,
+                                wall_time=time.perf_counter() - t_start, extras=extras)
 
         w.restore(scene)
         obj_z0 = float(d.xipos[w.object_body][2])
@@ -378,7 +380,7 @@ class GraspTrial:
             for k in range(n_hold * chunk):
                 if unstable or over_budget:
                     break
-                sideways(SHAKE_AMPLITUDE * np.sin(2 * np.pi * SHAKE_HZ * (k + 1) * dt))
+                sideways(shake_offset(k, dt))
                 step()
         else:
             for _ in range(n_hold):
@@ -440,7 +442,7 @@ class GraspTrial:
                 out["six_direction"] = not out["push_failed"]
             else:
                 for k in range(int(round(cfg.hold_time / (n_sub * m.opt.timestep)))):
-                    sideways(SHAKE_AMPLITUDE * np.sin(2 * np.pi * SHAKE_HZ * (k + 1) * n_sub * m.opt.timestep))
+                    sideways(shake_offset(k, n_sub * m.opt.timestep))
                     mujoco.mj_step(m, d, n_sub)
                 bodies, pen, _ = self._hand_contacts()
                 ok = np.all(np.isfinite(d.qpos)) and pen <= cfg.unstable_penetration
@@ -506,6 +508,11 @@ class GraspTrial:
         world_T_palm[:3, :3] = d.site_xmat[w.palm_site].reshape(3, 3)
         world_T_palm[:3, 3] = d.site_xpos[w.palm_site]
         return invert_transform(world_T_palm) @ w.object_pose()
+
+
+def shake_offset(k: int, dt: float) -> float:
+    """The shake's sideways palm offset [m] at control tick ``k`` (of ``dt`` s)."""
+    return SHAKE_AMPLITUDE * np.sin(2 * np.pi * SHAKE_HZ * (k + 1) * dt)
 
 
 def success_rule(config: TrialConfig, rise: float, touching: bool, fault: str = "") -> bool:

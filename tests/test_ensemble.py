@@ -157,6 +157,28 @@ def test_best_of_n_ranks_optimised_starts_and_prior_samples_by_one_objective():
         MapConfig(n_starts=0, n_candidates=0)
 
 
+def test_a_start_pool_optimises_the_best_ranked_prior_samples():
+    """start_pool N: N prior samples ranked by the objective, the best n_starts of them optimised; the starts
+    are the pool's top values, so no optimised start begins below the pool's n_starts-th best sample."""
+    m, obj = _model(3, dtype=torch.float32)
+    size = np.array([0.08, 0.06, 0.15])
+    planner = MapPlanner(m, MapConfig(n_starts=4, max_iter=5, start_pool=64, pessimism=1.0))
+    starts = planner.starts(obj, size, 2, planner.objective)
+    pool = MapPlanner(m, MapConfig(n_starts=0, n_candidates=64, pessimism=1.0))
+    from activegrasp.planning.map_inference import KEY_POOL, score_candidates
+    from activegrasp.rng import child_seed
+
+    ranked = score_candidates(planner.objective, obj, planner.bounds(size),
+                              pool.prior_starts(obj, 64, child_seed(2, KEY_POOL) % (2**63)))
+    assert starts.shape == (4, 14) and np.array_equal(starts, ranked.q[:4])
+    r = planner.plan(obj, size, seed=2)
+    assert len(r.q) == 4 and np.all(r.start_value >= ranked.value[3] - 1e-9)
+    plain = MapPlanner(m, MapConfig(n_starts=4, max_iter=5, start_pool=4, pessimism=1.0))
+    assert np.array_equal(plain.starts(obj, size, 2, plain.objective), plain.prior_starts(obj, 4, 2))  # a pool of n_starts: as before
+    with pytest.raises(Exception, match="start_pool"):
+        MapConfig(start_pool=-1)
+
+
 def test_random_priors_are_fixed_networks_added_to_the_members(tiny_dataset, tiny_model, tmp_path):
     """Randomized prior functions: drawn apart (the trained weights start as without them), never trained, saved,
     loaded, split into members and kept by a restart of the heads; a model without them holds nothing of them."""

@@ -28,7 +28,7 @@ def plain_dir(tmp_path):
     box.export(d / "tall_box.obj")
     sub = d / "bracket"
     sub.mkdir()
-    trimesh.creation.cylinder(radius=0.03, height=0.08, sections=24).export(sub / "model.stl")
+    trimesh.creation.cylinder(radius=0.03, height=0.11, sections=24).export(sub / "model.stl")  # like no test object (resemblance)
     (sub / "model.urdf").write_text('<robot><link name="l"><inertial><mass value="0.321"/></inertial></link></robot>')
     return d
 
@@ -137,3 +137,34 @@ def test_a_mesh_folder_is_the_experiments_training_set(plain_dir, tmp_path):
         _Experiment(ExperimentConfig(scale="tiny", train_objects_dir=str(plain_dir)), tmp_path / "exp2", rt)
     with pytest.raises(ParameterError, match="train_objects_dir"):
         ExperimentConfig(scale="tiny", objects_dir=str(plain_dir), train_objects_dir=str(plain_dir))
+
+
+def test_shape_resemblance_is_the_box_extents_and_the_hull_fill():
+    """Resemblance by shape: every sorted oriented-box extent within 10 % and the hull's fill of the box within 0.06,
+    whatever the orientation; a cylinder in a box's bounding box does not resemble the box (fill 0.785 against 1)."""
+    from activegrasp.sim.resemblance import resembles, shape_of_mesh
+
+    box = shape_of_mesh("box", trimesh.creation.box(extents=(0.06, 0.09, 0.18)))
+    turned = trimesh.creation.box(extents=(0.18, 0.063, 0.085))
+    turned.apply_transform(trimesh.transformations.rotation_matrix(0.7, (1, 2, 3)))
+    assert box.extents == pytest.approx((0.18, 0.09, 0.06), abs=1e-6) and box.fill == pytest.approx(1.0, abs=1e-6)
+    assert resembles(box, shape_of_mesh("turned", turned))
+    assert not resembles(box, shape_of_mesh("longer", trimesh.creation.box(extents=(0.06, 0.09, 0.21))))
+    can = shape_of_mesh("can", trimesh.creation.cylinder(radius=0.045, height=0.18, sections=64))
+    assert can.fill == pytest.approx(np.pi / 4, abs=0.01) and not resembles(can, shape_of_mesh(
+        "box", trimesh.creation.box(extents=(0.09, 0.09, 0.18))))
+
+
+def test_a_training_scan_shaped_like_a_test_object_is_left_out(plain_dir, tmp_path):
+    """A scan under another name with a test object's shape (here the tiny scale's sugar box) stays out of training,
+    and the heuristic sets' records say which and why."""
+    from activegrasp.experiment.config import ExperimentConfig
+    from activegrasp.experiment.runner import _Experiment
+    from activegrasp.runtime import Runtime
+    from activegrasp.sim.catalogue import ObjectRegistry
+
+    ObjectRegistry.default(None).get("sugar_box").surface_mesh().export(plain_dir / "breakfast_box.obj")
+    rt = Runtime(1, "local", "cpu", str(tmp_path / "cache"), True)
+    exp = _Experiment(ExperimentConfig(scale="tiny", train_objects_dir=str(plain_dir)), tmp_path / "exp", rt)
+    assert exp.left_out == {"breakfast_box": ["sugar_box"]}
+    assert exp.train_objects == ("bracket", "tall_box")

@@ -121,6 +121,9 @@ def map_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--candidates", type=_checked(integer, lambda v: 0 <= v <= 65536, "is out of range", "an integer from 0 to 65,536"),
                    default=None, help="further prior samples scored by the same objective, unoptimised, and ranked with the "
                                       "optimised ones (best-of-N; default 0)")
+    p.add_argument("--start-pool", type=_checked(integer, lambda v: 0 <= v <= 65536, "is out of range", "an integer from 0 to 65,536"),
+                   default=None, metavar="N", help="draw N prior samples, rank them by the objective and optimise the best "
+                                                  "--starts of them (default 0: the first --starts samples, as the paper)")
     p.add_argument("--pessimism", type=nonneg_float, default=None, metavar="KAPPA",
                    help="plan on an ensemble's lower confidence bound sigmoid(mean - KAPPA std) of the members' logits "
                         "(default: the model's recorded recipe, kappa 1 for an ensemble; 0: the predictive mean; no effect "
@@ -131,7 +134,8 @@ def map_options(p: argparse.ArgumentParser) -> None:
 
 
 MAP_OPTIONS = {"prior_weight": "prior_weight", "starts": "n_starts", "candidates": "n_candidates", "pessimism": "pessimism",
-               "max_iter": "max_iter", "position_margin": "position_margin", "max_replans": "max_replans"}
+               "max_iter": "max_iter", "position_margin": "position_margin", "max_replans": "max_replans",
+               "start_pool": "start_pool"}
 """option (argparse name) -> MapConfig field"""
 
 

@@ -412,20 +412,23 @@ def _enc(value, col: Column):
     return value
 
 
-def read_table(f: h5py.File, group: str) -> dict[str, np.ndarray]:
+def read_table(f: h5py.File, group: str, skip: tuple[str, ...] = ()) -> dict[str, np.ndarray]:
     """All committed rows of ``scenes`` or ``grasps`` as arrays (strings decoded), in the current
-    format's conventions whatever the file's version; a damaged file is a :class:`DatasetError`."""
+    format's conventions whatever the file's version, but for the columns named in ``skip``; a damaged
+    file is a :class:`DatasetError`."""
     try:
-        return _read_table(f, group)
+        return _read_table(f, group, skip)
     except DAMAGE as exc:
         raise DatasetError(f"{f.filename} is damaged: reading its {group} failed ({type(exc).__name__}: "
                            f"{str(exc).splitlines()[0] if str(exc) else ''})") from None
 
 
-def _read_table(f: h5py.File, group: str) -> dict[str, np.ndarray]:
+def _read_table(f: h5py.File, group: str, skip: tuple[str, ...] = ()) -> dict[str, np.ndarray]:
     n = int(f["commit"][0 if group == "scenes" else 1])
     out = {}
     for name, ds in f[group].items():
+        if name in skip:
+            continue
         a = ds[:n]
         if a.dtype.kind == "S":
             a = a.astype(str)

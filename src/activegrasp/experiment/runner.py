@@ -153,15 +153,6 @@ class _Experiment:
         registry = ObjectRegistry.default(config.objects_dir, cache_dir=rt.cache_dir)
         self.train_objects = self.sz.train_objects or tuple(registry.names("train"))
         self.train_dir = config.train_objects_dir  # heuristic data and active queries simulate in this setup
-        if self.train_dir:
-            from activegrasp.sim.mesh_objects import load_objects_dir
-
-            scans = load_objects_dir(self.train_dir, cache_dir=rt.cache_dir)
-            clash = sorted({o.name for o in scans} & set(registry.names()))
-            if clash:
-                raise InputError(f"--train-objects-dir {self.train_dir}: {', '.join(clash[:5])} also named in the test sets or "
-                                 "the built-in catalogue; rename them (a test object may not be in training)")
-            self.train_objects = tuple(o.name for o in scans)
         self.test_sets: dict[str, tuple[tuple[str, ...], str | None]] = {
             "builtin": (self.sz.test_objects or tuple(registry.names("test")), None),
             "novel": (self.sz.novel_objects or tuple(registry.names("novel")), None)}
@@ -176,6 +167,9 @@ class _Experiment:
         for objs, _ in self.test_sets.values():
             for name in objs:
                 registry.get(name)  # unknown names fail before any work
+        self.left_out: dict[str, list[str]] = {}  # training scans left out: the test objects each resembles
+        if self.train_dir:
+            self.train_objects = self._scans(registry)
         overlap = sorted(set(self.train_objects) & {o for objs, _ in self.test_sets.values() for o in objs})
         if overlap:
             raise InputError(f"test objects {', '.join(overlap)} are in training")
@@ -186,6 +180,27 @@ class _Experiment:
                                     n_candidates=self.recipe.n_candidates)
         self.planner = dataclasses.asdict(self.map_config)  # recorded in every checkpoint: how its models are planned with
         check_report_outputs(out)  # the report written at the end would be refused: say so before the work
+
+    def _scans(self, registry) -> tuple[str, ...]:
+        """The training objects of ``--train-objects-dir``: none named as a test or catalogue object (refused), none
+        resembling a test object by its shape (left out, :mod:`activegrasp.sim.resemblance`)."""
+        from activegrasp.sim.mesh_objects import load_objects_dir
+        from activegrasp.sim.resemblance import resemblances
+
+        scans = load_objects_dir(self.train_dir, cache_dir=self.rt.cache_dir)
+        clash = sorted({o.name for o in scans} & set(registry.names()))
+        if clash:
+            raise InputError(f"--train-objects-dir {self.train_dir}: {', '.join(clash[:5])} also named in the test sets or "
+                             "the built-in catalogue; rename them (a test object may not be in training)")
+        tests = [registry.get(n) for objs, _ in self.test_sets.values() for n in objs]
+        self.left_out = resemblances(scans, tests)
+        kept = tuple(o.name for o in scans if o.name not in self.left_out)
+        if not kept:
+            raise InputError(f"--train-objects-dir {self.train_dir}: every object resembles a test object by its shape")
+        if self.left_out:
+            self.say("left out of training, resembling a test object: " + ", ".join(
+                f"{a} ~ {'/'.join(b)}" for a, b in sorted(self.left_out.items())))
+        return kept
 
     # ---- bookkeeping
     def say(self, msg: str) -> None:
@@ -306,7 +321,8 @@ class _Experiment:
                                 grasps_per_scene=self.sz.grasps_per_scene, seed=child_seed(self.config.seed, 0x5E7, i) % (2**31),
                                 **self.world)
             self.stage(self.layout.heuristic_stage(i), lambda cfg=cfg, path=path: _summary(collect(cfg, path, quiet=True, **self.rt.sim)),
-                       files=lambda rec, path=path: [path.relative_to(self.layout.root)], kind="heuristic", set_index=i)
+                       files=lambda rec, path=path: [path.relative_to(self.layout.root)], kind="heuristic", set_index=i,
+                       **({"left_out_resembling_test": self.left_out} if self.left_out else {}))
         return sets
 
     def set_objects(self, i: int) -> tuple[str, ...]:

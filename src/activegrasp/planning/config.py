@@ -23,6 +23,10 @@ class MapConfig:
     member logits; 0: its predictive mean (for one network: the paper's objective)."""
     n_candidates: int = 0
     """prior samples scored, unoptimised, beside the ``n_starts`` optimised ones (best-of-N)."""
+    start_pool: int = 0
+    """prior samples drawn and ranked by the objective before the refinement, the best ``n_starts`` of them
+    optimised (a sampler ranked by its evaluator, then L-BFGS-B); 0 (or at most ``n_starts``): the first
+    ``n_starts`` samples, as the paper."""
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.prior_weight) and self.prior_weight >= 0):
@@ -32,7 +36,7 @@ class MapConfig:
         for k in ("max_iter", "max_replans"):
             if getattr(self, k) < 1:
                 raise ParameterError(k, f"must be a positive integer, got {getattr(self, k)}")
-        for k in ("n_starts", "n_candidates"):
+        for k in ("n_starts", "n_candidates", "start_pool"):
             if not isinstance(getattr(self, k), int) or getattr(self, k) < 0:
                 raise ParameterError(k, f"must be an integer >= 0, got {getattr(self, k)!r}")
         if self.n_starts + self.n_candidates < 1:
@@ -41,7 +45,8 @@ class MapConfig:
             raise ParameterError("position_margin", f"must be a positive number, got {self.position_margin}")
 
 
-PLANNER_FIELDS = ("prior_weight", "n_starts", "max_iter", "position_margin", "max_replans", "pessimism", "n_candidates")
+PLANNER_FIELDS = ("prior_weight", "n_starts", "max_iter", "position_margin", "max_replans", "pessimism", "n_candidates",
+                  "start_pool")
 
 
 def default_planner(n_members: int) -> dict:

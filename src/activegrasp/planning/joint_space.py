@@ -112,7 +112,7 @@ class JointSpaceMap:
         cmap = ArmConfigMap(self.kin, world_T_object)
         lo, hi = self.bounds(size)
         box_lo, box_hi = (b[:3] for b in config_bounds(size, c.position_margin))
-        configs = self.planner.prior_starts(obj, c.n_starts, seed)
+        configs = self.planner.starts(obj, size, seed, objective)
         obj64 = obj.detach().to("cpu", torch.float64)
         with one_thread():
             x0 = starts_from_configs(cmap, configs, lo, hi)

@@ -229,6 +229,7 @@ def merge_results(a: MapResult, b: MapResult) -> MapResult:
 
 
 KEY_CANDIDATES = 0xCA4D
+KEY_POOL = 0x9001
 
 
 class MapPlanner:
@@ -250,15 +251,26 @@ class MapPlanner:
         with one_thread():
             return self.model.sample_prior(obj.to(self.model.q_mean.device), n, gen)[0].cpu().numpy().astype(np.float64)
 
+    def starts(self, obj: torch.Tensor, size: np.ndarray, seed: int, objective: Objective) -> np.ndarray:
+        """The (n_starts, 14) configurations to optimise: the first ``n_starts`` prior samples, or with a
+        ``start_pool`` larger than that, the best ``n_starts`` of as many samples ranked by ``objective``."""
+        c = self.config
+        if c.start_pool <= c.n_starts:
+            return self.prior_starts(obj, c.n_starts, seed)
+        from activegrasp.rng import child_seed
+
+        pool = self.prior_starts(obj, c.start_pool, child_seed(seed, KEY_POOL) % (2**63))
+        return score_candidates(objective, obj, self.bounds(size), pool).q[:c.n_starts]
+
     def plan(self, obj: torch.Tensor, size: np.ndarray, seed: int = 0, objective: Objective | None = None,
              max_evaluations: int | None = None) -> MapResult:
-        """Optimise ``objective`` (default: the MAP objective) from ``n_starts`` prior samples, and rank
-        them with ``n_candidates`` more samples scored by the same objective."""
+        """Optimise ``objective`` (default: the MAP objective) from ``n_starts`` prior samples (the best of a
+        ``start_pool`` when it is larger), and rank them with ``n_candidates`` more samples scored by the same objective."""
         objective = objective or self.objective
         c = self.config
         result = None
         if c.n_starts:
-            starts = self.prior_starts(obj, c.n_starts, seed)
+            starts = self.starts(obj, size, seed, objective)
             result = optimise(objective, obj, self.bounds(size), starts, c.max_iter, max_evaluations)
         if c.n_candidates:
             from activegrasp.rng import child_seed

@@ -108,6 +108,19 @@ class TrainConfig:
             raise ParameterError("prior_data", f"must be one of {', '.join(PRIOR_DATA)}, got {self.prior_data!r}")
 
 
+ENCODE_BLOCK = 2048
+"""scenes encoded in one batch: all of them up to this many, else this many at a time (memory bounded at any data size)"""
+
+
+def encode_scenes(model: GraspModel, voxels, sizes: np.ndarray, device) -> torch.Tensor:
+    """(S, F) object inputs of every scene by the frozen encoder, from an array or :class:`SceneGrids`."""
+    n = len(voxels)
+    block = n if n <= ENCODE_BLOCK else ENCODE_BLOCK
+    out = [model.object_features(torch.from_numpy(np.asarray(voxels[a:a + block])).float(),
+                                 torch.from_numpy(sizes[a:a + block]).to(device)) for a in range(0, n, max(block, 1))]
+    return torch.cat(out) if len(out) != 1 else out[0]
+
+
 RESOLVED_KEYS = ("heldout_objects_resolved", "train_objects", "encoder_from")
 """What a checkpoint's ``config`` records beside the :class:`TrainConfig` it was fitted with (the split, the encoder)."""
 
@@ -192,7 +205,7 @@ def train_model(data_paths: list[str], out: str | Path, config: TrainConfig, enc
         return tqdm(it, desc=desc, unit="epoch", file=sys.stderr, disable=quiet or not sys.stderr.isatty())
 
     # ---- data and the split by object
-    data = load_grasp_data(data_paths)
+    data = load_grasp_data(data_paths, lazy_grids=True)  # the grids read a batch at a time: data of any size
     train_objs, held_objs = split_objects(data.objects(), config)
     use = np.ones(len(data.labels), dtype=bool) if config.include_infeasible else data.feasible
     g_obj = data.grasp_object
@@ -210,8 +223,8 @@ def train_model(data_paths: list[str], out: str | Path, config: TrainConfig, enc
         enc_model, _ = load_model(encoder, device)
         model.encoder.load_state_dict(enc_model.encoder.state_dict())
     else:
-        ae, ae_curve = train_autoencoder(data.voxels[train_scenes], data.full_voxels[train_scenes], config.ae_epochs,
-                                         config.ae_batch_size, config.ae_lr, config.ae_l2, config.seed + 1, device, progress)
+        ae, ae_curve = train_autoencoder(data.voxels, data.full_voxels, config.ae_epochs, config.ae_batch_size, config.ae_lr,
+                                         config.ae_l2, config.seed + 1, device, progress, rows=train_scenes)
         model.encoder.load_state_dict(ae.encoder.state_dict())
     for p in model.encoder.parameters():
         p.requires_grad_(False)
@@ -219,7 +232,7 @@ def train_model(data_paths: list[str], out: str | Path, config: TrainConfig, enc
     # ---- standardisation, fixed here once and kept by every later update
     model.set_normalisation(torch.from_numpy(data.configs[tr]).to(device), torch.from_numpy(data.sizes[train_scenes]).to(device))
     t0 = time.perf_counter()
-    obj_all = model.object_features(torch.from_numpy(data.voxels).float(), torch.from_numpy(data.sizes).to(device))
+    obj_all = encode_scenes(model, data.voxels, data.sizes, device)
     encode_time = (time.perf_counter() - t0) / len(data.voxels)
 
     # ---- classifier and prior: the warm-start update, from fresh heads, with the full schedule

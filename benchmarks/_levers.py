@@ -35,17 +35,18 @@ def _train(args: tuple) -> dict:
     from activegrasp.experiment.runner import _train_summary
     from activegrasp.training import train_model
 
-    sets, out, config = args
-    s = train_model(sets, out, config, quiet=True)
+    sets, out, config, kw = args
+    s = train_model(sets, out, config, quiet=True, **kw)
     return {**_train_summary(s), "heads_time_s": round(s["heads_time_s"], 2),
             "peak_rss_mb": round(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024, 1)}
 
 
-def train(sets: list[str], out: Path, config) -> dict:
-    """:func:`activegrasp.training.train_model` in a child process: the summary and the child's peak memory [MB]."""
+def train(sets: list[str], out: Path, config, **kw) -> dict:
+    """:func:`activegrasp.training.train_model` (with ``kw``: its encoder, its encoder store) in a child process: the
+    summary and the child's peak memory [MB]."""
     out.parent.mkdir(parents=True, exist_ok=True)
     with ProcessPoolExecutor(1, mp_context=get_context("spawn")) as pool:
-        return pool.submit(_train, (sets, out, config)).result()
+        return pool.submit(_train, (sets, out, config, {k: str(v) for k, v in kw.items()})).result()
 
 
 def train_config(exp, k: int):

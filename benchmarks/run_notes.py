@@ -31,7 +31,8 @@ def _min(s: float) -> str:
 
 
 def _settings(cfg: dict) -> str:
-    keep = ("scale", "recipe", "seeds", "encoders", "initial_sets", "objects_dir", "train_objects_dir", "poses", "test_objects")
+    keep = ("scale", "recipe", "seeds", "encoders", "initial_sets", "objects_dir", "train_objects_dir", "poses", "test_objects",
+            "robot")
     return ", ".join(f"{k} `{cfg[k]}`" for k in keep if cfg.get(k) is not None)
 
 
@@ -43,6 +44,8 @@ def _command(cfg: dict) -> str:
         flags.append(f"--initial-sets {cfg['initial_sets']}")
     if cfg.get("objects_dir"):
         flags.append("--objects-dir DIR")
+    if cfg.get("robot"):
+        flags.append(f"--robot {cfg['robot']} --robots-dir ROBOTS")
     return "activegrasp experiment " + " ".join(flags) + " --workers 2 --part PART --out runs/FOLDER"
 
 
@@ -70,6 +73,9 @@ def experiment_notes(folder: Path) -> list[str]:
     out = [f"Experiment: {_settings(cfg)}.", "", "Each part was made with", "", "```bash", _command(cfg), "```", ""]
     if cfg.get("objects_dir"):
         out += [f"DIR: the objects folder `{cfg['objects_dir']}` (its name and content digest).", ""]
+    if cfg.get("robot"):
+        out += ["ROBOTS: the folder of the robot's model files (Menagerie's layout), the models "
+                + ", ".join(f"`{m}`" for m in cfg.get("robot_models") or []) + " (their names and content digests).", ""]
     parts = meta.get("parts") or [{"part": cfg.get("part") or "all", "provenance": meta.get("provenance"),
                                    "machines": sorted(machines)}]
     out += ["| part | folder it ran in | commit | src tree | machine | stages | wall time [min] | heuristic successes |",

@@ -11,6 +11,7 @@ the active learner see the same scene for the same seed, whatever the worker cou
 from __future__ import annotations
 
 import time
+import weakref
 from collections import OrderedDict
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -32,8 +33,28 @@ from activegrasp.sim.trial import GraspTrial, TrialConfig, TrialOutcome
 from activegrasp.types import Preshape
 
 ROBOT_WORLDS_KEPT = 32
-"""Robot worlds a process keeps (the last used): each holds the robot's meshes (16 MB) and its arena, so one per
-training object grew a worker past 10 GB; a world is rebuilt in about 0.1 s, and jobs come object by object."""
+"""Robot worlds a process keeps (the last used, over all its runners): each holds the robot's meshes (16 MB) and its
+arena, so one per training object grew a worker past 10 GB, and 32 per runner, a worker keeping the runners of four
+stages, to 7.6 GB; a world is rebuilt in about 0.1 s, and jobs come object by object."""
+_ROBOT_WORLDS: OrderedDict[tuple[int, str], weakref.ref] = OrderedDict()
+"""(runner id, object) -> its runner, least recently used first: the process's robot worlds."""
+
+
+def _forget_runner(runner_id: int) -> None:
+    for key in [k for k in _ROBOT_WORLDS if k[0] == runner_id]:
+        del _ROBOT_WORLDS[key]
+
+
+def _keep_robot_world(runner: SceneRunner, name: str) -> None:
+    """Count ``runner``'s world of ``name`` as the process's most recent, dropping the least recent beyond the bound."""
+    key = (id(runner), name)
+    _ROBOT_WORLDS[key] = weakref.ref(runner)
+    _ROBOT_WORLDS.move_to_end(key)
+    while len(_ROBOT_WORLDS) > ROBOT_WORLDS_KEPT:
+        (_, old), ref = _ROBOT_WORLDS.popitem(last=False)
+        owner = ref()
+        if owner is not None:
+            owner._worlds.pop(old, None)
 
 __all__ = ["ObservedScene", "SceneJob", "SceneRunner", "SceneSetup", "scene_jobs"]
 
@@ -93,15 +114,15 @@ class SceneRunner:
         self.camera = DepthCamera(setup.camera)
         self.observations = None if observations is None else ObservationCache(observations, setup)
         self._worlds: OrderedDict[str, tuple[SimWorld, GraspTrial]] = OrderedDict()
+        if setup.robot:
+            weakref.finalize(self, _forget_runner, id(self))
 
     def world(self, name: str) -> tuple[SimWorld, GraspTrial]:
         """The compiled world of object ``name`` and its trial (built on first use; a robot's, the last
-        ``ROBOT_WORLDS_KEPT`` used)."""
+        ``ROBOT_WORLDS_KEPT`` the process used, over all its runners)."""
         if name in self._worlds:
             self._worlds.move_to_end(name)
         else:
-            if self.setup.robot and len(self._worlds) >= ROBOT_WORLDS_KEPT:
-                self._worlds.popitem(last=False)
             if self.setup.robot:
                 from activegrasp.sim.arm_trial import ArmTrial
                 from activegrasp.sim.robot_scene import RobotWorld
@@ -111,7 +132,10 @@ class SceneRunner:
             else:
                 w = SimWorld(self.registry.get(name), self.setup.scene)
                 self._worlds[name] = (w, GraspTrial(w, self.setup.trial))
-        return self._worlds[name]
+        pair = self._worlds[name]
+        if self.setup.robot:
+            _keep_robot_world(self, name)
+        return pair
 
     def kinematics(self):
         """The robot's :class:`~activegrasp.sim.robot.RobotKinematics` (FK, IK) for planners in its joints."""

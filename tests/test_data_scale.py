@@ -1,0 +1,41 @@
+"""The data-scale study (``benchmarks/data_scale.py``, issue 49 levers 1 and 2) at the tiny scale: the heuristic
+curve and the on-policy curve trained, evaluated on the same held-out objects for every seed, pooled into one
+table and figure; run again, it redoes nothing."""
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import h5py
+import pytest
+
+BENCH = Path(__file__).resolve().parents[1] / "benchmarks" / "data_scale.py"
+
+
+def _bench(*args):
+    return subprocess.run([sys.executable, str(BENCH), *args], capture_output=True, text=True, check=True)
+
+
+@pytest.mark.slow
+def test_the_data_scale_study_pools_both_curves(tmp_path):
+    run = tmp_path / "ds"
+    _bench("run", "--out", str(run), "--scale", "tiny", "--sizes", "2,4", "--on-policy", "3", "--seeds", "0,1", "--workers", "1")
+    stages = json.loads((run / "stages.json").read_text())
+    for name in ("passive_n2_s0", "passive_n4_s1", "onpolicy_n3_s0", "onpolicy_n3_s1"):
+        assert f"learn_{name}" in stages and (run / "models" / f"{name}.pt").is_file()
+        assert stages[f"learn_{name}"]["peak_rss_mb"] > 100  # measured in the child that trained it
+    held = {json.loads((run / "eval" / "heldout" / f"passive_n2_s{k}.json").read_text())["scenes"][0]["object"] for k in (0, 1)}
+    assert len(held) == 1  # every seed holds out the same objects: the held-out evaluations pair
+    with h5py.File(run / "onpolicy" / "first_3_s0.h5", "r") as f:  # one set's worth of the model's own queries
+        assert int(f["commit"][1]) == 12 and set(f["grasps"]["arm"][:].astype(str)) == {"max_success"}
+    again = subprocess.run([sys.executable, str(BENCH), "run", "--out", str(run), "--scale", "tiny", "--sizes", "2,4",
+                            "--on-policy", "3", "--seeds", "0,1", "--workers", "1"], capture_output=True, text=True, check=True)
+    assert " ..." not in again.stderr  # every stage was done: nothing ran again
+    out = tmp_path / "report"
+    _bench("pool", str(run), "--out", str(out))
+    report = json.loads((out / "report.json").read_text())
+    assert report["points"] == ["2", "4", "3 on-policy"] and report["reference"] == "2"
+    rows = report["table"]["all tests"]
+    assert "minus_reference" not in rows["2"] and rows["3 on-policy"]["minus_reference"]["n_pairs"] > 0
+    assert (out / "data_scale.png").stat().st_size > 10_000 and "on-policy" in (out / "report.md").read_text()

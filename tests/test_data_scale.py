@@ -39,3 +39,15 @@ def test_the_data_scale_study_pools_both_curves(tmp_path):
     rows = report["table"]["all tests"]
     assert "minus_reference" not in rows["2"] and rows["3 on-policy"]["minus_reference"]["n_pairs"] > 0
     assert (out / "data_scale.png").stat().st_size > 10_000 and "on-policy" in (out / "report.md").read_text()
+
+    # the planner-budget study (lever 4) on two of these models: each variant on the same scenes, paired with default
+    budget = tmp_path / "pb"
+    pb = Path(__file__).resolve().parents[1] / "benchmarks" / "planner_budget.py"
+    models = f"0={run / 'models' / 'passive_n4_s0.pt'},1={run / 'models' / 'passive_n4_s1.pt'}"
+    for what in (["run", "--out", str(budget), "--scale", "tiny", "--models", models, "--variants", "default,pool-256",
+                  "--workers", "1"], ["pool", str(budget), "--out", str(tmp_path / "pb_report")]):
+        subprocess.run([sys.executable, str(pb), *what], capture_output=True, text=True, check=True)
+    rep = json.loads((tmp_path / "pb_report" / "report.json").read_text())
+    assert rep["variants"] == ["default", "pool-256"] and rep["seeds"] == [0, 1]
+    for t in ("heldout", "builtin", "all tests"):
+        assert rep["table"][t]["pool-256"]["minus_reference"]["n_pairs"] == rep["table"][t]["default"]["success"]["n"]

@@ -1,0 +1,67 @@
+"""A paper-scale seed part in the robot world against the same part in the floating world (issue 48's target: at
+most 1.5x), from the two parts' own stage records: the wall time of each stage kind and of the whole part, the
+robot's over the floating's. The parts must be of the same experiment settings but for the robot, of one src tree
+and from one machine (the records say; refused otherwise: machines differ by more than the ratio sought).
+
+    python benchmarks/robot_part_time.py ROBOT_PART FLOATING_PART --out benchmarks/results/robot_part_time.json
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from collections import defaultdict
+from pathlib import Path
+
+from _common import write
+
+TARGET = 1.5
+SAME = ("scale", "recipe", "seeds", "encoders", "objects_dir", "part", "initial_sets", "poses", "test_objects")
+
+
+def _part(folder: Path) -> tuple[dict, dict]:
+    meta = json.loads((folder / "experiment.json").read_text())
+    stages = json.loads((folder / "stages.json").read_text())
+    return meta["config"], stages
+
+
+def _by_kind(stages: dict) -> dict[str, float]:
+    out: dict[str, float] = defaultdict(float)
+    for rec in stages.values():
+        if isinstance(rec, dict) and rec.get("wall_time_s") is not None and rec.get("kind") and "reused_from" not in rec:
+            out[rec["kind"]] += float(rec["wall_time_s"])
+    return dict(out)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("robot")
+    ap.add_argument("floating")
+    ap.add_argument("--out", required=True)
+    args = ap.parse_args()
+    (rc, rs), (fc, fs) = _part(Path(args.robot)), _part(Path(args.floating))
+    if not rc.get("robot") or fc.get("robot"):
+        raise SystemExit("give the robot world's part first, then the floating world's")
+    differ = [k for k in SAME if rc.get(k) != fc.get(k)]
+    if differ:
+        raise SystemExit(f"the parts differ in {', '.join(differ)}: not the same part in two worlds")
+    trees = {rec["code"]["src_tree"] for s in (rs, fs) for rec in s.values() if isinstance(rec, dict) and "code" in rec}
+    machines = {rec["machine"] for s in (rs, fs) for rec in s.values() if isinstance(rec, dict) and "machine" in rec
+                and isinstance(rec["machine"], str)}
+    if len(trees) != 1 or len(machines) != 1:
+        raise SystemExit(f"the parts ran from {len(trees)} src trees on {len(machines)} machines: one of each is needed")
+    r, f = _by_kind(rs), _by_kind(fs)
+    kinds = sorted(set(r) | set(f))
+    ratio = {k: round(r[k] / f[k], 3) if f.get(k) and k in r else None for k in kinds}
+    total_r, total_f = sum(r.values()), sum(f.values())
+    result = {"robot_part": str(Path(args.robot).resolve()), "floating_part": str(Path(args.floating).resolve()),
+              "part": rc.get("part"), "recipe": rc.get("recipe"), "robot": rc["robot"], "src_tree": trees.pop(),
+              "machine_key": machines.pop(), "robot_s": {k: round(v, 1) for k, v in r.items()},
+              "floating_s": {k: round(v, 1) for k, v in f.items()}, "ratio_by_kind": ratio,
+              "robot_total_s": round(total_r, 1), "floating_total_s": round(total_f, 1),
+              "ratio": round(total_r / total_f, 3), "target": TARGET, "met": total_r / total_f <= TARGET}
+    write(args.out, result)
+
+
+if __name__ == "__main__":
+    main()

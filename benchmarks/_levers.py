@@ -67,11 +67,14 @@ def heldout_objects(model: Path) -> tuple[str, ...]:
     return tuple(cfg.get("heldout_objects_resolved") or ())
 
 
-def evaluations(exp, name: str, model: Path, sets: tuple[str, ...] | None = None, map_config=None) -> dict[str, Path]:
+def evaluations(exp, name: str, model: Path, sets: tuple[str, ...] | None = None, map_config=None,
+                heldout: dict[str, tuple[tuple[str, ...], str | None]] | None = None) -> dict[str, Path]:
     """``model`` evaluated (one stage each) on its held-out training objects and every test set of ``exp`` (or
-    ``sets`` of them), with the experiment's scenes and planner (or ``map_config``); set -> its record."""
+    ``sets`` of them), with the experiment's scenes and planner (or ``map_config``); set -> its record.
+    ``heldout``: other held-out sets in place of the model's own (name -> objects and their folder)."""
     out = {}
-    targets = {HELDOUT: (heldout_objects(model), exp.train_dir, exp.sz.poses_large), **{
+    held = heldout if heldout is not None else {HELDOUT: (heldout_objects(model), exp.train_dir)}
+    targets = {**{h: (objs, d, exp.sz.poses_large) for h, (objs, d) in held.items()}, **{
         s: (objs, d, exp.config.poses_of(s)) for s, (objs, d) in exp.test_sets.items()}}
     for set_name, (objects, objects_dir, poses) in targets.items():
         if sets is not None and set_name not in sets:

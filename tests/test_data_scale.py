@@ -51,3 +51,34 @@ def test_the_data_scale_study_pools_both_curves(tmp_path):
     assert rep["variants"] == ["default", "pool-256"] and rep["seeds"] == [0, 1]
     for t in ("heldout", "builtin", "all tests"):
         assert rep["table"][t]["pool-256"]["minus_reference"]["n_pairs"] == rep["table"][t]["default"]["success"]["n"]
+
+
+@pytest.mark.slow
+def test_the_training_objects_study_leaves_test_lookalikes_out(tmp_path):
+    """Real training objects (``benchmarks/training_objects.py``, lever 3) on fake scans made here: a scan named as a
+    test object and one shaped like one are left out, every arm is evaluated on both held-out sets, and the pooled
+    table pairs each arm with ``generated``."""
+    import trimesh
+
+    from activegrasp.sim.catalogue import ObjectRegistry
+
+    def put(folder, name, mesh):
+        (tmp_path / folder / name).mkdir(parents=True)
+        mesh.export(tmp_path / folder / name / "nontextured.obj")
+
+    put("a", "tall_box", trimesh.creation.box(extents=(0.05, 0.04, 0.12)))
+    put("a", "fat_can", trimesh.creation.cylinder(radius=0.04, height=0.13, sections=32))
+    put("b", "mug", trimesh.creation.cylinder(radius=0.04, height=0.09, sections=32))  # named as a test object
+    put("b", "cereal", ObjectRegistry.default(None).get("sugar_box").surface_mesh())  # shaped as one
+    put("b", "wedge", trimesh.creation.box(extents=(0.07, 0.03, 0.09)))
+    bench = Path(__file__).resolve().parents[1] / "benchmarks" / "training_objects.py"
+    run, out = tmp_path / "to", tmp_path / "report"
+    for what in (["run", "--out", str(run), "--scans", f"{tmp_path / 'a'},{tmp_path / 'b'}", "--scale", "tiny", "--seeds", "0",
+                  "--sets", "4", "--workers", "1"], ["pool", str(run), "--out", str(out)]):
+        subprocess.run([sys.executable, str(bench), *what], capture_output=True, text=True, check=True)
+    study = json.loads((run / "study.json").read_text())
+    assert study["scans"]["left_out_by_name"] == ["mug"] and study["left_out_resembling_test"] == {"cereal": ["sugar_box"]}
+    rep = json.loads((out / "report.json").read_text())
+    for t in ("heldout_generated", "heldout_scans", "all tests"):
+        assert set(rep["table"][t]) == {"generated", "scans", "mixed"}
+        assert rep["table"][t]["mixed"]["minus_reference"]["n_pairs"] == rep["table"][t]["generated"]["success"]["n"]

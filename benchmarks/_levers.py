@@ -5,9 +5,11 @@ lever's arms against a reference, paired over objects x seeds."""
 
 from __future__ import annotations
 
+import argparse
 import dataclasses
 import json
 import resource
+from collections.abc import Callable
 from concurrent.futures import ProcessPoolExecutor
 from multiprocessing import get_context
 from pathlib import Path
@@ -117,3 +119,41 @@ def against(arms: dict[str, dict], reference: str) -> dict:
 def per_object(keyed: dict) -> dict[str, float]:
     objs = sorted({k[1] for k in keyed})
     return {o: float(np.mean([v for k, v in keyed.items() if k[1] == o])) for o in objs}
+
+
+def diff_cells(d: dict | None) -> tuple[str, str, str, str]:
+    """A paired difference's table cells: points, interval, p, verdict (a reference row's when None)."""
+    if d is None:
+        return ("-", "-", "-", "reference")
+    return (f"{100 * d['difference']:+.1f}", f"[{100 * d['ci95'][0]:+.1f}, {100 * d['ci95'][1]:+.1f}]", f"{d['p_value']:.3f}",
+            d["verdict"])
+
+
+def write_report(out: Path, report: dict, md: str) -> None:
+    """``report.json`` (with the machine), ``report.md`` and its offline ``report.html`` in ``out``."""
+    from _common import write
+    from activegrasp.experiment.report import _html
+
+    out.mkdir(parents=True, exist_ok=True)
+    write(out / "report.json", report)
+    (out / "report.md").write_text(md)
+    (out / "report.html").write_text(_html(md))
+
+
+def main(doc: str, run: Callable, pool: Callable, run_options: Callable[[argparse.ArgumentParser], None],
+         run_help: str = "collect, train and evaluate (resumable)") -> None:
+    """A study's command line: ``run`` (``--out``, ``--scale``, ``--objects-dir``, ``--workers`` and the study's own
+    ``run_options``) and ``pool FOLDER --out DIR``."""
+    ap = argparse.ArgumentParser(description=doc.splitlines()[0])
+    sub = ap.add_subparsers(dest="what", required=True)
+    r = sub.add_parser("run", help=run_help)
+    r.add_argument("--out", required=True)
+    r.add_argument("--scale", default="paper", help="the experiment scale whose sizes, test sets, scenes and planner are used")
+    r.add_argument("--objects-dir", default=None, help="the YCB meshes (a test set)")
+    r.add_argument("--workers", type=int, default=2)
+    run_options(r)
+    p = sub.add_parser("pool", help="the table and report")
+    p.add_argument("folder")
+    p.add_argument("--out", required=True)
+    args = ap.parse_args()
+    (run if args.what == "run" else pool)(args)

@@ -24,7 +24,6 @@ curves), the memory, disk and time each point took; ``report.json``, ``report.md
 
 from __future__ import annotations
 
-import argparse
 import dataclasses
 import json
 import time
@@ -33,7 +32,7 @@ from pathlib import Path
 import numpy as np
 
 import _levers
-from _common import machine, write
+from _common import machine
 
 
 def _sizes(text: str) -> list[int]:
@@ -174,12 +173,7 @@ def pool(args) -> None:
               "choice_on": _levers.HELDOUT, "figure": "data_scale.png",
               "heuristic_stage_s": sum(v["wall_time_s"] for v in stages.values() if v.get("kind") == "heuristic"),
               "on_policy_runs_s": {k: v["wall_time_s"] for k, v in stages.items() if k.startswith("onpolicy_run_")}}
-    write(out / "report.json", report)
-    md = _markdown(report)
-    (out / "report.md").write_text(md)
-    from activegrasp.experiment.report import _html
-
-    (out / "report.html").write_text(_html(md))
+    _levers.write_report(out, report, _markdown(report))
 
 
 def _figure(table: dict, cost: dict, path: Path) -> None:
@@ -233,8 +227,7 @@ def _markdown(r: dict) -> str:
                   "|---|---|---|---|---|---|---|---|"]
         for s, row in rows.items():
             su, d = row["success"], row.get("minus_reference")
-            diff = ("-", "-", "-", "reference") if d is None else (
-                f"{100 * d['difference']:+.1f}", f"[{100 * d['ci95'][0]:+.1f}, {100 * d['ci95'][1]:+.1f}]", f"{d['p_value']:.3f}", d["verdict"])
+            diff = _levers.diff_cells(d)
             lines.append(f"| {s} | {r['cost'][s]['grasps_trained']:.0f} | {_pct(su['success_rate'])} | "
                          f"[{_pct(su['ci95_objects'][0])}, {_pct(su['ci95_objects'][1])}] | " + " | ".join(diff) + " |")
         lines.append("")
@@ -247,24 +240,11 @@ def _markdown(r: dict) -> str:
     return "\n".join(lines)
 
 
-def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    sub = ap.add_subparsers(dest="what", required=True)
-    r = sub.add_parser("run", help="collect, train and evaluate (resumable)")
-    r.add_argument("--out", required=True)
+def _options(r) -> None:
     r.add_argument("--sizes", default="10,30,100,300", help="heuristic set counts, comma-separated (10: the paper's)")
     r.add_argument("--seeds", default="0,1,2")
     r.add_argument("--on-policy", default="", help="budgets of the self-training curve, in sets' worth of grasps in all "
                                                   "(each above the 5 initial sets; empty: none)")
-    r.add_argument("--scale", default="paper")
-    r.add_argument("--objects-dir", default=None, help="the YCB meshes (a test set)")
-    r.add_argument("--workers", type=int, default=2)
-    p = sub.add_parser("pool", help="the table, figure and report")
-    p.add_argument("folder")
-    p.add_argument("--out", required=True)
-    args = ap.parse_args()
-    (run if args.what == "run" else pool)(args)
-
 
 if __name__ == "__main__":
-    main()
+    _levers.main(__doc__, run, pool, _options)

@@ -19,7 +19,6 @@ their success); report.json/md/html in ``--out``.
 
 from __future__ import annotations
 
-import argparse
 import dataclasses
 import json
 from pathlib import Path
@@ -27,7 +26,6 @@ from pathlib import Path
 import numpy as np
 
 import _levers
-from _common import write
 
 VARIANTS = {
     "default": {},
@@ -109,12 +107,7 @@ def pool(args) -> None:
     out.mkdir(parents=True, exist_ok=True)
     report = {"study": study, "variants": variants, "seeds": seeds, "choice_on": _levers.HELDOUT, "table": table,
               "plan_time_s_median": {v: float(np.median(ts)) for v, ts in timing.items()}, "changes": {v: VARIANTS[v] for v in variants}}
-    write(out / "report.json", report)
-    md = _markdown(report)
-    (out / "report.md").write_text(md)
-    from activegrasp.experiment.report import _html
-
-    (out / "report.html").write_text(_html(md))
+    _levers.write_report(out, report, _markdown(report))
 
 
 def _markdown(r: dict) -> str:
@@ -129,8 +122,7 @@ def _markdown(r: dict) -> str:
                   "|---|---|---|---|---|---|---|---|---|"]
         for v, row in rows.items():
             su, d = row["success"], row.get("minus_reference")
-            diff = ("-", "-", "-", "reference") if d is None else (
-                f"{100 * d['difference']:+.1f}", f"[{100 * d['ci95'][0]:+.1f}, {100 * d['ci95'][1]:+.1f}]", f"{d['p_value']:.3f}", d["verdict"])
+            diff = _levers.diff_cells(d)
             gap = row.get("calibration_gap")
             lines.append(f"| {v} | {100 * su['success_rate']:.1f} | [{100 * su['ci95_objects'][0]:.1f}, {100 * su['ci95_objects'][1]:.1f}] | "
                          + " | ".join(diff) + f" | {'-' if gap is None else format(gap, '+.3f')} | {row.get('plan_time_s_median', float('nan')):.3f} |")
@@ -138,22 +130,9 @@ def _markdown(r: dict) -> str:
     return "\n".join(lines)
 
 
-def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    sub = ap.add_subparsers(dest="what", required=True)
-    r = sub.add_parser("run", help="evaluate every model with every variant (resumable)")
-    r.add_argument("--out", required=True)
+def _options(r) -> None:
     r.add_argument("--models", required=True, help="SEED=CHECKPOINT,... (the final models of an experiment's seeds)")
     r.add_argument("--variants", default=",".join(VARIANTS))
-    r.add_argument("--scale", default="paper", help="the experiment scale whose test sets, scenes and planner are used")
-    r.add_argument("--objects-dir", default=None, help="the YCB meshes (a test set)")
-    r.add_argument("--workers", type=int, default=2)
-    p = sub.add_parser("pool", help="the table and report")
-    p.add_argument("folder")
-    p.add_argument("--out", required=True)
-    args = ap.parse_args()
-    (run if args.what == "run" else pool)(args)
-
 
 if __name__ == "__main__":
-    main()
+    _levers.main(__doc__, run, pool, _options, "evaluate every model with every variant (resumable)")

@@ -21,14 +21,12 @@ difference from ``generated``; report.json/md/html in ``--out``.
 
 from __future__ import annotations
 
-import argparse
 import dataclasses
 import json
 import os
 from pathlib import Path
 
 import _levers
-from _common import write
 
 ARMS = ("generated", "scans", "mixed")
 HELD = ("heldout_generated", "heldout_scans")
@@ -128,12 +126,7 @@ def pool(args) -> None:
     report = {"study": study, "arms": list(ARMS), "reference": "generated", "choice_on": "heldout (both)", "table": table}
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    write(out / "report.json", report)
-    md = _markdown(report)
-    (out / "report.md").write_text(md)
-    from activegrasp.experiment.report import _html
-
-    (out / "report.html").write_text(_html(md))
+    _levers.write_report(out, report, _markdown(report))
 
 
 def _markdown(r: dict) -> str:
@@ -150,31 +143,17 @@ def _markdown(r: dict) -> str:
                   "|---|---|---|---|---|---|---|"]
         for a, row in rows.items():
             su, d = row["success"], row.get("minus_reference")
-            diff = ("-", "-", "-", "reference") if d is None else (
-                f"{100 * d['difference']:+.1f}", f"[{100 * d['ci95'][0]:+.1f}, {100 * d['ci95'][1]:+.1f}]", f"{d['p_value']:.3f}", d["verdict"])
+            diff = _levers.diff_cells(d)
             lines.append(f"| {a} | {100 * su['success_rate']:.1f} | [{100 * su['ci95_objects'][0]:.1f}, "
                          f"{100 * su['ci95_objects'][1]:.1f}] | " + " | ".join(diff) + " |")
         lines.append("")
     return "\n".join(lines)
 
 
-def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    sub = ap.add_subparsers(dest="what", required=True)
-    r = sub.add_parser("run", help="collect, train and evaluate (resumable)")
-    r.add_argument("--out", required=True)
+def _options(r) -> None:
     r.add_argument("--scans", required=True, help="folders of scanned meshes, comma-separated")
     r.add_argument("--sets", type=int, default=10, help="heuristic sets' worth of grasps per model (10: the paper's)")
     r.add_argument("--seeds", default="0,1,2")
-    r.add_argument("--scale", default="paper")
-    r.add_argument("--objects-dir", default=None, help="the YCB meshes (a test set)")
-    r.add_argument("--workers", type=int, default=2)
-    p = sub.add_parser("pool", help="the table and report")
-    p.add_argument("folder")
-    p.add_argument("--out", required=True)
-    args = ap.parse_args()
-    (run if args.what == "run" else pool)(args)
-
 
 if __name__ == "__main__":
-    main()
+    _levers.main(__doc__, run, pool, _options)

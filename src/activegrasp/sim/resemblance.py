@@ -1,7 +1,7 @@
 """Whether a training object resembles a test object by its shape, not its name: a real scan of another brand's
 pudding box is the pudding box to a grasp planner. Two objects resemble each other when each of their three
 oriented-bounding-box extents (sorted) is within ``EXTENT_TOLERANCE`` of the other's and the share of that box their
-convex hull fills differs by at most ``FILL_TOLERANCE`` (the criterion ``../shared/objects/kit/SOURCES.md`` used to
+convex hull fills differs by at most ``FILL_TOLERANCE`` (the criterion the KIT scans' SOURCES.md used to
 flag the KIT scans near a YCB mesh; trimesh computes the boxes and hulls)."""
 
 from __future__ import annotations

@@ -1,9 +1,11 @@
 """How much of the floating hand's grasps the paper's robot can reach: the palm poses of the checked-in evaluations
 (the heuristic's and a learned model's planned grasps, every test set, the experiment's scenes) solved for the arm's
-joints by ``RobotKinematics.solve`` (damped least squares, then mink's differential IK; restarts), from the robot's base placement. Prints and
-writes the share reached per planner and grasp family, the IK's time and the FK round trip's error.
+joints by ``RobotKinematics.solve`` (damped least squares from every start, then mink's differential IK from the
+first ``mink_starts``), from the robot's base placement. Prints and writes the share reached per planner and grasp
+family, the IK's time and the FK round trip's error; with ``--mink-starts 10,2,0`` also the reach and time of each
+setting on the same poses (10: mink from every start, as before the setting existed).
 
-    python benchmarks/robot_reach.py --robots-dir ../shared/robots [--every 2] [--out benchmarks/results/robot_reach.json]
+    python benchmarks/robot_reach.py --robots-dir ../shared/robots [--every 2] [--mink-starts 10,2,0] [--out benchmarks/results/robot_reach.json]
 """
 
 from __future__ import annotations
@@ -26,6 +28,8 @@ def main() -> None:
     ap.add_argument("--robots-dir", default=None, help="MuJoCo Menagerie's folders (else MENAGERIE_ROOT or the package)")
     ap.add_argument("--every", type=int, default=2, help="take every N-th planned grasp")
     ap.add_argument("--base", default=None, metavar="X,Y,Z", help="stand the arm's base here instead [m] (a placement study)")
+    ap.add_argument("--mink-starts", default="", metavar="N,N,...",
+                    help="also measure solve's reach and time with mink from these many starts")
     ap.add_argument("--out", default=str(ROOT / "benchmarks" / "results" / "robot_reach.json"))
     args = ap.parse_args()
     import dataclasses
@@ -59,12 +63,27 @@ def main() -> None:
             errs.append(float(np.linalg.norm(back[:3, 3] - T[:3, 3])))
     for row in rows.values():
         row["share"] = row["reached"] / row["n"]
+    settings = {}
+    for m in (int(v) for v in args.mink_starts.split(",") if v):
+        reached, took = [], []
+        for _planner, _test_set, _family, T in poses:
+            t0 = time.perf_counter()
+            reached.append(kin.solve(T, mink_starts=m).converged)
+            took.append(time.perf_counter() - t0)
+        miss = [t for t, ok in zip(took, reached, strict=True) if not ok]
+        settings[str(m)] = {"reached": int(sum(reached)), "n": len(poses), "time_s_total": float(sum(took)),
+                            "time_s_median": float(np.median(took)),
+                            "time_s_unreached_median": float(np.median(miss)) if miss else None}
+        print(f"mink from {m} starts: {sum(reached)} / {len(poses)} reached, {sum(took):.1f} s in all "
+              f"(an unreached pose {settings[str(m)]['time_s_unreached_median'] or 0:.3f} s median)")
     robot = ROBOTS[kin.name]
     result = {"robot": kin.name, "arm": robot.arm.name, "hand": robot.hand.name, "base_pos": list(robot.base_pos),
               "base_yaw": robot.base_yaw, "poses": len(poses), "source": "decisive_default/eval/*/{heuristic,active_s0}.json",
               "reach": rows, "ik_time_s": {"median": float(np.median(times)), "p90": float(np.percentile(times, 90)),
                                             "first_start_median": float(np.median(first_times))},
               "fk_round_trip_max_error_m": max(errs) if errs else None}
+    if settings:
+        result["mink_starts"] = settings
     for k, row in rows.items():
         print(f"{k}: {row['reached']} / {row['n']} reached ({100 * row['share']:.0f} %; from the first start "
               f"{row['reached_first_start']})")

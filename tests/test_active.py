@@ -215,14 +215,14 @@ class FakeOracle:
 
     def label(self, jobs, preshapes):
         self.labelled += len(jobs)
-        return [FakeOutcome(label=bool(joints[12] > 1.0)) for _, joints in preshapes]
+        return [FakeOutcome(label=bool(joints[12] > 1.0)) for _, joints, *_ in preshapes]
 
     def label_first_free(self, jobs, candidates):
         """Candidates with the palm's first coordinate above COLLIDE_X collide (a fixed rule); the first free one runs."""
         self.labelled += len(jobs)
         out = []
         for cands in candidates:
-            free = [i for i, (T, _) in enumerate(cands) if T[0, 3] <= COLLIDE_X]
+            free = [i for i, (T, *_) in enumerate(cands) if T[0, 3] <= COLLIDE_X]
             self.skipped += free[0] if free else len(cands)  # alternatives that collided before the one run
             out.append((free[0], FakeOutcome(label=bool(cands[free[0]][1][12] > 1.0))) if free else
                        (-1, FakeOutcome(label=False, feasible=False, infeasible_reason="fake collision")))

@@ -111,7 +111,7 @@ def test_the_paper_recipe_learns_colliding_queries_as_failures(tmp_path):
         def label(self, jobs, preshapes):
             self.labelled += len(jobs)
             return [FakeOutcome(label=False, feasible=False, infeasible_reason="in the object") if T[0, 3] > COLLIDE_X
-                    else FakeOutcome(label=bool(joints[12] > 1.0)) for T, joints in preshapes]
+                    else FakeOutcome(label=bool(joints[12] > 1.0)) for T, joints, *_ in preshapes]
 
         def label_first_free(self, jobs, candidates):
             raise AssertionError("the paper recipe does not look for a free alternative")

@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 
 from activegrasp.errors import InputError
+from activegrasp.sim.robot import FLIP_ELBOW
 
 ROOT = Path(__file__).resolve().parents[1]
 ROBOTS_DIR = ROOT.parent / "shared" / "robots"
@@ -81,6 +82,26 @@ def test_ik_reaches_the_heuristics_palm_poses_and_fk_brings_them_back(kin):
             cos = (np.trace(back[:3, :3].T @ T[:3, :3]) - 1) / 2
             assert np.arccos(np.clip(cos, -1, 1)) < 0.01
     assert reached >= 6
+
+
+@needs_models
+def test_ik_runs_mink_only_from_the_nominal_starts_after_every_dls_start_failed(kin, monkeypatch):
+    """An unreachable pose (2 m above the base) costs DLS from all 2 + restarts starts and mink from the first two:
+    the nominal pose and its elbow flip; a reachable one never calls mink (benchmarks/robot_reach.py --mink-starts
+    measures what that costs in reach)."""
+    calls = []
+    real = kin.mink_ik
+    monkeypatch.setattr(kin, "mink_ik", lambda T, q0, *a: calls.append(np.array(q0)) or real(T, q0, *a))
+    far = np.eye(4)
+    far[:3, 3] = np.array(kin.robot.base_pos) + [0.0, 0.0, 2.0]
+    r = kin.solve(far, restarts=3)
+    assert not r.converged and r.position_error > 0.5
+    assert len(calls) == 2
+    np.testing.assert_array_equal(calls[0], kin.nominal)
+    np.testing.assert_array_equal(calls[1], kin.nominal * FLIP_ELBOW)
+    calls.clear()
+    assert kin.solve(kin.palm_pose(kin.nominal)).converged and not calls
+    assert not kin.solve(far, restarts=3, mink_starts=0).converged and not calls
 
 
 def _layout(tmp_path: Path) -> Path:
@@ -205,6 +226,36 @@ def test_the_trial_on_the_arm_moves_along_the_approach_closes_lifts_and_records_
     for cfg in (TrialConfig(hold_test="shake"), TrialConfig(extra_tests=("shake",))):
         with pytest.raises(InputError, match="shake"):
             ArmTrial(world, cfg)
+
+
+@needs_models
+def test_a_grasp_planned_in_the_arms_joints_is_checked_from_them_and_run_on_the_path_its_check_found(robot_scene,
+                                                                                                      monkeypatch):
+    """The arm's planned joints seed the approach's IK (the path ends on their branch of the arm, not the nominal
+    pose's), and a trial after its check plans nothing again."""
+    import activegrasp.sim.arm_trial as arm_trial
+    from activegrasp.sim.arm_trial import ArmTrial
+    from activegrasp.sim.robot_scene import plan_arm
+
+    world, scene = robot_scene
+    world.restore(scene)
+    above = _palm_down(scene.world_T_object[:3, 3] + [0.0, 0.0, 0.2])
+    nominal = plan_arm(world, above, np.zeros(16)).path[-1]
+    kin = world.kin
+    tries = [kin.dls(above, np.random.default_rng(i).uniform(kin.arm_lower, kin.arm_upper)) for i in range(8)]
+    other = next(r for r in tries if r.converged and np.abs(r.q - nominal).max() > 1.0)  # another branch reaches it
+    seeded = plan_arm(world, above, np.zeros(16), arm_seed=other.q)
+    assert seeded.feasible and np.abs(seeded.path[-1] - other.q).max() < 0.05
+    plans = []
+    monkeypatch.setattr(arm_trial, "plan_arm", lambda *a: plans.append(a) or plan_arm(*a))
+    trial = ArmTrial(world)
+    world.restore(scene)
+    assert trial.check_collision(above, np.zeros(16), arm_seed=other.q) == ""
+    out = trial.run(scene, above, np.zeros(16))
+    assert len(plans) == 1 and out.feasible
+    np.testing.assert_allclose(out.extras["arm_joints"], seeded.path[-1])
+    trial.run(scene, _palm_down(scene.world_T_object[:3, 3] + [0.0, 0.02, 0.2]), np.zeros(16))
+    assert len(plans) == 2  # another grasp: planned
 
 
 COMMANDS = {

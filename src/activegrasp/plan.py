@@ -114,7 +114,7 @@ def plan_grasp(model_path: str, object_name: str | None = None, scene_seed: int 
         world, scene = proxy_world(obs)
         trial = GraspTrial(world)
 
-    attempts = plan_feasible(lambda s: planner.plan_one(obs, s), lambda p: trial.check_collision(p.world_T_palm, p.joints),
+    attempts = plan_feasible(lambda s: planner.plan_one(obs, s), lambda p: trial.check_collision(p.world_T_palm, p.joints, p.meta.get("arm_joints")),
                              seed, map_config.max_replans)
     if attempts.preshape is None:
         return {"planning_failure": True, "n_attempts": attempts.n_attempts, "rejected": attempts.reasons,

@@ -97,6 +97,8 @@ class Query:
     candidate_log_p_success: np.ndarray | None = None
     candidate_log_prior: np.ndarray | None = None
     extra: dict = field(default_factory=dict)
+    arm_q: np.ndarray | None = None  # (7,) a robot's arm joints at q, where it was planned in them
+    candidate_arm_q: np.ndarray | None = None  # (n, 7) the same of the alternatives
 
     @property
     def p_success(self) -> float:
@@ -108,14 +110,16 @@ class Query:
             return self
         return dataclasses.replace(self, q=self.candidates[i].copy(), objective=float(self.candidate_objective[i]),
                                    log_p_success=float(self.candidate_log_p_success[i]),
-                                   log_prior=float(self.candidate_log_prior[i]))
+                                   log_prior=float(self.candidate_log_prior[i]),
+                                   arm_q=None if self.candidate_arm_q is None else self.candidate_arm_q[i].copy())
 
 
 def result_query(arm: str, r: MapResult, reward: float, time_s: float) -> Query:
     """The query of an optimisation result: its best configuration, the rest as ranked alternatives."""
     return Query(arm, r.q[0].copy(), reward, float(r.value[0]), float(r.terms["log_p_success"][0]),
                  float(r.terms["log_prior"][0]), time_s, r.q.copy(), r.value.copy(), r.terms["log_p_success"].copy(),
-                 r.terms["log_prior"].copy())
+                 r.terms["log_prior"].copy(), arm_q=None if r.arm_q is None else r.arm_q[0].copy(),
+                 candidate_arm_q=None if r.arm_q is None else r.arm_q.copy())
 
 
 class UncertaintyObjective(NumpyGradient):

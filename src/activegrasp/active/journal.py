@@ -322,7 +322,8 @@ def _pay(bandit: Bandit, arms: np.ndarray, rewards: np.ndarray) -> None:
 def _preshape(obs, query) -> Preshape:
     object_T_palm, joints = pose_from_config(query.q)
     world_T_palm = obs.world_T_object @ object_T_palm
-    return Preshape(world_T_palm, joints, query.q, query.arm, grasp_type(world_T_palm))
+    meta = {} if query.arm_q is None else {"arm_joints": [float(v) for v in query.arm_q]}
+    return Preshape(world_T_palm, joints, query.q, query.arm, grasp_type(world_T_palm), meta)
 
 
 def _standardised(q: np.ndarray, model: GraspModel) -> np.ndarray:

@@ -259,14 +259,20 @@ def softrank_order(n: int, beta: float, seed: int) -> list[int]:
     return [int(i) for i in np.argsort(-keys, kind="stable")]
 
 
+def _candidate(p) -> tuple:
+    """What the oracle runs of a preshape: the palm pose, the 16 joints and the arm's planned joints (or None)."""
+    seed = p.meta.get("arm_joints")
+    return p.world_T_palm, p.joints, None if seed is None else np.asarray(seed, dtype=float)
+
+
 def _label(oracle: Oracle, planned: list, rec) -> list[tuple[int, object]]:
     """(index into each query's candidate order, outcome) of the round's planned queries."""
     jobs = [item[1] for item in planned]
     if not rec.collision_check:
-        outs = oracle.label(jobs, [((p := _preshape(item[3], item[4])).world_T_palm, p.joints) for item in planned])
+        outs = oracle.label(jobs, [_candidate(_preshape(item[3], item[4])) for item in planned])
         return [(0, o) for o in outs]
     lists = []
     for _, _, _, obs, query, order, _, _ in planned:
-        lists.append([((p := _preshape(obs, query.choose(i))).world_T_palm, p.joints) for i in order])
+        lists.append([_candidate(_preshape(obs, query.choose(i))) for i in order])
     outs = oracle.label_first_free(jobs, lists)
     return [(-1, o) if isinstance(o, WorkerDied) else o for o in outs]

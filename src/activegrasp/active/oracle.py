@@ -2,7 +2,8 @@
 
 The loop asks an oracle for two things, each a batch in job order: ``observe(jobs)`` (settle each
 scene and look at it: the scene's stored row and the observation the planner sees) and
-``label(jobs, preshapes)`` (run each grasp trial: its outcome); the ensemble recipe asks
+``label(jobs, preshapes)`` (run each grasp trial: its outcome; a preshape is the palm pose, the 16 joints and, on a
+robot, the arm's joints it was planned at or None); the ensemble recipe asks
 ``label_first_free(jobs, candidate_lists)`` instead (check each query's ranked alternatives for
 collisions in its scene and run the first free one: its index, or -1, and the outcome). :class:`SimOracle` does both in
 the workers of an executor, so labelling runs in parallel while the driver holds the model; a
@@ -26,7 +27,8 @@ from activegrasp.pipeline.jobs import SceneJob
 class Oracle(Protocol):
     def observe(self, jobs: Sequence[SceneJob]) -> list[tuple[dict, ObjectObservation]]: ...
 
-    def label(self, jobs: Sequence[SceneJob], preshapes: Sequence[tuple[np.ndarray, np.ndarray]]) -> list[Any]: ...
+    def label(self, jobs: Sequence[SceneJob], preshapes: Sequence[tuple[np.ndarray, np.ndarray, np.ndarray | None]]) -> list[Any]: ...
+    """``preshapes``: (palm pose, 16 joints, a robot's planned arm joints or None) per job."""
 
     def label_first_free(self, jobs: Sequence[SceneJob],
                          candidates: Sequence[Sequence[tuple[np.ndarray, np.ndarray]]]) -> list[Any]: ...
@@ -38,8 +40,8 @@ def first_free(trial, settled, candidates) -> tuple[int, Any]:
     from activegrasp.sim.trial import TrialOutcome
 
     reason = "no candidate"
-    for i, (T, joints) in enumerate(candidates):
-        reason = trial.check_collision(T, joints)
+    for i, (T, joints, *seed) in enumerate(candidates):  # (a robot's planned arm joints third, where there are)
+        reason = trial.check_collision(T, joints, arm_seed=seed[0] if seed else None)
         if not reason:
             return i, trial.run(settled, T, joints)
     return -1, TrialOutcome(label=False, feasible=False, infeasible_reason=f"all {len(candidates)} alternatives: {reason}")
@@ -72,6 +74,8 @@ class ActiveWorker:
         settled = world.settle(job.streams.placement)
         if kind == "label_first_free":
             return first_free(trial, settled, task[2])
+        if len(task) > 4 and task[4] is not None:  # the arm's planned joints: its path checked from them, then run
+            trial.check_collision(task[2], task[3], arm_seed=task[4])
         return trial.run(settled, task[2], task[3])
 
 
@@ -98,7 +102,7 @@ class SimOracle:
         return list(self._ex.map([("observe", j) for j in jobs]))
 
     def label(self, jobs, preshapes):
-        return list(self._ex.map([("label", j, T, q) for j, (T, q) in zip(jobs, preshapes, strict=True)]))
+        return list(self._ex.map([("label", j, *p) for j, p in zip(jobs, preshapes, strict=True)]))
 
     def label_first_free(self, jobs, candidates):
         return list(self._ex.map([("label_first_free", j, list(c)) for j, c in zip(jobs, candidates, strict=True)]))

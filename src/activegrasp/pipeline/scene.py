@@ -174,8 +174,11 @@ class SceneRunner:
         return full_object_grid(surf @ T[:3, :3].T + T[:3, 3], obs)
 
     def check(self, observed: ObservedScene, preshape: Preshape) -> str:
-        """'' when the preshape and its approach are collision-free, else the reason."""
-        return observed.trial.check_collision(preshape.world_T_palm, preshape.joints)
+        """'' when the preshape and its approach are collision-free, else the reason (on the robot, from the arm's
+        joints the grasp was planned at, where it was planned in them)."""
+        seed = preshape.meta.get("arm_joints")
+        return observed.trial.check_collision(preshape.world_T_palm, preshape.joints,
+                                              arm_seed=None if seed is None else np.asarray(seed, dtype=float))
 
     def execute(self, observed: ObservedScene, preshape: Preshape, on_moment=None) -> TrialOutcome:
         """Run the grasp trial of ``preshape`` from the settled scene."""

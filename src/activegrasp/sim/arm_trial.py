@@ -19,6 +19,7 @@ from activegrasp.sim.trial import GraspTrial, TrialConfig, TrialOutcome
 APPROACH_TIME = 0.5  # [s] along the approach's 10 cm, then the arm settles
 APPROACH_SETTLE = 0.1
 LIFT_KNOTS = 6  # IK solves along the lift; the joints between them interpolated
+PLANS_KEPT = 64  # arm plans remembered per trial (a scene's checked grasps, run after their checks)
 
 
 class ArmTrial(GraspTrial):
@@ -31,13 +32,26 @@ class ArmTrial(GraspTrial):
                              "extra test 'six_direction'")
         super().__init__(world, config)
         self.plan: ArmPlan | None = None
+        self._plans: dict[tuple, ArmPlan] = {}
 
-    def check_collision(self, world_T_palm: np.ndarray, joints16: np.ndarray) -> str:
-        """'' when the arm has a collision-free path along the approach to the preshape, else the reason."""
-        cfg = self.config
-        self.plan = plan_arm(self.world, world_T_palm, joints16, cfg.approach_distance, cfg.approach_checks,
-                             cfg.collision_tolerance)
-        return self.plan.reason
+    def check_collision(self, world_T_palm: np.ndarray, joints16: np.ndarray, arm_seed: np.ndarray | None = None) -> str:
+        """'' when the arm has a collision-free path along the approach to the preshape, else the reason.
+        ``arm_seed``: the arm's joints the grasp was planned at (a plan in the robot's joints), the first IK start.
+        The last ``PLANS_KEPT`` checks are remembered, keyed by the object's pose and the grasp: a trial executes
+        the path its check found (a collection checks a scene's grasps, then runs them) instead of planning again."""
+        w, cfg = self.world, self.config
+        joints16 = np.clip(np.asarray(joints16, dtype=float), w.hand_joint_range[:, 0], w.hand_joint_range[:, 1])
+        a = w.object_qpos_adr  # the scene's state: the object's pose (plan_arm sets the robot's joints itself)
+        key = (w.data.qpos[a : a + 7].tobytes(), np.asarray(world_T_palm, dtype=float).tobytes(), joints16.tobytes())
+        plan = self._plans.pop(key, None)
+        if plan is None:
+            plan = plan_arm(w, world_T_palm, joints16, cfg.approach_distance, cfg.approach_checks,
+                            cfg.collision_tolerance, arm_seed)
+        self._plans[key] = plan  # the newest last
+        while len(self._plans) > PLANS_KEPT:
+            self._plans.pop(next(iter(self._plans)))
+        self.plan = plan
+        return plan.reason
 
     def _set_hand(self, world_T_body: np.ndarray, joints16: np.ndarray) -> None:
         """(For pictures of an infeasible preshape) the robot as far along its planned path as it got."""

@@ -214,17 +214,21 @@ class RobotKinematics:
         pe, re = float(np.linalg.norm(err[:3])), float(np.linalg.norm(err[3:]))
         return IKResult(q, pe < pos_tol and re < rot_tol, pe, re, used)
 
-    def solve(self, world_T_palm: np.ndarray, q_start: np.ndarray | None = None, restarts: int = 8) -> IKResult:
-        """IK from ``q_start`` (default the nominal pose), then from the nominal pose with the elbow the other way,
-        then from up to ``restarts`` starts drawn in the joint limits (a fixed seed: the answer depends on the pose
-        alone). Differential IK finds the solution its start leads to; a palm turned back towards the robot needs
-        the arm in another branch. The first that converges, else the closest."""
-        starts = [self.nominal if q_start is None else np.asarray(q_start, float), self.nominal * FLIP_ELBOW]
+    def solve(self, world_T_palm: np.ndarray, q_start: np.ndarray | None = None, restarts: int = 8,
+              mink_starts: int = 2) -> IKResult:
+        """IK from ``q_start`` where given, then from the nominal pose, then from the nominal pose with the elbow the
+        other way, then from ``restarts`` starts drawn in the joint limits (a fixed seed: the answer depends on the
+        pose and ``q_start`` alone). Differential IK finds the solution its start leads to; a palm turned back
+        towards the robot needs the arm in another branch. :meth:`dls` runs from every start first (2.5 ms each);
+        ``mink`` (30 ms each) only from the first ``mink_starts`` of them, where no DLS converged: a pose out of
+        reach then costs 85 ms, not 300 (``benchmarks/robot_reach.py --mink-starts`` measures the reach it costs).
+        The first that converges, else the closest."""
+        starts = ([] if q_start is None else [np.asarray(q_start, float)]) + [self.nominal, self.nominal * FLIP_ELBOW]
         rng = np.random.default_rng(0)
+        starts += [rng.uniform(self.arm_lower, self.arm_upper) for _ in range(restarts)]
         best = None
-        for k in range(2 + restarts):
-            q0 = starts[k] if k < 2 else rng.uniform(self.arm_lower, self.arm_upper)
-            r = self.ik(world_T_palm, q0)
+        for k in range(len(starts) + min(mink_starts, len(starts))):
+            r = self.dls(world_T_palm, starts[k]) if k < len(starts) else self.mink_ik(world_T_palm, starts[k - len(starts)])
             if r.converged:
                 return r
             if best is None or r.position_error + 0.1 * r.rotation_error < best.position_error + 0.1 * best.rotation_error:

@@ -109,9 +109,10 @@ class ArmPlan:
 
 
 def plan_arm(world: RobotWorld, world_T_palm: np.ndarray, joints16: np.ndarray, approach_distance: float = 0.10,
-             checks: int = 6, tolerance: float = 0.0005) -> ArmPlan:
+             checks: int = 6, tolerance: float = 0.0005, arm_seed: np.ndarray | None = None) -> ArmPlan:
     """The arm along the straight approach (``approach_distance`` back along the palm normal) to the preshape: the
-    start by IK with restarts, each next point from the one before (so the path stays on one branch of the arm),
+    start by IK with restarts (the first from ``arm_seed``, the joints a plan in the arm's joints found for the
+    preshape, where there is one), each next point from the one before (so the path stays on one branch of the arm),
     every point checked against the joint limits and for contact of the arm or the hand with table, floor and
     object (the scene as it is in ``world.data``: restore the settled scene first)."""
     m, d = world.model, world.data
@@ -123,7 +124,7 @@ def plan_arm(world: RobotWorld, world_T_palm: np.ndarray, joints16: np.ndarray, 
         for k, off in enumerate(offsets):
             T = world_T_palm.copy()
             T[:3, 3] -= off * world_T_palm[:3, 0]
-            r = world.kin.solve(T) if k == 0 else world.kin.ik(T, path[-1])
+            r = world.kin.solve(T, arm_seed) if k == 0 else world.kin.ik(T, path[-1])
             where = "preshape" if k == len(offsets) - 1 else "approach"
             if not r.converged:
                 return ArmPlan(f"unreachable_{where}", path)

@@ -230,8 +230,9 @@ class GraspTrial:
         d.mocap_quat[w.mocap_id] = matrix_to_quat_wxyz(world_T_body[:3, :3])
         d.ctrl[:] = joints16
 
-    def check_collision(self, world_T_palm: np.ndarray, joints16: np.ndarray) -> str:
-        """'' when the preshape and its approach path are collision-free, else the reason."""
+    def check_collision(self, world_T_palm: np.ndarray, joints16: np.ndarray, arm_seed: np.ndarray | None = None) -> str:
+        """'' when the preshape and its approach path are collision-free, else the reason (``arm_seed``: a
+        robot's, unused by the floating hand)."""
         w, cfg = self.world, self.config
         m, d = w.model, w.data
         world_T_body = world_T_palm @ invert_transform(w.body_T_site)

@@ -3,7 +3,9 @@
 joints by ``RobotKinematics.solve`` (damped least squares from every start, then mink's differential IK from the
 first ``mink_starts``), from the robot's base placement. Prints and writes the share reached per planner and grasp
 family, the IK's time and the FK round trip's error; with ``--mink-starts 10,2,0`` also the reach and time of each
-setting on the same poses (10: mink from every start, as before the setting existed).
+setting on the same poses (10: mink from every start, as before the setting existed), and its reach of the grasps the
+robot world's default recipe executed (``robot_default``'s evaluations: found from the nominal starts, without the
+arm joints they were planned at).
 
     python benchmarks/robot_reach.py --robots-dir ../shared/robots [--every 2] [--mink-starts 10,2,0] [--out benchmarks/results/robot_reach.json]
 """
@@ -21,6 +23,19 @@ from _common import write
 
 ROOT = Path(__file__).resolve().parents[1]
 RUN = ROOT / "benchmarks" / "results" / "decisive_default"
+ROBOT_RUN = ROOT / "benchmarks" / "results" / "robot_default"  # grasps the robot executed (the default recipe's)
+
+
+def _setting(kin, poses: list, mink_starts: int) -> dict:
+    """Reach and time of ``solve`` with mink from ``mink_starts`` starts on ``poses``."""
+    reached, took = [], []
+    for T in poses:
+        t0 = time.perf_counter()
+        reached.append(kin.solve(T, mink_starts=mink_starts).converged)
+        took.append(time.perf_counter() - t0)
+    miss = [t for t, ok in zip(took, reached, strict=True) if not ok]
+    return {"reached": int(sum(reached)), "n": len(poses), "time_s_total": float(sum(took)),
+            "time_s_median": float(np.median(took)), "time_s_unreached_median": float(np.median(miss)) if miss else None}
 
 
 def main() -> None:
@@ -63,19 +78,16 @@ def main() -> None:
             errs.append(float(np.linalg.norm(back[:3, 3] - T[:3, 3])))
     for row in rows.values():
         row["share"] = row["reached"] / row["n"]
+    robot_poses = [np.array(sc["world_T_palm"]) for f in sorted(ROBOT_RUN.glob("eval/*/*.json"))
+                   for sc in json.loads(f.read_text())["scenes"] if sc.get("world_T_palm") and not sc.get("planning_failure")]
     settings = {}
     for m in (int(v) for v in args.mink_starts.split(",") if v):
-        reached, took = [], []
-        for _planner, _test_set, _family, T in poses:
-            t0 = time.perf_counter()
-            reached.append(kin.solve(T, mink_starts=m).converged)
-            took.append(time.perf_counter() - t0)
-        miss = [t for t, ok in zip(took, reached, strict=True) if not ok]
-        settings[str(m)] = {"reached": int(sum(reached)), "n": len(poses), "time_s_total": float(sum(took)),
-                            "time_s_median": float(np.median(took)),
-                            "time_s_unreached_median": float(np.median(miss)) if miss else None}
-        print(f"mink from {m} starts: {sum(reached)} / {len(poses)} reached, {sum(took):.1f} s in all "
-              f"(an unreached pose {settings[str(m)]['time_s_unreached_median'] or 0:.3f} s median)")
+        settings[str(m)] = row = _setting(kin, [T for *_, T in poses], m)
+        row["robot_world_executed"] = {"n": len(robot_poses), "reached": int(sum(kin.solve(T, mink_starts=m).converged
+                                                                                   for T in robot_poses))}
+        print(f"mink from {m} starts: {row['reached']} / {row['n']} reached, {row['time_s_total']:.1f} s in all (an "
+              f"unreached pose {row['time_s_unreached_median'] or 0:.3f} s median); of the robot world's executed "
+              f"grasps {row['robot_world_executed']['reached']} / {len(robot_poses)}")
     robot = ROBOTS[kin.name]
     result = {"robot": kin.name, "arm": robot.arm.name, "hand": robot.hand.name, "base_pos": list(robot.base_pos),
               "base_yaw": robot.base_yaw, "poses": len(poses), "source": "decisive_default/eval/*/{heuristic,active_s0}.json",

@@ -153,6 +153,7 @@ class RobotKinematics:
         self.nominal = np.array(self.robot.arm.nominal)
         self.arm_dof = np.array([m.jnt_dofadr[m.joint(j).id] for j in self.robot.arm.joints])
         self._jp, self._jr = np.zeros((3, m.nv)), np.zeros((3, m.nv))
+        self._mink = None  # mink's configuration, tasks and limits, made at the first mink_ik
 
     def set(self, q_arm: np.ndarray, q_hand: np.ndarray | None = None) -> None:
         import mujoco
@@ -250,15 +251,16 @@ class RobotKinematics:
         """``mink``'s differential IK alone (see :meth:`ik`)."""
         import mink
 
-        cfg = mink.Configuration(self.model)
+        if self._mink is None:  # made once: a configuration's MjData and the limits' matrices are a third of a solve
+            self._mink = (mink.Configuration(self.model),
+                          mink.FrameTask(HAND_PREFIX + "palm", "site", position_cost=1.0, orientation_cost=0.5),
+                          mink.PostureTask(self.model, cost=1e-3), [mink.ConfigurationLimit(self.model)])
+        cfg, task, posture, limits = self._mink
         q0 = np.zeros(self.model.nq)
         q0[self.arm_qpos] = self.nominal if q_start is None else q_start
         cfg.update(q0)
-        task = mink.FrameTask(HAND_PREFIX + "palm", "site", position_cost=1.0, orientation_cost=0.5)
         task.set_target(mink.SE3.from_matrix(np.asarray(world_T_palm, dtype=float)))
-        posture = mink.PostureTask(self.model, cost=1e-3)
         posture.set_target(q0)
-        limits = [mink.ConfigurationLimit(self.model)]
         dt = 0.05
         err, used = np.full(6, np.inf), 0
         for used in range(1, max_iters + 1):  # noqa: B007 - the count is the result's

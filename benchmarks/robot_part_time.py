@@ -1,7 +1,9 @@
 """A paper-scale seed part in the robot world against the same part in the floating world (issue 48's target: at
 most 1.5x), from the two parts' own stage records: the wall time of each stage kind and of the whole part, the
-robot's over the floating's. The parts must be of the same experiment settings but for the robot, of one src tree
-and from one machine (the records say; refused otherwise: machines differ by more than the ratio sought).
+robot's over the floating's, and the time of the one stage that does the same work in both (the initial model's
+autoencoder, on the same scenes' grids) as a check of the machine's speed during each. The parts must be of the
+same experiment settings but for the robot, of one src tree and from one machine (the records say; refused
+otherwise: machines differ by more than the ratio sought).
 
     python benchmarks/robot_part_time.py ROBOT_PART FLOATING_PART --out benchmarks/results/robot_part_time.json
 """
@@ -59,7 +61,19 @@ def main() -> None:
               "machine_key": machines.pop(), "robot_s": {k: round(v, 1) for k, v in r.items()},
               "floating_s": {k: round(v, 1) for k, v in f.items()}, "ratio_by_kind": ratio,
               "robot_total_s": round(total_r, 1), "floating_total_s": round(total_f, 1),
-              "ratio": round(total_r / total_f, 3), "target": TARGET, "met": total_r / total_f <= TARGET}
+              "ratio": round(total_r / total_f, 3), "target": TARGET}
+    # the same work in both parts: the initial model's autoencoder trains on the same scenes' grids (a scene seed
+    # gives both worlds the same scene), so its time says how fast the machine ran during each part
+    ae_r, ae_f = (s.get("initial_s0", {}).get("autoencoder_time_s") for s in (rs, fs))
+    if ae_r and ae_f:
+        result["same_work"] = {"stage": "initial_s0 autoencoder", "robot_s": ae_r, "floating_s": ae_f,
+                               "floating_over_robot": round(ae_f / ae_r, 3)}
+        result["ratio_at_equal_speed"] = round(total_r / total_f * ae_f / ae_r, 3)
+    worst = max(result["ratio"], result.get("ratio_at_equal_speed", 0.0))
+    result["met"] = worst <= TARGET  # on the raw ratio and, where there is one, the speed-corrected one
+    print(f"robot {total_r / 60:.1f} min, floating {total_f / 60:.1f} min: {result['ratio']:.2f}x"
+          + (f"; the same work ran {ae_f / ae_r:.2f}x as long in the floating part, so {result['ratio_at_equal_speed']:.2f}x "
+             "at equal machine speed" if ae_r and ae_f else "") + f" (target {TARGET}x: {'met' if result['met'] else 'not met'})")
     write(args.out, result)
 
 

@@ -27,8 +27,8 @@ from activegrasp.pipeline.jobs import SceneJob
 class Oracle(Protocol):
     def observe(self, jobs: Sequence[SceneJob]) -> list[tuple[dict, ObjectObservation]]: ...
 
+    # preshapes: (palm pose, 16 joints, a robot's planned arm joints or None) per job
     def label(self, jobs: Sequence[SceneJob], preshapes: Sequence[tuple[np.ndarray, np.ndarray, np.ndarray | None]]) -> list[Any]: ...
-    """``preshapes``: (palm pose, 16 joints, a robot's planned arm joints or None) per job."""
 
     def label_first_free(self, jobs: Sequence[SceneJob],
                          candidates: Sequence[Sequence[tuple[np.ndarray, np.ndarray]]]) -> list[Any]: ...

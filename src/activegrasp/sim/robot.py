@@ -222,7 +222,7 @@ class RobotKinematics:
         pose and ``q_start`` alone). Differential IK finds the solution its start leads to; a palm turned back
         towards the robot needs the arm in another branch. :meth:`dls` runs from every start first (2.5 ms each);
         ``mink`` (30 ms each) only from the first ``mink_starts`` of them, where no DLS converged: a pose out of
-        reach then costs 85 ms, not 300 (``benchmarks/robot_reach.py --mink-starts`` measures the reach it costs).
+        reach then costs about 30 ms, not 90 (``benchmarks/robot_reach.py --mink-starts`` measures that and the reach).
         The first that converges, else the closest."""
         starts = ([] if q_start is None else [np.asarray(q_start, float)]) + [self.nominal, self.nominal * FLIP_ELBOW]
         rng = np.random.default_rng(0)

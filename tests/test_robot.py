@@ -208,7 +208,6 @@ def test_a_reachable_grasp_has_an_arm_path_and_an_unreachable_or_colliding_one_i
 @needs_models
 def test_the_trial_on_the_arm_moves_along_the_approach_closes_lifts_and_records_the_arm(robot_scene):
     from activegrasp.sim.arm_trial import ArmTrial
-    from activegrasp.sim.trial import TrialConfig
 
     world, scene = robot_scene
     trial = ArmTrial(world)
@@ -223,9 +222,47 @@ def test_the_trial_on_the_arm_moves_along_the_approach_closes_lifts_and_records_
     far = trial.run(scene, _palm_down(obj + [1.5, 0.0, 0.2]), np.zeros(16))
     assert not far.feasible and not far.label and far.infeasible_reason == "unreachable_approach"
     assert far.extras["reachable"] is False and far.extras["arm_joints"] == []
-    for cfg in (TrialConfig(hold_test="shake"), TrialConfig(extra_tests=("shake",))):
-        with pytest.raises(InputError, match="shake"):
-            ArmTrial(world, cfg)
+
+
+@needs_models
+def test_the_arm_shakes_the_lifted_palm_sideways_and_the_second_labels_leave_the_trial_as_it_was():
+    """The shake on the arm: its joints from IK at the shake's two extremes drive the palm back and forth along x
+    (the arm's position control follows most of the 2 cm), a firm pinch of a 120 g box holds under it and the six
+    pushes, and the extra tests change neither our label nor any measured quantity of the trial."""
+    from activegrasp.geometry.transforms import make_transform
+    from activegrasp.sim.arm_trial import ArmTrial
+    from activegrasp.sim.objects import ObjectSpec, box_parts
+    from activegrasp.sim.robot_scene import RobotWorld
+    from activegrasp.sim.trial import SHAKE_AMPLITUDE, TrialConfig
+
+    box = ObjectSpec("pinch_box", "train", "box", box_parts(0.04, 0.04, 0.06), 0.12, 0.7)
+    world = RobotWorld(box, robots_dir=ROBOTS_DIR, download=False)
+    scene = world.settle(0, xy_yaw=np.zeros(3))
+    p = scene.world_T_object[:3, 3]
+    T = make_transform(np.column_stack([[0, 0, -1], [1, 0, 0], [0, -1, 0]]), np.array([p[0], p[1] - 0.0375, 0.76]))
+    j = np.zeros(16)
+    j[[1, 5, 9]], j[12], j[13] = 1.3, 1.396, 1.0  # the fingertips on one side, the thumb on the other
+    palm = []
+
+    class Watched(ArmTrial):  # records the palm at every shake command
+        def _lifter(self, rise):
+            lift_to, sideways = super()._lifter(rise)
+
+            def watched(dx):
+                palm.append(self.world.data.site_xpos[self.world.palm_site].copy())
+                sideways(dx)
+            return lift_to, watched
+
+    shaken = Watched(world, TrialConfig(hold_test="shake")).run(scene, T, j)
+    assert shaken.feasible and not shaken.fault and shaken.label
+    assert 1.0 * SHAKE_AMPLITUDE < np.ptp(np.array(palm)[:, 0]) < 2.2 * SHAKE_AMPLITUDE  # most of the 2 x 2 cm
+    base = ArmTrial(world).run(scene, T, j)
+    tested = ArmTrial(world, TrialConfig(extra_tests=("six_direction", "shake"))).run(scene, T, j)
+    assert base.label and tested.extras["shake"] and tested.extras["six_direction"]
+    a, b = base.as_dict(), tested.as_dict()
+    for k in ("physics_time", "wall_time"):
+        a.pop(k), b.pop(k)
+    assert a == b and all(tested.extras[k] == v for k, v in base.extras.items())  # the same trial, the arm's records
 
 
 @needs_models
@@ -335,16 +372,17 @@ def test_robot_world_records_name_the_robot_and_its_models_and_refuse_the_floati
 
 
 @needs_models
-def test_the_robot_worlds_evaluations_push_but_do_not_shake():
+def test_the_robot_worlds_evaluations_push_and_shake():
     from activegrasp.errors import ParameterError
     from activegrasp.evaluation.evaluate import EvalConfig
 
     kw = {"objects": ("mug",), "poses_per_object": 1, "planner": "heuristic", "robot": "allegro-iiwa14",
           "robots_dir": str(ROBOTS_DIR)}
-    assert EvalConfig(**kw).tests == ("six_direction",) and EvalConfig(**kw).setup.trial.extra_tests == ("six_direction",)
+    assert EvalConfig(**kw).tests == ("six_direction", "shake") == EvalConfig(**kw).setup.trial.extra_tests
     assert EvalConfig(**{**kw, "robot": None}).tests == ("six_direction", "shake")
-    with pytest.raises(ParameterError, match="shake"):
-        EvalConfig(**kw, extra_tests=("shake",))
+    assert EvalConfig(**kw, extra_tests=("shake",)).setup.trial.extra_tests == ("shake",)
+    with pytest.raises(ParameterError, match="wobble"):
+        EvalConfig(**kw, extra_tests=("wobble",))
 
 
 @needs_models

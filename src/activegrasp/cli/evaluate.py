@@ -23,7 +23,7 @@ def add_arguments(p) -> None:
                         "pose, each plan then checked by the arm's IK")
     p.add_argument("--extra-tests", default=None, type=_args.extra_tests,
                    help="second labels of every executed grasp beside our lift test: a comma-separated list of "
-                        "six_direction (DexGraspBench's pushes), shake, or none (default: every one the world runs)")
+                        "six_direction (DexGraspBench's pushes), shake, or none (default: both)")
     _args.map_options(p)
     _args.device(p)
     _args.common(p, workers=True)

@@ -56,8 +56,7 @@ class EvalConfig:
     checked by the arm's IK and re-planned when unreachable)."""
     extra_tests: tuple[str, ...] | None = None
     """Second labels of every executed grasp (:data:`activegrasp.sim.trial.EXTRA_TESTS`), reported beside our lift
-    test's: None, every one the world runs (the floating hand: ``six_direction`` and ``shake``; a robot:
-    ``six_direction``); ``()`` none."""
+    test's: None, every one (``six_direction`` and ``shake``, in either world); ``()`` none."""
 
     def __post_init__(self) -> None:
         if self.robot:
@@ -73,20 +72,14 @@ class EvalConfig:
         if not self.objects:
             raise ParameterError("objects", "selects no object")
         if self.extra_tests is not None:
-            bad = [t for t in self.extra_tests if t not in self.world_tests]
+            bad = [t for t in self.extra_tests if t not in EXTRA_TESTS]
             if bad:
-                raise ParameterError("extra_tests", f"names {', '.join(bad)}; this world runs: "
-                                     f"{', '.join(self.world_tests) or 'none'}")
-
-    @property
-    def world_tests(self) -> tuple[str, ...]:
-        """The extra tests the world runs (the robot does not shake yet)."""
-        return tuple(t for t in EXTRA_TESTS if not (self.robot and t == "shake"))
+                raise ParameterError("extra_tests", f"names {', '.join(bad)}; the tests are: {', '.join(EXTRA_TESTS)}")
 
     @property
     def tests(self) -> tuple[str, ...]:
         """The extra tests every executed grasp gets."""
-        return self.world_tests if self.extra_tests is None else tuple(self.extra_tests)
+        return EXTRA_TESTS if self.extra_tests is None else tuple(self.extra_tests)
 
     @property
     def setup(self) -> SceneSetup:

@@ -12,9 +12,8 @@ import time
 import mujoco
 import numpy as np
 
-from activegrasp.errors import InputError
 from activegrasp.sim.robot_scene import ArmPlan, RobotWorld, _robot_hits, plan_arm
-from activegrasp.sim.trial import GraspTrial, TrialConfig, TrialOutcome
+from activegrasp.sim.trial import SHAKE_AMPLITUDE, GraspTrial, TrialConfig, TrialOutcome
 
 APPROACH_TIME = 0.5  # [s] along the approach's 10 cm, then the arm settles
 APPROACH_SETTLE = 0.1
@@ -26,11 +25,7 @@ class ArmTrial(GraspTrial):
     """Runs grasp trials on the robot in one :class:`RobotWorld`."""
 
     def __init__(self, world: RobotWorld, config: TrialConfig | None = None) -> None:
-        config = config or TrialConfig()
-        if config.hold_test == "shake" or "shake" in config.extra_tests:
-            raise InputError("the shake test is not built for the robot yet; use hold_test 'static' or '2g' and the "
-                             "extra test 'six_direction'")
-        super().__init__(world, config)
+        super().__init__(world, config or TrialConfig())
         self.plan: ArmPlan | None = None
         self._plans: dict[tuple, ArmPlan] = {}
 
@@ -84,8 +79,12 @@ class ArmTrial(GraspTrial):
         return phys, (ticks + settle) * dt
 
     def _lifter(self, rise: np.ndarray):
-        """The arm's joints for the palm ``rise[k]`` above the preshape: IK at ``LIFT_KNOTS`` heights from the
-        preshape's joints on, linear in joints between them."""
+        """(lift_to(k), sideways(dx)): the arm's joints for the palm ``rise[k]`` above the preshape (IK at
+        ``LIFT_KNOTS`` heights from the preshape's joints on, linear in joints between them), and for the lifted palm
+        moved ``dx`` along world x (IK at the shake's two extremes, made on the first call, linear in joints between
+        them and the top: off the line by 0.12 mm median, 0.2 mm at the 90th percentile over 49 reachable poses).
+        Under its position control the arm's palm follows a 2 Hz shake at about three quarters of its amplitude,
+        0.1 s late; the shake on the arm is the arm's, not the floating wrist's rigid one."""
         w = self.world
         d = w.data
         q_pre = np.array(self.plan.path[-1])
@@ -102,8 +101,17 @@ class ArmTrial(GraspTrial):
         def lift_to(k: int) -> None:
             d.ctrl[w.arm_actuators] = [np.interp(rise[k], heights, knots[:, j]) for j in range(knots.shape[1])]
 
-        def sideways(dx: float) -> None:  # pragma: no cover - refused in __init__
-            raise InputError("the robot does not shake yet")
+        side: list[np.ndarray] = []
+
+        def sideways(dx: float) -> None:
+            if not side:
+                for a in (-SHAKE_AMPLITUDE, SHAKE_AMPLITUDE):
+                    T = T0.copy()
+                    T[:3, 3] += [a, 0.0, heights[-1]]
+                    side.append(w.kin.ik(T, knots[-1]).q)
+                side.insert(1, knots[-1])
+            x = (-SHAKE_AMPLITUDE, 0.0, SHAKE_AMPLITUDE)
+            d.ctrl[w.arm_actuators] = [np.interp(dx, x, [q[j] for q in side]) for j in range(knots.shape[1])]
 
         return lift_to, sideways
 

@@ -506,3 +506,47 @@ def test_the_rotation_error_is_the_log_map_near_zero_and_at_half_turns():
         for axis in ([0.3, -0.5, 0.8], [1.0, 0.0, 0.0], [0.0, -1.0, 1e-3]):
             v = np.asarray(axis) / np.linalg.norm(axis) * angle  # at a half turn the axis' sign is free
             assert np.abs(np.abs(rotation_error(Rotation.from_rotvec(v).as_matrix(), np.eye(3))) - np.abs(v)).max() < 1e-6
+
+
+@needs_models
+def test_pictures_of_the_robot_look_at_the_grasp_from_where_the_arm_does_not_hide_it(robot_scene):
+    """With the arm at a preshape, some views of the grasp are mostly arm; the picture's two views, 60 degrees apart,
+    each show nearly as much of the hand and the object as the best view does. The floating world keeps its views."""
+    import mujoco
+
+    from activegrasp.sim.render import SceneRenderer, gl_available
+    from activegrasp.sim.robot_scene import plan_arm
+    from activegrasp.sim.scene import SimWorld
+
+    if gl_available():
+        pytest.skip("no GL backend here: " + gl_available())
+    world, scene = robot_scene
+    world.restore(scene)
+    look = scene.world_T_object[:3, 3] + [0, 0, 0.05]
+    plan = plan_arm(world, _palm_down(scene.world_T_object[:3, 3] + [0.0, 0.0, 0.12]), np.zeros(16))
+    assert plan.feasible
+    world.set_robot(plan.path[-1], np.zeros(16))
+    mujoco.mj_forward(world.model, world.data)
+    with SceneRenderer(world) as r:
+        views = r.clear_azimuths(look, 0.6, -25.0, (150.0, 240.0))
+        shown = {az: _pixels_shown(r, look, az, world.picture_target_geoms) for az in [*views, *np.arange(12) * 30.0]}
+    world.restore(scene)
+    best = max(shown.values())
+    assert len(views) == 2 and abs((views[0] - views[1] + 180) % 360 - 180) >= 60
+    assert min(shown.values()) < 0.5 * best  # the arm hides the grasp from somewhere
+    assert all(shown[v] >= 0.8 * best for v in views)  # but not from the picture's views
+    with SceneRenderer(SimWorld(world.obj)) as r:
+        assert r.clear_azimuths(look, 0.6, -25.0, (150.0, 240.0)) == [150.0, 240.0]
+
+
+def _pixels_shown(renderer, look, azimuth, target) -> int:
+    """Pixels of the ``target`` geoms in a 320 x 240 segmentation from ``azimuth``."""
+    import mujoco
+
+    small = mujoco.Renderer(renderer.world.model, 240, 320)
+    small.enable_segmentation_rendering()
+    small.update_scene(renderer.world.data, renderer.free_camera(look, 0.6, float(azimuth), -25.0),
+                       scene_option=renderer.opt)
+    seg = small.render()
+    small.close()
+    return int(target[seg[..., 0][seg[..., 1] == int(mujoco.mjtObj.mjOBJ_GEOM)]].sum())

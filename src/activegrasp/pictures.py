@@ -117,6 +117,7 @@ def render_scene(object_name: str, scene_seed: int, out_dir: str | Path, n_grasp
     gl_problem = gl_available()
     written: list[str] = []
     frames: dict[int, list[np.ndarray]] = {}
+    cams: dict = {}  # grasp -> its camera
     state: dict = {}
 
     def on_observed(observed, full):
@@ -137,13 +138,15 @@ def render_scene(object_name: str, scene_seed: int, out_dir: str | Path, n_grasp
         else:
             _save_png(out / "scene_camera.png", _label(dimg, "depth"))
         written.append("scene_camera.png")
-        c = scene.world_T_object[:3, 3]
-        state["cam"] = None if gl_problem else state["renderer"].free_camera(c + [0, 0, 0.08], 0.6, 150.0, -20.0)
+        state["look"] = scene.world_T_object[:3, 3] + [0, 0, 0.08]
 
     def on_moment(k, moment, world):
         if gl_problem:
             return
-        img = state["renderer"].render(state["cam"])
+        r = state["renderer"]
+        if k not in cams:  # a grasp's view, chosen at its first moment (the preshape) and kept
+            cams[k] = r.free_camera(state["look"], 0.6, r.clear_azimuths(state["look"], 0.6, -20.0, (150.0,))[0], -20.0)
+        img = r.render(cams[k])
         frames.setdefault(k, []).append(_label(img, moment))
 
     try:
@@ -191,7 +194,8 @@ def preshape_picture(world, trial, settled, preshape, path: Path, look_at: np.nd
     trial._set_hand(preshape.world_T_palm @ invert_transform(world.body_T_site), preshape.joints)
     mujoco.mj_forward(world.model, world.data)
     with SceneRenderer(world, 640, 480) as r:
-        imgs = [r.render(r.free_camera(np.asarray(look_at) + [0, 0, 0.05], 0.6, az, -25)) for az in (150.0, 240.0)]
+        look = np.asarray(look_at) + [0, 0, 0.05]
+        imgs = [r.render(r.free_camera(look, 0.6, az, -25)) for az in r.clear_azimuths(look, 0.6, -25, (150.0, 240.0))]
     world.restore(settled)
     path.parent.mkdir(parents=True, exist_ok=True)
     _save_png(path, _label(np.concatenate(imgs, axis=1), title))

@@ -65,6 +65,35 @@ class SceneRenderer:
         cam.elevation = elevation
         return cam
 
+    def clear_azimuths(self, lookat: np.ndarray, distance: float, elevation: float, azimuths: tuple[float, ...],
+                       n_candidates: int = 12, apart: float = 60.0) -> list[float]:
+        """The azimuths [deg] to picture ``lookat`` from: ``azimuths`` where nothing can stand in the way (the
+        floating hand); in a world with an arm (``picture_target_geoms``), as many of ``n_candidates`` around the
+        object, ``apart`` degrees apart at least, as show the most pixels of the hand and the object (a 160 x 120
+        segmentation each), so that the arm never hides the grasp from a fixed camera."""
+        target = getattr(self.world, "picture_target_geoms", None)
+        if target is None:
+            return list(azimuths)
+        small = mujoco.Renderer(self.world.model, 120, 160)
+        small.enable_segmentation_rendering()
+        try:
+            shown = {}
+            for az in np.arange(n_candidates) * 360.0 / n_candidates:
+                small.update_scene(self.world.data, self.free_camera(lookat, distance, float(az), elevation),
+                                   scene_option=self.opt)
+                seg = small.render()
+                geom = seg[..., 0][seg[..., 1] == int(mujoco.mjtObj.mjOBJ_GEOM)]
+                shown[float(az)] = int(target[geom].sum())
+        finally:
+            small.close()
+        chosen: list[float] = []
+        for az in sorted(shown, key=lambda a: -shown[a]):  # the most shown first, the ties by azimuth
+            if all(abs((az - c + 180.0) % 360.0 - 180.0) >= apart for c in chosen):
+                chosen.append(az)
+            if len(chosen) == len(azimuths):
+                break
+        return sorted(chosen)
+
     def render(self, camera: mujoco.MjvCamera) -> np.ndarray:
         """(H, W, 3) uint8 image of the current state."""
         self._r.update_scene(self.world.data, camera, scene_option=self.opt)

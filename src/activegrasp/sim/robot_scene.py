@@ -71,6 +71,7 @@ class RobotWorld(SimWorld):
         self.hand_prefix = ROBOT_PREFIX + HAND_PREFIX  # the trial finds the hand's links and joints by it
         self.picture_groups = (VISUAL_GROUP,)  # the robot's visual meshes in pictures
         self.picture_scale = 2.0  # and the camera twice as far back: the hand and most of the arm
+        self.picture_target_geoms = in_hand[m.geom_bodyid] | self.object_geom_mask  # what the arm must not hide
 
     def park_hand(self) -> None:
         """The arm straight up, the fingers open at zero (clipped to their limits), the controls holding them."""

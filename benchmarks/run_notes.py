@@ -152,7 +152,22 @@ def run_folders() -> list[Path]:
     return [m.parent for m in marks]
 
 
-if __name__ == "__main__":
-    folders = [Path(a).resolve() for a in sys.argv[1:]] or run_folders()
+def main(argv: list[str]) -> int:
+    import argparse
+
+    ap = argparse.ArgumentParser(description="write the NOTES.md of checked-in run folders")
+    ap.add_argument("folders", nargs="*", help="run folders under benchmarks/results (default: every one)")
+    folders = [Path(a).resolve() for a in ap.parse_args(argv).folders] or run_folders()
+    bad = [f for f in folders if not f.is_relative_to(RESULTS) or not any(
+        (f / n).is_file() for n in ("experiment.json", "screen.json", "compare.json"))]
+    if bad:
+        print(f"run_notes: {bad[0]} is not a run folder under {RESULTS} (one holding experiment.json, screen.json or "
+              "compare.json)", file=sys.stderr)
+        return 2
     for f in folders:
         print(write_notes(f))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main(sys.argv[1:]))

@@ -35,6 +35,8 @@ ROOT = Path(__file__).resolve().parents[1]
 RESULTS = ROOT / "benchmarks" / "results"
 RUNS = {"paper": "decisive_paper", "default": "decisive_default", "lowdata": "decisive_default_lowdata"}
 SCREEN, SCREEN_LOW, COMPARE = "screen", "screen_lowdata", "decisive_compare"
+ROBOT = {"default": ("robot_default", "robot_vs_floating"), "paper": ("robot_paper", "robot_paper_vs_floating")}
+"""The robot world's runs, each beside its comparison with the floating world's run of the same recipe."""
 SCREEN_SEEDS, UNSEEN_SEEDS = (0, 1, 2), (3, 4)  # the default was chosen on the screen's seeds; 3 and 4 saw no choice
 OLDER = {"experiment_paper_ensemble": "`ensemble` (the former default, UCB bandit over every arm) on one shared encoder",
          "experiment_paper_teach": "`teach` (fine-tuning updates under early stopping)"}
@@ -312,6 +314,39 @@ def _compare_section() -> list[str]:
             f"({_link(COMPARE, 'compare.md')}):", "", *rows, ""]
 
 
+def _robot_section() -> list[str]:
+    """The paper's robot: each recipe's robot-world run where it is checked in (its seeds as merged so far), its
+    answers, which planned grasps the arm executes, and robot − floating per model on the same scenes."""
+    lines = ["## On the paper's robot: the Allegro hand on a 7-DOF arm", "",
+             "The same experiment with the hand on the KUKA LBR iiwa 14 (the paper's LBR4's successor, MuJoCo Menagerie's "
+             "models), every grasp planned in the arm's 7 joints and 8 preshape joints and executed only when the arm "
+             "reaches its preshape along a collision-free approach ([the robot world](world.md)).", ""]
+    for recipe, (folder, versus) in ROBOT.items():
+        name = "the paper's recipe" if recipe == "paper" else "the default recipe"
+        if not (RESULTS / folder / "report.json").is_file():
+            lines += [f"- *{name[0].upper() + name[1:]}:* no robot-world part merged yet.", ""]
+            continue
+        r = _json(RESULTS / folder / "report.json")
+        lines += [f"- *{name[0].upper() + name[1:]}, {_seeds_of(r)} seeds, its queries against as many random labels:* "
+                  f"{equal_labels(r)}",
+                  f"- *Active against passive learning on twice the data:* {twice_data(r)}"]
+        reach = r["reachability"]["by_method"]
+        lines.append("- *Which plans the arm executes (every test set and seed):* the first plan of "
+                     + ", ".join(f"{m} {100 * reach[m]['first_plan_executable']:.1f} %" for m in METHODS if m in reach)
+                     + " of the scenes; the rest were out of reach or collided and were re-planned.")
+        rows = ["| model | robot | floating, on the same seeds | robot − floating, paired per scene |", "|---|---|---|---|"]
+        if (RESULTS / versus / "compare.json").is_file():
+            c = _json(RESULTS / versus / "compare.json")["rows"]
+            for m in [x for x in METHODS if x in c]:
+                rows.append(f"| {m} | {pct(c[m]['a'])} | {pct(c[m]['b'])} | {pts(c[m].get('pooled'), True)} |")
+            moved = [m for m in METHODS if m in c and survives(c[m].get("pooled"))]
+            lines.append("- *Robot against floating hand, the same objects, scenes and seeds:* "
+                         + (f"separated for {', '.join(moved)}" if moved else "no model's success separates the two worlds")
+                         + f" ({_link(versus, 'compare.md')}).")
+        lines += ["", *rows, "", f"({_link(folder)}; simulated on {_machines(folder)}.)", ""]
+    return lines
+
+
 def _tried_section(tried: list[str]) -> list[str]:
     lines = ["## What was tried and did not help", "",
              "Each line: the change, what it measured against the recipe it changed, and its record.", "", *tried]
@@ -366,7 +401,8 @@ def page(figures: Path | None) -> str:
     runs = {k: _json(RESULTS / f / "report.json") for k, f in RUNS.items()}
     screen, tried = _screen_section()
     parts = [_intro(runs), _paper_section(runs), _equal_labels_section(runs), _twice_section(runs), _lowdata_section(runs),
-             screen, _spread_section(runs, figures), _objects_section(runs, figures), _compare_section(), _tried_section(tried)]
+             screen, _spread_section(runs, figures), _objects_section(runs, figures), _compare_section(), _robot_section(),
+             _tried_section(tried)]
     return "\n".join(line for p in parts for line in p).rstrip() + "\n"
 
 

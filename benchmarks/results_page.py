@@ -327,7 +327,8 @@ def _robot_section() -> list[str]:
             lines += [f"- *{name[0].upper() + name[1:]}:* no robot-world part merged yet.", ""]
             continue
         r = _json(RESULTS / folder / "report.json")
-        lines += [f"- *{name[0].upper() + name[1:]}, {_seeds_of(r)} seeds, its queries against as many random labels:* "
+        seeds = _seeds_of(r)
+        lines += [f"- *{name[0].upper() + name[1:]}, {seeds} seed{'s' if seeds != 1 else ''}, its queries against as many random labels:* "
                   f"{equal_labels(r)}",
                   f"- *Active against passive learning on twice the data:* {twice_data(r)}"]
         reach = r["reachability"]["by_method"]

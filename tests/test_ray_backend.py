@@ -70,7 +70,9 @@ def test_a_job_that_kills_its_actor_is_yielded_as_worker_died(ray_session):
 
     with RayExecutor(_make_dying_runner, 2, batch_size=3) as ex:
         out = list(ex.map(range(12)))
-        assert isinstance(out[5], WorkerDied) and out[5].job == 5
+        died = [i for i, r in enumerate(out) if isinstance(r, WorkerDied)]
+        assert died == [5], f"jobs yielded as WorkerDied: {died} (restarts {ex.restarts})"  # (named: seen once beside heavy load)
+        assert out[5].job == 5
         assert [r[0] for i, r in enumerate(out) if i != 5] == [j * j + 7 for j in range(12) if j != 5]
         with pytest.raises(TooManyDeaths):
             list(ex.map(range(98, 110)))
